@@ -1,0 +1,1 @@
+"""wcnav desktop application (PySide6 + pyqtgraph): thin views over wcnav_core objects."""
