@@ -1,0 +1,89 @@
+"""The result of one simulated run: the JSON of DESIGN.md (`wcnav simulate --json`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+OUTCOMES = ("reached", "collision", "timeout", "no_route", "stopped")
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One control tick: the pose at ``t`` and the wheel speeds applied from ``t`` to the next sample."""
+
+    t: float  # [s]
+    x: float  # [m]
+    y: float  # [m]
+    heading_rad: float  # [rad]
+    v_left: float  # [m/s]
+    v_right: float  # [m/s]
+    mode: str  # FLC | DVZ | STOP
+    intrusion: float  # I, dimensionless
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "t": round(self.t, 4),
+            "x": self.x,
+            "y": self.y,
+            "heading_rad": self.heading_rad,
+            "v_left": self.v_left,
+            "v_right": self.v_right,
+            "mode": self.mode,
+            "intrusion": self.intrusion,
+        }
+
+
+@dataclass
+class SimResult:
+    scenario: str
+    outcome: str = "timeout"
+    reason: str = ""
+    time_s: float = 0.0
+    path_length_m: float = 0.0
+    min_clearance_m: float = float("inf")
+    mode_switches: int = 0
+    max_intrusion: float = 0.0
+    collision_t: float | None = None
+    samples: list[Sample] = field(default_factory=list)
+    route: list[tuple[float, float]] = field(default_factory=list)
+
+    @property
+    def reached(self) -> bool:
+        return self.outcome == "reached"
+
+    @property
+    def collided(self) -> bool:
+        return self.outcome == "collision"
+
+    def verdict(self) -> str:
+        """One line for the user, with units."""
+        clr = "n/a" if self.min_clearance_m == float("inf") else f"{self.min_clearance_m:.2f} m"
+        head = {
+            "reached": "reached the target",
+            "collision": f"COLLISION at t = {self.collision_t:.2f} s" if self.collision_t is not None else "COLLISION",
+            "timeout": "did not reach the target in time",
+            "no_route": "no route to the target",
+            "stopped": "stopped",
+        }[self.outcome]
+        extra = f" ({self.reason})" if self.reason else ""
+        return (
+            f"{self.scenario}: {head}{extra} — time {self.time_s:.1f} s, path {self.path_length_m:.2f} m, "
+            f"min clearance {clr}, {self.mode_switches} mode switches, max intrusion {self.max_intrusion:.3g}"
+        )
+
+    def to_json_dict(self) -> dict[str, Any]:
+        return {
+            "scenario": self.scenario,
+            "outcome": self.outcome,
+            "reason": self.reason,
+            "reached": self.reached,
+            "collided": self.collided,
+            "time_s": self.time_s,
+            "path_length_m": self.path_length_m,
+            "min_clearance_m": None if self.min_clearance_m == float("inf") else self.min_clearance_m,
+            "mode_switches": self.mode_switches,
+            "max_intrusion": self.max_intrusion,
+            "route": [list(p) for p in self.route],
+            "trajectory": [s.to_dict() for s in self.samples],
+        }
