@@ -11,11 +11,13 @@ body size (see :func:`wcnav_core.dvz.zone_geometry`), so a smaller robot gets a 
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 PROFILE_VERSION = 1
 
@@ -121,7 +123,7 @@ def _coerce(section: str, section_cls: type, f: dataclasses.Field, value: Any) -
         default = f.default_factory() if f.default_factory is not dataclasses.MISSING else None
         if default is not None and len(out) != len(default):
             raise ConfigError(f"{key}: expected {len(default)} numbers, got {len(out)}")
-        if any(b < a for a, b in zip(out, out[1:])):
+        if any(b < a for a, b in itertools.pairwise(out)):
             raise ConfigError(f"{key}: the numbers must be in increasing order")
         return out
     raise ConfigError(f"{key}: unsupported type {tp}")  # pragma: no cover - programming error

@@ -1,0 +1,306 @@
+"""The `wcnav` command (DESIGN.md, "CLI"): a public interface that users script.
+
+Exit codes: 0 the command did its job, 2 bad input or usage (one line on stderr), 3 hardware
+missing or failed, 4 `run` stopped without reaching the target, 130 Ctrl-C, 143 SIGTERM.
+Heavy modules are imported inside each subcommand so that `wcnav --help` stays instant.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, NoReturn
+
+from .config import ConfigError, Params, apply_sets, load_profile
+
+EXIT_OK = 0
+EXIT_USAGE = 2
+EXIT_HARDWARE = 3
+EXIT_NOT_REACHED = 4
+
+
+class UsageError(Exception):
+    """A user's mistake on the command line; printed as one line, exit 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:
+        # argparse prints the whole usage block; one line is what scripts and users can read.
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
+def _add_common(p: argparse.ArgumentParser, top: bool = False) -> None:
+    # Subcommands suppress their defaults so that options given before the subcommand survive.
+    p.add_argument(
+        "--profile",
+        metavar="FILE",
+        default=None if top else argparse.SUPPRESS,
+        help="load a parameter profile (TOML, version = 1)",
+    )
+    p.add_argument(
+        "--set",
+        dest="sets",
+        action="append",
+        default=[] if top else argparse.SUPPRESS,
+        metavar="SECTION.KEY=VALUE",
+        help="override one parameter for this run; VALUE is a TOML literal, a bare word a string "
+        "(e.g. --set dvz.law=paper --set wheelchair.width=0.7)",
+    )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="wcnav",
+        description="Autonomous wheelchair navigation with a Kinect v1: fuzzy goal tracking (FLC) and the 3D "
+        "Deformable Virtual Zone (DVZ). Without a subcommand, starts the GUI on the default scenario.",
+        epilog="Exit codes: 0 done, 2 bad input or usage, 3 hardware missing or failed, "
+        "4 stopped without reaching the target, 130 Ctrl-C, 143 SIGTERM.",
+    )
+    _add_common(parser, top=True)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+
+    p = sub.add_parser("gui", help="the desktop application", description="Start the desktop application.")
+    p.add_argument("scenario", nargs="?", default=None, help="built-in scenario name or scenario file")
+    p.add_argument("--preview", action="store_true", help="run the preview at start-up")
+    p.add_argument("--screenshot", metavar="FILE.png", help="render the main window to a PNG and exit")
+    _add_common(p)
+
+    p = sub.add_parser("scenarios", help="list the built-in scenarios", description="List the built-in scenarios.")
+    _add_common(p)
+
+    p = sub.add_parser(
+        "simulate",
+        help="simulate a scenario headless",
+        description="Simulate a scenario with the simulated Kinect, the same perception and navigator as the chair.",
+    )
+    p.add_argument("scenario", help="built-in scenario name or scenario file")
+    p.add_argument("--json", metavar="FILE", help="write the run as JSON (DESIGN.md format)")
+    p.add_argument("--plot", metavar="FILE.png", help="write a figure: the path from above and the wheel speeds")
+    p.add_argument("--seed", type=int, default=0, help="random seed for sensor noise (default 0)")
+    p.add_argument(
+        "--resolution",
+        default="160x120",
+        metavar="WxH",
+        help="simulated Kinect resolution (default 160x120, the preview's; 640x480 is the real sensor's)",
+    )
+    p.add_argument("--sensor-hz", type=float, default=10.0, help="simulated frame rate [Hz] (default 10)")
+    p.add_argument("--quiet", action="store_true", help="print only the verdict")
+    _add_common(p)
+
+    p = sub.add_parser(
+        "perceive", help="perception on one depth frame", description="Run perception on one depth frame."
+    )
+    p.add_argument("frame", help="depth frame (.png/.pgm/.tiff/.pcd/.npy)")
+    p.add_argument("--json", metavar="FILE", help="write the result as JSON")
+    p.add_argument(
+        "--depth-format",
+        choices=("mm", "tum", "sun", "disparity11"),
+        default=None,
+        help="how the pixel values are encoded (guessed from the file when unambiguous, else mm)",
+    )
+    _add_common(p)
+
+    p = sub.add_parser(
+        "run",
+        help="headless execution on a real or simulated chair",
+        description="Run the live loop: sensor -> perception -> navigator -> drive link, with watchdogs. "
+        "For live sensors the target is in the odometry frame of the start pose (x forward, y left); "
+        "write negative values as --target=-1,2.",
+    )
+    p.add_argument("--sensor", required=True, help="sim[:SCENARIO] | freenect | replay:PATH")
+    p.add_argument("--drive", required=True, help="sim | bridge:PORT | whill:PORT")
+    p.add_argument("--target", required=True, metavar="X,Y", help="target [m]")
+    p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds")
+    p.add_argument("--record", metavar="FILE.mcap", help="record the session (MCAP, opens in Foxglove)")
+    p.add_argument(
+        "--bench-test",
+        action="store_true",
+        help="allow a real drive with a sensor that does not see the room (the chair is on blocks)",
+    )
+    _add_common(p)
+
+    p = sub.add_parser(
+        "bench", help="benchmarks against baselines", description="Benchmarks: speed and navigation quality."
+    )
+    p.add_argument(
+        "--suite",
+        choices=("speed", "paper", "random", "barn", "all"),
+        action="append",
+        default=None,
+        help="which suite (repeatable; default: speed and paper)",
+    )
+    p.add_argument("--json", metavar="FILE", help="write the results as JSON")
+    p.add_argument("--all", dest="all_worlds", action="store_true", help="barn: all 300 worlds, not the 50 test ones")
+    p.add_argument("--runs", type=int, default=None, help="random: number of worlds (default 100)")
+    p.add_argument("--jobs", type=int, default=None, help="worker processes (default: the number of cores)")
+    p.add_argument("--controllers", default=None, help="comma-separated controllers (default: all)")
+    _add_common(p)
+    return parser
+
+
+def load_params(args: argparse.Namespace) -> Params:
+    params = Params()
+    if getattr(args, "profile", None):
+        params = load_profile(args.profile, params)
+    return apply_sets(params, getattr(args, "sets", []) or [])
+
+
+def write_json(path: str, data: Any) -> None:
+    p = Path(path)
+    try:
+        tmp = p.with_name(p.name + ".tmp")
+        tmp.write_text(json.dumps(data, indent=1, allow_nan=False), encoding="utf-8")
+        tmp.replace(p)
+    except OSError as e:
+        raise UsageError(f"{p}: cannot write ({e.strerror})") from None
+
+
+def parse_resolution(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise UsageError(f"--resolution {text}: expected WxH, e.g. 160x120") from None
+    if not (8 <= w <= 4096 and 6 <= h <= 4096):
+        raise UsageError(f"--resolution {text}: width must be 8..4096 and height 6..4096 px")
+    return w, h
+
+
+def parse_target(text: str) -> tuple[float, float]:
+    import math
+
+    try:
+        x, y = (float(v) for v in text.split(","))
+    except ValueError:
+        raise UsageError(f"--target {text}: expected X,Y in metres, e.g. --target 2,0 or --target=-1,2") from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise UsageError(f"--target {text}: must be finite numbers")
+    return x, y
+
+
+def cmd_scenarios(args: argparse.Namespace) -> int:
+    from .scenario import builtin_scenarios
+
+    items = builtin_scenarios()
+    width = max(len(n) for n in items)
+    for name, desc in items.items():
+        print(f"{name:<{width}}  {desc}")
+    return EXIT_OK
+
+
+def cmd_simulate(args: argparse.Namespace, params: Params) -> int:
+    from .scenario import load_scenario
+    from .sim.loop import simulate
+    from .sim.progress import ConsoleProgress
+
+    scenario = load_scenario(args.scenario)
+    resolution = parse_resolution(args.resolution)
+    if not (0.5 <= args.sensor_hz <= 120):
+        raise UsageError(f"--sensor-hz {args.sensor_hz}: must be between 0.5 and 120 Hz")
+    progress = None if args.quiet else ConsoleProgress(f"simulating {scenario.name}")
+    result = simulate(
+        scenario, scenario.params(params), seed=args.seed, resolution=resolution, sensor_hz=args.sensor_hz,
+        progress=progress,
+    )
+    if progress is not None:
+        progress.done()
+    if args.json:
+        write_json(args.json, result.to_json_dict())
+    if args.plot:
+        from .sim.plot import plot_result
+
+        try:
+            plot_result(result, scenario, args.plot)
+        except OSError as e:
+            raise UsageError(f"{args.plot}: cannot write the figure ({e.strerror})") from None
+    print(result.verdict())
+    return EXIT_OK
+
+
+def cmd_perceive(args: argparse.Namespace, params: Params) -> int:
+    from .perception.cli import perceive_main
+
+    mount_given = bool(args.profile) or any(s.strip().startswith("sensor.") for s in args.sets)
+    return perceive_main(args.frame, args.json, args.depth_format, params, mount_given)
+
+
+def cmd_run(args: argparse.Namespace, params: Params) -> int:
+    from .live import run_main
+
+    target = parse_target(args.target)
+    if args.duration is not None and not args.duration > 0:
+        raise UsageError("--duration: must be a positive number of seconds")
+    return run_main(
+        sensor=args.sensor,
+        drive=args.drive,
+        target=target,
+        duration=args.duration,
+        record=args.record,
+        bench_test=args.bench_test,
+        params=params,
+    )
+
+
+def cmd_bench(args: argparse.Namespace, params: Params) -> int:
+    from .bench.runner import bench_main
+
+    suites = args.suite or ["speed", "paper"]
+    if "all" in suites:
+        suites = ["speed", "paper", "random", "barn"]
+    if args.runs is not None and args.runs < 1:
+        raise UsageError("--runs: must be at least 1")
+    if args.jobs is not None and args.jobs < 1:
+        raise UsageError("--jobs: must be at least 1")
+    return bench_main(
+        suites=suites,
+        json_path=args.json,
+        params=params,
+        all_worlds=args.all_worlds,
+        runs=args.runs,
+        jobs=args.jobs,
+        controllers=args.controllers.split(",") if args.controllers else None,
+    )
+
+
+def cmd_gui(args: argparse.Namespace, params: Params) -> int:
+    try:
+        from wcnav_app.main import gui_main
+    except ImportError as e:  # the GUI's Qt libraries are missing on this machine
+        print(f"wcnav: the GUI cannot start: {e}", file=sys.stderr)
+        return EXIT_HARDWARE
+    return gui_main(
+        scenario=getattr(args, "scenario", None),
+        preview=getattr(args, "preview", False),
+        screenshot=getattr(args, "screenshot", None),
+        params=params,
+    )
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        params = load_params(args)
+        if args.command == "scenarios":
+            return cmd_scenarios(args)
+        if args.command == "simulate":
+            return cmd_simulate(args, params)
+        if args.command == "perceive":
+            return cmd_perceive(args, params)
+        if args.command == "run":
+            return cmd_run(args, params)
+        if args.command == "bench":
+            return cmd_bench(args, params)
+        return cmd_gui(args, params)
+    except (ConfigError, UsageError) as e:
+        print(f"wcnav: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("wcnav: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
