@@ -1,0 +1,90 @@
+"""The paper-style figure of a run (Figs. 16-21): the path from above, coloured by mode, with the
+obstacles, and V_R, V_L against time with the mode switches marked. Rendered headless (Agg)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+from .result import SimResult
+
+MODE_COLOURS = {"FLC": "#1f77b4", "DVZ": "#d62728", "STOP": "#7f7f7f"}
+
+
+def _obstacle_patches(scenario: Any, ax: Any, t: float) -> None:
+    from matplotlib.patches import Circle, Polygon
+
+    for ob in getattr(scenario, "obstacles", ()):
+        cx, cy, cz = ob.center_at(t) if hasattr(ob, "center_at") else ob.center
+        bottom = cz - (ob.size[2] / 2 if ob.kind == "box" else ob.height / 2 if ob.kind == "cylinder" else ob.radius)
+        # suspended obstacles are hatched: the chair may pass under them if they are high enough
+        hatch = "//" if bottom > 0.05 else None
+        face = "#bbbbbb" if hatch is None else "none"
+        if ob.kind == "box":
+            sx, sy = ob.size[0] / 2, ob.size[1] / 2
+            yaw = math.radians(getattr(ob, "yaw_deg", 0.0) or 0.0)
+            c, s = math.cos(yaw), math.sin(yaw)
+            pts = [(cx + c * px - s * py, cy + s * px + c * py) for px, py in ((sx, sy), (-sx, sy), (-sx, -sy), (sx, -sy))]
+            ax.add_patch(Polygon(pts, closed=True, facecolor=face, edgecolor="k", hatch=hatch, lw=0.8))
+        else:
+            ax.add_patch(Circle((cx, cy), ob.radius, facecolor=face, edgecolor="k", hatch=hatch, lw=0.8))
+        if hatch is not None:
+            ax.annotate(f"{bottom:.2f} m", (cx, cy), fontsize=7, ha="center", va="center")
+
+
+def plot_result(result: SimResult, scenario: Any, path: str | Path) -> None:
+    """Write the figure as a PNG (or any format matplotlib infers from the suffix)."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(11, 5), dpi=110)
+    ax, axv = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
+    room = getattr(scenario, "room", None)
+    if room is not None:
+        x0, y0, x1, y1 = room.bounds
+        ax.plot([x0, x1, x1, x0, x0], [y0, y0, y1, y1, y0], color="k", lw=2)
+    t_end = result.samples[-1].t if result.samples else 0.0
+    _obstacle_patches(scenario, ax, 0.0)
+    moving = [ob for ob in getattr(scenario, "obstacles", ()) if getattr(ob, "is_moving", False)]
+    for ob in moving:
+        xs, ys = [], []
+        for s in result.samples[:: max(1, len(result.samples) // 50)]:
+            c = ob.center_at(s.t)
+            xs.append(c[0])
+            ys.append(c[1])
+        ax.plot(xs, ys, ":", color="#9467bd", lw=1, label="moving obstacle")
+    samples = result.samples
+    for a, b in zip(samples, samples[1:]):
+        ax.plot([a.x, b.x], [a.y, b.y], color=MODE_COLOURS.get(a.mode, "k"), lw=2)
+    if result.route:
+        rx, ry = zip(*result.route)
+        ax.plot(rx, ry, "--", color="#2ca02c", lw=1, label="planned route")
+    start, target = scenario.start, scenario.target
+    ax.plot(start.x, start.y, "o", color="k", label="start")
+    ax.plot(target.x, target.y, "*", color="#ff7f0e", ms=14, label="target")
+    for mode, colour in MODE_COLOURS.items():
+        ax.plot([], [], color=colour, lw=2, label=mode)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(result.verdict().split(" — ")[0], fontsize=9)
+    ax.legend(fontsize=7, loc="best")
+    ax.grid(alpha=0.3)
+
+    ts = [s.t for s in samples]
+    axv.plot(ts, [s.v_right for s in samples], label="V_R", color="#2ca02c")
+    axv.plot(ts, [s.v_left for s in samples], label="V_L", color="#9467bd")
+    for a, b in zip(samples, samples[1:]):
+        if a.mode != b.mode:
+            axv.axvline(b.t, color=MODE_COLOURS.get(b.mode, "k"), lw=0.8, ls="--")
+    axv.set_xlabel("time [s]")
+    axv.set_ylabel("wheel speed [m/s]")
+    axv.set_xlim(0, max(t_end, 1e-3))
+    axv.set_title("wheel speeds (dashed: switch to the mode of its colour)", fontsize=9)
+    axv.legend(fontsize=8)
+    axv.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(str(path))
