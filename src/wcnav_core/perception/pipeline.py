@@ -1,0 +1,453 @@
+"""Depth frame -> obstacle points, floor, obstacles and tracks (the paper's §3.2, made fast).
+
+Two paths share one geometry:
+
+* :meth:`Perception.fast` is the command path (target well under 2 ms on 640x480): the organized depth
+  image is min-pooled (the nearest return of each k x k block survives, so a thin chair leg is not
+  decimated away), turned into points in the wheelchair frame with per-pixel rays rotated once, then
+  range crop, floor cut by height (plus a noise guard), the chair's own body, the zone-height cut, and
+  drop-off markers where the floor should be seen and is not (DESIGN.md, "Safety rules").
+* :meth:`Perception.full` adds the voxel grid, the RANSAC floor plane, grid clustering, tracks and the
+  floor calibration, with per-stage timings (target <= 15 ms; it may run beside the command path).
+
+Why this order and not the paper's (VoxelGrid 1 cm on the whole cloud first): pooling the organized
+image is a strided reduction that costs ~0.1 ms, while a voxel grid over 300k points is a sort (tens of
+ms in Open3D). The voxel grid then only evens out the density of the few points that remain.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..config import Params
+from ..geometry import camera_to_wheelchair, pixel_rays
+from ..types import DepthFrame, Intrinsics, Observation, Pose, Track
+from .calibration import MountCheck, MountEstimate, check_mount, estimate_mount, transform_plane
+from .clusters import Cluster, ClusterSettings, cluster_points
+from .floor import FloorPlane, FloorSettings, find_floor
+from .tracking import Tracker, TrackerSettings
+
+_CAMERA_UP = np.array([0.0, -1.0, 0.0])  # the optical frame's up (y points down)
+_CHAIR_UP = np.array([0.0, 0.0, 1.0])
+
+
+def zone_height(params: Params) -> float:
+    """Top of the security zone [m]: ``dvz.zone_height``, or the body height + 0.05 when unset.
+
+    Stand-in for the controllers' ``dvz.zone_geometry`` (same default as config.py documents).
+    """
+    if params.dvz.zone_height is not None:
+        return float(params.dvz.zone_height)
+    return float(params.wheelchair.height) + 0.05
+
+
+def depth_sigma(z: np.ndarray) -> np.ndarray:
+    """Kinect v1 random depth error σ(z) = 0.0012 + 0.0019 (z − 0.4)² [m] (Nguyen et al. 2012)."""
+    return 0.0012 + 0.0019 * (z - 0.4) ** 2
+
+
+@dataclass(frozen=True)
+class PerceptionSettings:
+    """Perception's own tuning (distances in metres). Defaults explained where they are set."""
+
+    decimation: int = 4  # fast path: k x k min-pooling (0.44° blocks, the DVZ grid is 2°)
+    full_decimation: int = 2  # full path
+    voxel_m: float = 0.03  # full path voxel grid (obstacle points are counted after it)
+    floor_band_m: float = 0.04  # points lower than this over the floor are floor
+    guard_sigmas: float = 2.5  # ... plus this many σ(z) of depth noise, so far floor is not an obstacle
+    body_margin_m: float = 0.03  # points this close to the chair's body box are the chair itself
+    dropoff_range_m: float = 2.5  # the floor must be seen up to this far ahead of the axle
+    dropoff_half_width_m: float = 1.0  # ... and this far left and right of the centre line
+    dropoff_step_m: float = 0.06  # a return this far below the floor (plus the guard) is a step down
+    dropoff_min_px: int = 3  # holes narrower than this many pooled pixels are speckle, not a hazard
+    mount_tolerance_m: float = 0.05  # warn when the measured floor is this far from the mount ...
+    mount_tolerance_deg: float = 3.0  # ... or tilted this much
+    recalibrate_every: int = 30  # fast path with an unknown mount: refit the floor every n frames
+    seed: int = 0
+    floor: FloorSettings = field(default_factory=FloorSettings)
+    clusters: ClusterSettings = field(default_factory=ClusterSettings)
+    tracker: TrackerSettings = field(default_factory=TrackerSettings)
+
+
+@dataclass
+class PerceptionResult:
+    """What the full path found in one frame. ``frame`` names the coordinates of everything here:
+    ``"wheelchair"`` (mount known), ``"floor"`` (estimated from the floor), ``"camera"`` (neither)."""
+
+    frame: str
+    valid_points: int
+    valid_fraction: float
+    blind: bool
+    points: np.ndarray  # obstacle points after the voxel grid (N, 3) [m]
+    floor: FloorPlane | None
+    camera_height_m: float | None
+    pitch_deg: float | None
+    roll_deg: float | None
+    obstacles: list[Cluster]
+    tracks: tuple[Track, ...]
+    dropoff_points: np.ndarray  # drop-off / no-return markers on the floor (M, 3) [m]
+    observation: Observation
+    warnings: tuple[str, ...] = ()
+    mount_check: MountCheck | None = None
+    timings_ms: dict[str, float] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, object]:
+        """The ``perceive --json`` object of DESIGN.md."""
+        floor = None
+        if self.floor is not None:
+            floor = {
+                "normal": [round(v, 5) for v in self.floor.normal],
+                "offset_m": round(self.floor.offset, 4),
+                "inliers": int(self.floor.inliers),
+                "camera_height_m": None if self.camera_height_m is None else round(self.camera_height_m, 4),
+                "pitch_deg": None if self.pitch_deg is None else round(self.pitch_deg, 3),
+                "roll_deg": None if self.roll_deg is None else round(self.roll_deg, 3),
+            }
+        return {
+            "frame": self.frame,
+            "valid_points": int(self.valid_points),
+            "blind": bool(self.blind),
+            "floor": floor,
+            "obstacles": [c.to_json() for c in self.obstacles],
+            "dropoff_points": len(self.dropoff_points),
+            "warnings": list(self.warnings),
+            "timings_ms": {k: round(v, 3) for k, v in self.timings_ms.items()},
+        }
+
+
+def pool_min(depth: np.ndarray, k: int) -> np.ndarray:
+    """The nearest valid return of each k x k block (k a power of two) of a depth image [m].
+
+    A block with no valid return (0, NaN, negative) comes out as 0 or NaN. Trick: for positive floats
+    the IEEE bit patterns sort like the values; subtracting 1 from the bits as uint32 sends 0.0 to the
+    largest integer, and NaN and negatives already lie above +inf, so an integer minimum ignores them.
+    """
+    h, w = depth.shape
+    h, w = h - h % k, w - w % k
+    bits = np.ascontiguousarray(depth[:h, :w], dtype=np.float32).view(np.uint32) - np.uint32(1)
+    while k > 1:
+        bits = np.minimum(bits[0::2], bits[1::2])
+        bits = np.minimum(bits[:, 0::2], bits[:, 1::2])
+        k //= 2
+    return (bits + np.uint32(1)).view(np.float32)
+
+
+@dataclass(frozen=True)
+class _Geometry:
+    """Per-pixel quantities of one (intrinsics, decimation, mount), computed once."""
+
+    shape: tuple[int, int]
+    rays: np.ndarray  # (3, N) float32 rays rotated into the target frame
+    origin: np.ndarray  # (3,) the camera's position in the target frame
+    watch: np.ndarray  # (M,) pixel indices whose ray should meet the floor inside the watched area
+    watch_ground: np.ndarray  # (M, 3) where those rays meet the floor (z = 0)
+    watch_rz: np.ndarray  # (M,) the rays' vertical components
+
+
+def _make_geometry(
+    intr: Intrinsics, k: int, transform: np.ndarray, params: Params, s: PerceptionSettings, body_front: float
+) -> _Geometry:
+    h, w = intr.height // k, intr.width // k
+    pooled = intr.scaled(w, h) if k > 1 else intr
+    rays = pixel_rays(pooled).reshape(-1, 3) @ transform[:3, :3].T
+    origin = transform[:3, 3].astype(np.float64)
+    rz = rays[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z_floor = np.where(rz < -1e-6, -origin[2] / rz, np.inf)  # depth along the optical axis to z = 0
+    ground = origin[None, :] + z_floor[:, None] * rays
+    sensor = params.sensor
+    watch = (
+        np.isfinite(z_floor)
+        & (z_floor >= sensor.min_range)
+        & (z_floor <= sensor.max_range)
+        & (ground[:, 0] >= body_front)
+        & (ground[:, 0] <= s.dropoff_range_m)
+        & (np.abs(ground[:, 1]) <= s.dropoff_half_width_m)
+    )
+    idx = np.flatnonzero(watch)
+    g = ground[idx].astype(np.float32)
+    g[:, 2] = 0.0
+    return _Geometry(
+        shape=(h, w),
+        rays=np.ascontiguousarray(rays.T, dtype=np.float32),
+        origin=origin,
+        watch=idx,
+        watch_ground=g,
+        watch_rz=rz[idx].astype(np.float32),
+    )
+
+
+def voxel_indices(points: np.ndarray, voxel_m: float) -> np.ndarray:
+    """Indices of one point per occupied voxel (the last one written), in input order, without a sort.
+
+    Every point scatters its index into a dense grid spanning the cloud's bounds; a point is kept when
+    the grid still holds its own index. The grid is never cleared: only cells written this call are read.
+    """
+    if points.shape[0] == 0:
+        return np.zeros(0, dtype=np.int64)
+    lo = points.min(axis=0)
+    q = ((points - lo) * np.float32(1.0 / voxel_m)).astype(np.int64)
+    dims = q.max(axis=0) + 1
+    keys = (q[:, 0] * dims[1] + q[:, 1]) * dims[2] + q[:, 2]
+    size = int(dims[0] * dims[1] * dims[2])
+    if size > 50_000_000:  # absurd bounds (outliers): fall back to the sort
+        _, first = np.unique(keys, return_index=True)
+        return np.sort(first)
+    grid = np.empty(size, dtype=np.int32)
+    idx = np.arange(points.shape[0], dtype=np.int32)
+    grid[keys] = idx
+    return np.flatnonzero(grid[keys] == idx)
+
+
+class Perception:
+    """The perception pipeline of one sensor (DESIGN.md, "The loop").
+
+    ``mount_known``: the sensor mount in ``params.sensor`` is trusted (live, simulated, or given by a
+    profile); otherwise the floor plane seen in the frames defines a floor-aligned frame.
+    """
+
+    def __init__(self, params: Params, mount_known: bool = True, settings: PerceptionSettings | None = None) -> None:
+        self.params = params
+        self.mount_known = mount_known
+        self.settings = settings or PerceptionSettings()
+        self.tracker = Tracker(self.settings.tracker)
+        self._rng = np.random.default_rng(self.settings.seed)
+        self._geometry_cache: dict[tuple, _Geometry] = {}
+        self._chair_transform = camera_to_wheelchair(params.sensor)
+        self._mount: MountEstimate | None = None
+        self._frames_since_calibration = 0
+        self._zone_top = zone_height(params)
+
+    # ------------------------------------------------------------------ helpers
+    def _geometry(self, intr: Intrinsics, k: int, transform: np.ndarray, body_front: float) -> _Geometry:
+        key = (intr, k, transform.tobytes(), body_front)
+        g = self._geometry_cache.get(key)
+        if g is None:
+            if len(self._geometry_cache) > 8:
+                self._geometry_cache.clear()
+            g = _make_geometry(intr, k, transform, self.params, self.settings, body_front)
+            self._geometry_cache[key] = g
+        return g
+
+    def _body_front(self) -> float:
+        return self.params.wheelchair.front if self.mount_known else 0.0
+
+    def _cloud(self, frame: DepthFrame, k: int, transform: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, _Geometry]:
+        """Pooled depth (flat), the valid mask, and the valid points in the transform's frame."""
+        g = self._geometry(frame.intrinsics, k, transform, self._body_front())
+        d = pool_min(frame.depth, k).ravel()
+        sensor = self.params.sensor
+        valid = (d >= sensor.min_range) & (d <= sensor.max_range)
+        z = d[valid]
+        pts = np.empty((z.shape[0], 3), dtype=np.float32)
+        for i in range(3):
+            np.multiply(z, g.rays[i][valid], out=pts[:, i])
+            pts[:, i] += np.float32(g.origin[i])
+        return d, valid, pts, g
+
+    def _valid_fraction(self, frame: DepthFrame) -> float:
+        return float(np.count_nonzero(frame.depth > 0)) / max(frame.depth.size, 1)
+
+    def _obstacle_mask(self, pts: np.ndarray, depth: np.ndarray, heights: np.ndarray, body: bool) -> np.ndarray:
+        s = self.settings
+        keep = heights > np.float32(s.floor_band_m) + np.float32(s.guard_sigmas) * depth_sigma(depth)
+        keep &= heights <= np.float32(self._zone_top)
+        if body:
+            wc = self.params.wheelchair
+            m = s.body_margin_m
+            inside = (
+                (pts[:, 0] >= -wc.axle_from_rear - m)
+                & (pts[:, 0] <= wc.front + m)
+                & (np.abs(pts[:, 1]) <= wc.width / 2 + m)
+                & (pts[:, 2] <= wc.height + m)
+            )
+            keep &= ~inside
+        return keep
+
+    def _dropoffs(self, d: np.ndarray, g: _Geometry) -> np.ndarray:
+        """Markers on the floor where it should be seen and is not: no return, or a return below it."""
+        if g.watch.size == 0:
+            return np.zeros((0, 3), dtype=np.float32)
+        s = self.settings
+        dw = d[g.watch]
+        zw = np.float32(g.origin[2]) + dw * g.watch_rz  # height of what the watched pixel sees
+        below = zw < -(np.float32(s.dropoff_step_m) + np.float32(s.guard_sigmas) * depth_sigma(dw))
+        # no return (NaN, 0), a return beyond the range (no floor where the floor should be), or below it;
+        # a return nearer than min_range is something close, not a hole
+        hole = ~(dw > 0) | (dw > self.params.sensor.max_range) | below
+        if not np.any(hole):
+            return np.zeros((0, 3), dtype=np.float32)
+        if s.dropoff_min_px > 1:
+            from scipy import ndimage
+
+            img = np.zeros(g.shape[0] * g.shape[1], dtype=bool)
+            img[g.watch[hole]] = True
+            img = ndimage.binary_opening(
+                img.reshape(g.shape), structure=np.ones((s.dropoff_min_px, s.dropoff_min_px), dtype=bool)
+            ).ravel()
+            hole = img[g.watch]
+        return g.watch_ground[hole]
+
+    def _transform_for_fast(self, frame: DepthFrame) -> np.ndarray | None:
+        if self.mount_known:
+            return self._chair_transform
+        s = self.settings
+        if self._mount is None or self._frames_since_calibration >= s.recalibrate_every:
+            self._frames_since_calibration = 0
+            _, _, pts, _ = self._cloud(frame, s.decimation, np.eye(4))
+            plane = find_floor(pts, _CAMERA_UP, self._rng, s.floor, mount_known=False)
+            self._mount = estimate_mount(plane) if plane is not None else self._mount
+        self._frames_since_calibration += 1
+        return None if self._mount is None else self._mount.camera_to_floor
+
+    # ------------------------------------------------------------------ the command path
+    def fast(self, frame: DepthFrame, pose: Pose | None = None) -> Observation:
+        """Obstacle points for the DVZ, in the wheelchair frame (or the floor frame, mount unknown).
+
+        Drop-off markers are points at z = 0 (every real obstacle point lies above the floor cut).
+        With a ``pose``, obstacles are clustered and tracked too (``tracks``, ``labels``).
+        """
+        t0 = time.perf_counter()
+        vf = self._valid_fraction(frame)
+        if vf < self.params.sensor.min_valid_fraction:
+            obs = Observation.empty(frame.stamp)
+            obs.blind, obs.valid_fraction = True, vf
+            obs.timings_ms["total"] = (time.perf_counter() - t0) * 1e3
+            return obs
+        transform = self._transform_for_fast(frame)
+        if transform is None:  # mount unknown and no floor seen yet: no safe way to cut the floor
+            obs = Observation.empty(frame.stamp)
+            obs.blind, obs.valid_fraction = True, vf
+            obs.timings_ms["total"] = (time.perf_counter() - t0) * 1e3
+            return obs
+        d, valid, pts, g = self._cloud(frame, self.settings.decimation, transform)
+        keep = self._obstacle_mask(pts, d[valid], pts[:, 2], body=self.mount_known)
+        obstacles = pts[keep]
+        markers = self._dropoffs(d, g)
+        points = np.concatenate([obstacles, markers]) if len(markers) else obstacles
+        obs = Observation(points=points, stamp=frame.stamp, valid_fraction=vf)
+        if pose is not None:
+            obs.labels, obs.tracks = self._track(points, pose, frame.stamp)
+        obs.timings_ms["total"] = (time.perf_counter() - t0) * 1e3
+        return obs
+
+    def _track(self, points: np.ndarray, pose: Pose, stamp: float) -> tuple[np.ndarray, tuple[Track, ...]]:
+        labels, clusters = cluster_points(points, self.settings.clusters)
+        return self._track_clusters(labels, clusters, pose, stamp)
+
+    def _track_clusters(
+        self, labels: np.ndarray, clusters: list[Cluster], pose: Pose, stamp: float
+    ) -> tuple[np.ndarray, tuple[Track, ...]]:
+        cents = np.array([c.centroid for c in clusters], dtype=np.float64).reshape(-1, 3)
+        sizes = np.array([c.size for c in clusters], dtype=np.float64).reshape(-1, 3)
+        tracks, per_cluster = self.tracker.update(cents, sizes, pose, stamp)
+        point_labels = np.full(labels.shape, -1, dtype=np.int32)
+        ok = labels >= 0
+        if len(per_cluster):
+            point_labels[ok] = per_cluster[labels[ok]]
+        return point_labels, tracks
+
+    # ------------------------------------------------------------------ the full path
+    def full(self, frame: DepthFrame, pose: Pose | None = None) -> PerceptionResult:
+        """Voxel grid, floor plane, clusters, tracks and calibration for one frame, timed per stage."""
+        s = self.settings
+        timings: dict[str, float] = {}
+        t_start = tick = time.perf_counter()
+
+        def lap(name: str) -> None:
+            nonlocal tick
+            now = time.perf_counter()
+            timings[name] = (now - tick) * 1e3
+            tick = now
+
+        vf = self._valid_fraction(frame)
+        blind = vf < self.params.sensor.min_valid_fraction
+        transform = self._chair_transform if self.mount_known else np.eye(4)
+        d, valid, pts, g = self._cloud(frame, s.full_decimation, transform)
+        depth_valid = d[valid]
+        valid_points = int(np.count_nonzero(frame.depth > 0))
+        lap("cloud")
+        # the range crop is the valid mask (min_range..max_range) applied in _cloud; the body cut below
+        order = voxel_indices(pts, s.voxel_m)
+        vox, vdepth = pts[order], depth_valid[order]
+        lap("voxel")
+        up = _CHAIR_UP if self.mount_known else _CAMERA_UP
+        plane = find_floor(vox, up, self._rng, s.floor, mount_known=self.mount_known) if not blind else None
+        frame_name = "wheelchair" if self.mount_known else ("floor" if plane is not None else "camera")
+        warnings: list[str] = []
+        mount_check = None
+        cam_h = pitch = roll = None
+        if plane is not None and not self.mount_known:
+            est = estimate_mount(plane)
+            self._mount = est
+            vox = vox @ est.camera_to_floor[:3, :3].T.astype(np.float32) + est.camera_to_floor[:3, 3].astype(np.float32)
+            plane = transform_plane(plane, est.camera_to_floor)
+            cam_h, pitch, roll = est.camera_height_m, est.pitch_deg, est.roll_deg
+            g = self._geometry(frame.intrinsics, s.full_decimation, est.camera_to_floor, self._body_front())
+        elif plane is not None:
+            mount_check = check_mount(plane, self.params.sensor, s.mount_tolerance_m, s.mount_tolerance_deg)
+            warnings.extend(mount_check.warnings)
+            cam_h = self.params.sensor.mount_z + mount_check.height_error_m
+            pitch = self.params.sensor.pitch_deg + mount_check.pitch_error_deg
+            roll = None
+        elif self.mount_known:
+            warnings.append("no floor plane found: the floor is cut by the configured mount")
+        lap("floor")
+        if frame_name == "camera":
+            obstacles_pts = vox
+            markers = np.zeros((0, 3), dtype=np.float32)
+            axes = (0, 2)
+        else:
+            heights = plane.height(vox) if plane is not None else vox[:, 2]
+            obstacles_pts = vox[self._obstacle_mask(vox, vdepth, heights, body=self.mount_known)]
+            markers = self._dropoffs(d, g)
+            axes = (0, 1)
+        lap("obstacles")
+        csettings = s.clusters if axes == s.clusters.axes else ClusterSettings(s.clusters.cell_m, s.clusters.min_points, axes)
+        labels, clusters = cluster_points(obstacles_pts, csettings)
+        lap("clusters")
+        if frame_name != "camera":
+            point_labels, tracks = self._track_clusters(labels, clusters, pose or Pose(0.0, 0.0, 0.0), frame.stamp)
+        else:
+            point_labels, tracks = np.full(len(obstacles_pts), -1, dtype=np.int32), ()
+        lap("tracks")
+        timings["total"] = (time.perf_counter() - t_start) * 1e3
+        points = np.concatenate([obstacles_pts, markers]) if len(markers) else obstacles_pts
+        all_labels = np.concatenate([point_labels, np.full(len(markers), -1, dtype=np.int32)])
+        obs = Observation(
+            points=points, stamp=frame.stamp, tracks=tracks, labels=all_labels, blind=blind, valid_fraction=vf,
+            timings_ms=dict(timings),
+        )
+        return PerceptionResult(
+            frame=frame_name,
+            valid_points=valid_points,
+            valid_fraction=vf,
+            blind=blind,
+            points=obstacles_pts,
+            floor=plane,
+            camera_height_m=cam_h,
+            pitch_deg=pitch,
+            roll_deg=roll,
+            obstacles=clusters,
+            tracks=tracks,
+            dropoff_points=markers,
+            observation=obs,
+            warnings=tuple(warnings),
+            mount_check=mount_check,
+            timings_ms=timings,
+        )
+
+
+def expected_floor_depth(intr: Intrinsics, transform: np.ndarray) -> np.ndarray:
+    """Depth image [m] a flat floor at z = 0 would give a camera at ``transform`` (inf above the horizon).
+
+    Used to synthesize test frames (a step down, a missing patch) with the same geometry as the pipeline.
+    """
+    rays = pixel_rays(intr) @ transform[:3, :3].T
+    rz = rays[..., 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(rz < -1e-9, -transform[2, 3] / rz, math.inf).astype(np.float32)

@@ -1,0 +1,141 @@
+"""Obstacle tracking across frames, with velocities for the DVZ's moving-obstacle term.
+
+Clusters are associated in the world (odometry) frame, so the chair's own motion does not look like
+obstacle motion: a cluster's centroid is moved from the wheelchair frame to the world by the pose
+passed with the frame. Association is one optimal assignment (``scipy.optimize.linear_sum_assignment``)
+of the clusters to the tracks' predicted positions, gated by distance. The velocity is the slope of a
+least-squares line through the track's world positions over the last ``velocity_window_s``: with
+centroid noise σ over n frames spread over T seconds its error is about σ·√12 / (T·√n), i.e. 2 cm/s for
+σ = 3 cm over a second at 30 Hz, well inside the 0.2 m/s asked for a walking person.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from ..types import Pose, Track
+
+
+@dataclass(frozen=True)
+class TrackerSettings:
+    gate_m: float = 0.6  # a cluster farther than this from a track's prediction starts a new track
+    max_missing_s: float = 0.5  # a track unseen for longer is dropped
+    velocity_window_s: float = 1.0  # history used by the velocity fit
+    min_history_s: float = 0.15  # velocity is reported as 0 until the track is this old
+    max_speed: float = 3.0  # [m/s] a faster fit is a mis-association: velocity clipped to this
+
+
+@dataclass
+class _TrackState:
+    track_id: int
+    history: deque  # of (t, x, y, z) world positions
+    size: tuple[float, float, float]
+    first_seen: float
+    last_seen: float
+    velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    def predict(self, t: float) -> np.ndarray:
+        last = np.asarray(self.history[-1][1:])
+        return last + self.velocity * (t - self.last_seen)
+
+
+def chair_to_world(points: np.ndarray, pose: Pose) -> np.ndarray:
+    """Points (N, 3) in the wheelchair frame to the world frame (z unchanged)."""
+    c, s = math.cos(pose.heading), math.sin(pose.heading)
+    out = np.empty_like(points, dtype=np.float64)
+    out[:, 0] = pose.x + c * points[:, 0] - s * points[:, 1]
+    out[:, 1] = pose.y + s * points[:, 0] + c * points[:, 1]
+    out[:, 2] = points[:, 2]
+    return out
+
+
+def _fit_velocity(history: deque) -> np.ndarray:
+    h = np.asarray(history, dtype=np.float64)
+    t = h[:, 0] - h[:, 0].mean()
+    denom = float(t @ t)
+    if denom <= 0.0:
+        return np.zeros(3)
+    return (t @ (h[:, 1:] - h[:, 1:].mean(axis=0))) / denom
+
+
+class Tracker:
+    """Associates obstacle clusters across frames and estimates their velocities (world frame)."""
+
+    def __init__(self, settings: TrackerSettings | None = None) -> None:
+        self.settings = settings or TrackerSettings()
+        self._tracks: list[_TrackState] = []
+        self._next_id = 1
+
+    def reset(self) -> None:
+        self._tracks.clear()
+
+    def update(
+        self, centroids: np.ndarray, sizes: np.ndarray, pose: Pose, stamp: float
+    ) -> tuple[tuple[Track, ...], np.ndarray]:
+        """One frame's clusters: centroids and sizes (M, 3) [m] in the wheelchair frame at ``pose``.
+
+        Returns the tracks (in the wheelchair frame, velocities in the world frame expressed along the
+        chair's axes) and, per cluster, its index into those tracks. A repeated stamp returns the
+        same frame again (the fast and the full path may both report it) re-associates without adding
+        history: the matched tracks' last positions are replaced.
+        """
+        s = self.settings
+        centroids = np.asarray(centroids, dtype=np.float64).reshape(-1, 3)
+        sizes = np.asarray(sizes, dtype=np.float64).reshape(-1, 3)
+        world = chair_to_world(centroids, pose) if len(centroids) else np.zeros((0, 3))
+        self._tracks = [tr for tr in self._tracks if stamp - tr.last_seen <= s.max_missing_s]
+        assigned = np.full(len(world), -1, dtype=np.int64)
+        if self._tracks and len(world):
+            pred = np.stack([tr.predict(stamp) for tr in self._tracks])
+            cost = np.linalg.norm(pred[:, None, :2] - world[None, :, :2], axis=2)
+            rows, cols = linear_sum_assignment(cost)
+            for r, c in zip(rows, cols):
+                if cost[r, c] <= s.gate_m:
+                    assigned[c] = r
+        for c in range(len(world)):
+            r = int(assigned[c])
+            if r < 0:
+                tr = _TrackState(self._next_id, deque(), tuple(sizes[c]), stamp, stamp)
+                self._next_id += 1
+                self._tracks.append(tr)
+                assigned[c] = len(self._tracks) - 1
+            else:
+                tr = self._tracks[r]
+            if tr.history and tr.history[-1][0] >= stamp:
+                tr.history[-1] = (stamp, *world[c])
+            else:
+                tr.history.append((stamp, *world[c]))
+            while tr.history and stamp - tr.history[0][0] > s.velocity_window_s:
+                tr.history.popleft()
+            tr.last_seen = stamp
+            tr.size = tuple(float(v) for v in sizes[c])
+            if stamp - tr.first_seen >= s.min_history_s and len(tr.history) >= 3:
+                v = _fit_velocity(tr.history)
+                speed = float(np.linalg.norm(v[:2]))
+                tr.velocity = v * (s.max_speed / speed) if speed > s.max_speed else v
+            else:
+                tr.velocity = np.zeros(3)
+        seen = sorted({int(a) for a in assigned})
+        index_of = {r: i for i, r in enumerate(seen)}
+        c, sn = math.cos(pose.heading), math.sin(pose.heading)
+        tracks = []
+        for r in seen:
+            tr = self._tracks[r]
+            ci = int(np.flatnonzero(assigned == r)[0])
+            vx, vy, vz = tr.velocity
+            tracks.append(
+                Track(
+                    track_id=tr.track_id,
+                    centroid=(float(centroids[ci, 0]), float(centroids[ci, 1]), float(centroids[ci, 2])),
+                    velocity=(c * vx + sn * vy, -sn * vx + c * vy, float(vz)),
+                    size=tr.size,  # type: ignore[arg-type]
+                    age_s=stamp - tr.first_seen,
+                )
+            )
+        per_cluster = np.array([index_of[int(a)] for a in assigned], dtype=np.int32)
+        return tuple(tracks), per_cluster
