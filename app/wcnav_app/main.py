@@ -1,0 +1,564 @@
+"""The main window and ``gui_main`` (the ``wcnav gui`` command).
+
+The window receives its session model (``MainWindow(model, ...)``); it builds the panels, the map, the 3D
+view and the plots around it, and owns the two workers. Safety (DESIGN.md, "Safety rules"): Execute only
+through ``SessionModel.execute_allowed``; Stop (button, Space, Esc) is always enabled and reaches the
+execution loop before its next tick; closing the window stops the chair first; Stop and faults latch until
+Re-arm.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+from PySide6.QtCore import QEvent, QObject, QSize, Qt, QTimer
+from PySide6.QtGui import QAction, QCloseEvent, QIcon, QKeyEvent, QKeySequence
+from PySide6.QtWidgets import (
+    QAbstractSpinBox,
+    QApplication,
+    QComboBox,
+    QDockWidget,
+    QFileDialog,
+    QHBoxLayout,
+    QLabel,
+    QLineEdit,
+    QMainWindow,
+    QProgressBar,
+    QPushButton,
+    QSlider,
+    QSplitter,
+    QVBoxLayout,
+    QWidget,
+)
+
+from wcnav_core.config import ConfigError, Params, load_profile, save_profile
+
+from .mapview import QtMapView
+from .models import IDLE, LATCHED, RUNNING, Preview, SessionModel, Telemetry
+from .panels import QtParamsPanel, QtSourcesPanel, QtTargetPanel
+from .plots import QtPlots
+from .settings import AppSettings
+from .workers import ExecutionWorker, PreviewWorker
+
+log = logging.getLogger(__name__)
+DEFAULT_SCENARIO = "paper-static"
+RESOURCES = Path(__file__).resolve().parent / "resources"
+GUI_HZ = 30.0  # how often the views take the latest execution frame
+
+
+def app_icon() -> QIcon:
+    icon = QIcon()
+    for name in ("wcnav.svg", "wcnav.png"):
+        p = RESOURCES / name
+        if p.exists():
+            icon.addFile(str(p))
+    return icon
+
+
+def builtin_scenarios() -> dict[str, str]:
+    try:
+        from wcnav_core.scenario import builtin_scenarios as _builtin
+
+        return dict(_builtin())
+    except Exception as e:  # the GUI still starts without the scenario library (no world then)
+        log.warning("no built-in scenarios: %s", e)
+        return {}
+
+
+def load_world(source: str) -> Any:
+    """A scenario by built-in name or path; raises ConfigError-like errors with one line."""
+    from wcnav_core.scenario import load_scenario
+
+    return load_scenario(source)
+
+
+class StopKeyFilter(QObject):
+    """Space and Esc stop the chair from anywhere in the application.
+
+    While executing, both keys are swallowed so a focused widget cannot eat them; otherwise Space still
+    types into text fields (and only Esc stops), so editing a parameter never latches the chair.
+    """
+
+    def __init__(self, window: MainWindow) -> None:
+        super().__init__(window)
+        self.window = window
+
+    def eventFilter(self, obj: QObject, event: QEvent) -> bool:
+        if event.type() == QEvent.Type.KeyPress and isinstance(event, QKeyEvent):
+            key = event.key()
+            if key in (Qt.Key.Key_Space, Qt.Key.Key_Escape):
+                running = self.window.model.state == RUNNING
+                typing = isinstance(QApplication.focusWidget(), (QLineEdit, QAbstractSpinBox, QComboBox))
+                if running or key == Qt.Key.Key_Escape or not typing:
+                    if not event.isAutoRepeat():
+                        self.window.stop("Stop pressed (key)")
+                    return True
+        return False
+
+
+class MainWindow(QMainWindow):
+    def __init__(self, model: SessionModel, *, settings_dir: Path | None = None, with_3d: bool | None = None,
+                 scenarios: dict[str, str] | None = None, realtime: float = 1.0, seed: int = 0) -> None:
+        super().__init__()
+        self.model = model
+        self.settings_dir = settings_dir
+        self.realtime = realtime
+        self.seed = seed
+        self.base_params = model.params  # the profile (or defaults) under the scenario's overrides
+        self.preview_worker: PreviewWorker | None = None
+        self.exec_worker: ExecutionWorker | None = None
+        self.persist = True  # save the settings on close (not for --screenshot runs)
+        self.setWindowTitle("wcnav — wheelchair navigation")
+        self.setWindowIcon(app_icon())
+        self.resize(QSize(1500, 950))
+
+        # --- centre: map | 3D view, plots below, run controls at the bottom ---
+        self.map = QtMapView(model)
+        self.view3d: Any = None
+        if with_3d is None:
+            from .view3d import gl_available
+
+            with_3d = gl_available()
+        if with_3d:
+            from .view3d import QtView3D
+
+            self.view3d = QtView3D(model)
+            right: QWidget = self.view3d
+        else:
+            from .view3d import placeholder
+
+            right = placeholder()
+        self.plots = QtPlots(model)
+        top = QSplitter(Qt.Orientation.Horizontal)
+        top.addWidget(self.map)
+        top.addWidget(right)
+        top.setSizes([600, 800])
+        centre = QSplitter(Qt.Orientation.Vertical)
+        centre.addWidget(top)
+        centre.addWidget(self.plots)
+        centre.setSizes([620, 280])
+        holder = QWidget()
+        v = QVBoxLayout(holder)
+        v.setContentsMargins(4, 4, 4, 4)
+        v.addWidget(centre, 1)
+        v.addLayout(self._build_controls())
+        self.setCentralWidget(holder)
+
+        # --- left dock: world, target, parameters ---
+        self.sources = QtSourcesPanel(model, scenarios if scenarios is not None else builtin_scenarios())
+        self.sources.scenarioRequested.connect(self.load_scenario)
+        self.sources.openScenarioRequested.connect(self._open_scenario_dialog)
+        self.target_panel = QtTargetPanel(model)
+        self.params_panel = QtParamsPanel(model)
+        side = QWidget()
+        sv = QVBoxLayout(side)
+        sv.addWidget(self.sources)
+        sv.addWidget(self.target_panel)
+        sv.addWidget(self.params_panel, 1)
+        sv.addWidget(self.params_panel.error_label)
+        dock = QDockWidget("Setup")
+        dock.setObjectName("setup_dock")
+        dock.setWidget(side)
+        dock.setFeatures(QDockWidget.DockWidgetFeature.DockWidgetMovable | QDockWidget.DockWidgetFeature.DockWidgetFloatable)
+        self.addDockWidget(Qt.DockWidgetArea.LeftDockWidgetArea, dock)
+        self._build_menu()
+        self._build_status_bar()
+
+        # --- wiring ---
+        model.gateChanged.connect(self._on_gate)
+        model.executionChanged.connect(self._on_execution)
+        model.previewChanged.connect(self._on_preview)
+        model.message.connect(lambda text: self.statusBar().showMessage(text, 10_000))
+        model.telemetryChanged.connect(self._on_telemetry)
+        self.key_filter = StopKeyFilter(self)
+        QApplication.instance().installEventFilter(self.key_filter)  # type: ignore[union-attr]
+        self.frame_timer = QTimer(self)
+        self.frame_timer.setInterval(int(1000 / GUI_HZ))
+        self.frame_timer.timeout.connect(self._pull_frame)
+        self._on_gate(*model.execute_allowed())
+        self._on_execution(model.state, "")
+
+    # --- construction helpers -----------------------------------------------------------------
+    def _build_controls(self) -> QHBoxLayout:
+        row = QHBoxLayout()
+        self.preview_btn = QPushButton("Preview")
+        self.preview_btn.setToolTip("Simulate the run to the target off the GUI thread")
+        self.preview_btn.clicked.connect(self.start_preview)
+        self.cancel_btn = QPushButton("Cancel")
+        self.cancel_btn.setEnabled(False)
+        self.cancel_btn.clicked.connect(self.cancel_preview)
+        self.progress = QProgressBar()
+        self.progress.setRange(0, 100)
+        self.progress.setMaximumWidth(160)
+        self.verdict = QLabel("No preview yet")
+        self.verdict.setObjectName("verdict")
+        self.verdict.setWordWrap(True)
+        self.slider = QSlider(Qt.Orientation.Horizontal)
+        self.slider.setObjectName("scrub")
+        self.slider.setEnabled(False)
+        self.slider.setToolTip("Scrub through the previewed run")
+        self.slider.valueChanged.connect(self._on_scrub)
+        self.scrub_label = QLabel("t = — s")
+        self.execute_btn = QPushButton("Execute")
+        self.execute_btn.setStyleSheet("QPushButton:enabled { background: #2a8a3a; color: white; font-weight: bold; }")
+        self.execute_btn.clicked.connect(self.execute)
+        self.stop_btn = QPushButton("STOP")
+        self.stop_btn.setToolTip("Stop the chair now (Space, Esc)")
+        self.stop_btn.setStyleSheet("QPushButton { background: #c62828; color: white; font-weight: bold; padding: 6px 18px; }")
+        self.stop_btn.clicked.connect(lambda: self.stop("Stop pressed"))
+        self.rearm_btn = QPushButton("Re-arm")
+        self.rearm_btn.setToolTip("Allow motion again after a Stop or a fault")
+        self.rearm_btn.clicked.connect(self.rearm)
+        for w in (self.preview_btn, self.cancel_btn, self.progress):
+            row.addWidget(w)
+        col = QVBoxLayout()
+        col.addWidget(self.verdict)
+        srow = QHBoxLayout()
+        srow.addWidget(self.slider, 1)
+        srow.addWidget(self.scrub_label)
+        col.addLayout(srow)
+        row.addLayout(col, 1)
+        for w in (self.execute_btn, self.stop_btn, self.rearm_btn):
+            row.addWidget(w)
+        return row
+
+    def _build_menu(self) -> None:
+        m = self.menuBar().addMenu("&File")
+        a = QAction("&Load profile…", self)
+        a.setShortcut(QKeySequence.StandardKey.Open)
+        a.triggered.connect(self._load_profile_dialog)
+        m.addAction(a)
+        a = QAction("&Save profile…", self)
+        a.setShortcut(QKeySequence.StandardKey.Save)
+        a.triggered.connect(self._save_profile_dialog)
+        m.addAction(a)
+        a = QAction("Open &scenario…", self)
+        a.triggered.connect(self._open_scenario_dialog)
+        m.addAction(a)
+        m.addSeparator()
+        a = QAction("&Quit", self)
+        a.setShortcut(QKeySequence.StandardKey.Quit)
+        a.triggered.connect(self.close)
+        m.addAction(a)
+
+    def _build_status_bar(self) -> None:
+        sb = self.statusBar()
+        self.mode_label = QLabel("Mode: —")
+        self.rate_label = QLabel("Sensor: — Hz")
+        self.link_label = QLabel("Drive: —")
+        self.latency_label = QLabel("Loop: — ms")
+        self.state_label = QLabel("idle")
+        for w in (self.state_label, self.mode_label, self.rate_label, self.link_label, self.latency_label):
+            w.setContentsMargins(6, 0, 6, 0)
+            sb.addPermanentWidget(w)
+
+    # --- world and profiles ---------------------------------------------------------------------
+    def load_scenario(self, source: str) -> bool:
+        if self.model.state == RUNNING:
+            self.model.message.emit("Stop the chair before changing the world")
+            return False
+        try:
+            scenario = load_world(source)
+            params = scenario.params(self.base_params)
+        except Exception as e:
+            self._error(f"Cannot load scenario: {e}")
+            return False
+        self.model.set_preview(None)
+        self.model.set_scenario(source, scenario, params)
+        self.setWindowTitle(f"wcnav — {getattr(scenario, 'name', source)}")
+        return True
+
+    def load_profile(self, path: str) -> bool:
+        try:
+            base = load_profile(path)
+            params = self.model.scenario.params(base) if self.model.scenario is not None else base
+        except ConfigError as e:
+            self._error(str(e))
+            return False
+        self.base_params = base
+        self.model.profile_path = path
+        self.model.set_params(params)
+        self.model.message.emit(f"Profile loaded: {path}")
+        return True
+
+    def save_profile(self, path: str) -> bool:
+        try:
+            save_profile(self.model.params, path)
+        except ConfigError as e:
+            self._error(str(e))
+            return False
+        self.model.profile_path = path
+        self.model.message.emit(f"Profile saved: {path}")
+        return True
+
+    def _load_profile_dialog(self) -> None:
+        path, _ = QFileDialog.getOpenFileName(self, "Load profile", "", "Profiles (*.toml)")
+        if path:
+            self.load_profile(path)
+
+    def _save_profile_dialog(self) -> None:
+        path, _ = QFileDialog.getSaveFileName(self, "Save profile", self.model.profile_path or "profile.toml",
+                                              "Profiles (*.toml)")
+        if path:
+            self.save_profile(path)
+
+    def _open_scenario_dialog(self) -> None:
+        path, _ = QFileDialog.getOpenFileName(self, "Open scenario", "", "Scenarios (*.toml)")
+        if path:
+            self.load_scenario(path)
+
+    # --- preview --------------------------------------------------------------------------------
+    def start_preview(self) -> PreviewWorker | None:
+        if self.preview_worker is not None or self.model.state == RUNNING:
+            return None
+        if self.model.scenario is None:
+            self._error("Choose a world (scenario) first")
+            return None
+        if not self.model.sensor_spec.startswith("sim"):
+            self._error("Preview on a live sensor's obstacle memory is not available in this build: "
+                        "choose the simulated Kinect")
+            return None
+        w = PreviewWorker(self.model.scenario, self.model.params, self.model.fingerprint(), seed=self.seed)
+        w.progressed.connect(lambda f: self.progress.setValue(int(100 * f)))
+        w.done.connect(self._on_preview_done)
+        w.failed.connect(lambda msg: self._error(f"Preview failed: {msg}"))
+        w.cancelled.connect(lambda: self.model.message.emit("Preview cancelled"))
+        w.finished.connect(self._on_preview_finished)
+        self.preview_worker = w
+        self.preview_btn.setEnabled(False)
+        self.cancel_btn.setEnabled(True)
+        self.progress.setValue(0)
+        self.verdict.setText("Previewing…")
+        w.start()
+        return w
+
+    def cancel_preview(self) -> None:
+        if self.preview_worker is not None:
+            self.preview_worker.cancel()
+
+    def _on_preview_done(self, preview: Preview) -> None:
+        self.model.set_preview(preview)
+
+    def _on_preview_finished(self) -> None:
+        w = self.preview_worker
+        self.preview_worker = None
+        if w is not None:
+            w.deleteLater()
+        self.preview_btn.setEnabled(self.model.state != RUNNING)
+        self.cancel_btn.setEnabled(False)
+        if self.model.preview is None:
+            self.verdict.setText("No preview")
+
+    def _on_preview(self, preview: Preview | None) -> None:
+        if preview is None:
+            self.verdict.setText("No preview yet")
+            self.slider.setEnabled(False)
+            return
+        r = preview.result
+        color = "#1b7a2b" if preview.safe else "#c62828"
+        self.verdict.setText(f"<span style='color:{color}'><b>{r.verdict()}</b></span>")
+        self.progress.setValue(100)
+        n = len(r.samples)
+        self.slider.blockSignals(True)
+        self.slider.setRange(0, max(n - 1, 0))
+        self.slider.setValue(max(n - 1, 0))
+        self.slider.blockSignals(False)
+        self.slider.setEnabled(n > 0)
+        if n:
+            self._on_scrub(n - 1)
+
+    def _on_scrub(self, index: int) -> None:
+        p = self.model.preview
+        if p is None or not p.result.samples:
+            return
+        s = p.result.samples[min(max(index, 0), len(p.result.samples) - 1)]
+        self.scrub_label.setText(f"t = {s.t:5.1f} s")
+        self.model.scrubChanged.emit(s)
+
+    # --- execution ------------------------------------------------------------------------------
+    def execute(self) -> ExecutionWorker | None:
+        ok, why = self.model.execute_allowed()
+        if not ok or self.exec_worker is not None:
+            self.model.message.emit(f"Execute refused: {why or 'already executing'}")
+            return None
+        w = ExecutionWorker(self.model.scenario, self.model.params, self.model.target,
+                            sensor=self.model.sensor_spec, drive=self.model.drive_spec, seed=self.seed,
+                            realtime=self.realtime)
+        w.ended.connect(self._on_exec_ended)
+        w.finished.connect(self._on_exec_finished)
+        self.exec_worker = w
+        self.plots.start_live()
+        self.model.set_running()
+        w.start()
+        self.frame_timer.start()
+        return w
+
+    def stop(self, reason: str = "Stop pressed") -> None:
+        """Always possible: tell the loop to stop before its next tick and latch."""
+        if self.exec_worker is not None:
+            self.exec_worker.request_stop(reason)
+        self.cancel_preview()
+        if self.model.state != LATCHED:
+            self.model.latch(reason)
+
+    def rearm(self) -> None:
+        if self.exec_worker is not None:
+            self.model.message.emit("The loop is still stopping; Re-arm in a moment")
+            return
+        self.model.rearm()
+
+    def _pull_frame(self) -> None:
+        w = self.exec_worker
+        if w is None:
+            return
+        frame = w.mailbox.take()
+        if frame is None:
+            return
+        self.model.set_telemetry(frame.telemetry)
+        self.plots.add_live(frame.telemetry)
+        self.plots.redraw_live()
+        if self.view3d is not None and frame.cloud is not None:
+            self.view3d.set_cloud(frame.cloud)
+
+    def _on_exec_ended(self, outcome: str, reason: str, fault: bool) -> None:
+        self._pull_frame()
+        if fault:
+            if self.model.state != LATCHED:
+                self.model.latch(reason or outcome)
+        elif self.model.state == RUNNING:
+            self.model.finish("Target reached" if outcome == "reached" else (reason or outcome))
+
+    def _on_exec_finished(self) -> None:
+        w = self.exec_worker
+        self.exec_worker = None
+        self.frame_timer.stop()
+        if w is not None:
+            w.deleteLater()
+        if self.model.state == RUNNING:  # the thread ended without saying why: treat as a fault
+            self.model.latch("the execution loop ended unexpectedly")
+        self._on_execution(self.model.state, self.model.reason)
+
+    # --- model handlers -------------------------------------------------------------------------
+    def _on_gate(self, allowed: bool, why: str) -> None:
+        self.execute_btn.setEnabled(allowed)
+        self.execute_btn.setToolTip("Run the previewed path" if allowed else f"Execute is disabled: {why}")
+
+    def _on_execution(self, state: str, reason: str) -> None:
+        self.stop_btn.setEnabled(True)  # always
+        self.rearm_btn.setEnabled(state == LATCHED and self.exec_worker is None)
+        self.preview_btn.setEnabled(state != RUNNING and self.preview_worker is None)
+        text = {IDLE: "idle", RUNNING: "EXECUTING", LATCHED: "STOPPED (Re-arm)"}.get(state, state)
+        self.state_label.setText(text)
+        self.state_label.setStyleSheet("color: #c62828; font-weight: bold;" if state == LATCHED else "")
+
+    def _on_telemetry(self, tel: Telemetry) -> None:
+        self.mode_label.setText(f"Mode: {tel.mode}")
+        self.rate_label.setText(f"Sensor: {tel.sensor_hz:.1f} Hz")
+        self.link_label.setText(f"Drive: {tel.link}")
+        lat = "—" if math.isnan(tel.latency_ms) else f"{tel.latency_ms:.1f}"
+        self.latency_label.setText(f"Loop: {lat} ms")
+
+    def _error(self, text: str) -> None:
+        self.statusBar().showMessage(text, 15_000)
+        self.verdict.setText(f"<span style='color:#c62828'>{text}</span>")
+        log.warning(text)
+
+    # --- settings and closing -------------------------------------------------------------------
+    def apply_settings(self, s: AppSettings) -> None:
+        if not s.geometry.isEmpty():
+            self.restoreGeometry(s.geometry)
+        if not s.window_state.isEmpty():
+            self.restoreState(s.window_state)
+        self.sources.set_specs(s.sensor, s.drive)
+        if s.warning:
+            self.model.message.emit(s.warning)
+
+    def current_settings(self) -> AppSettings:
+        return AppSettings(geometry=self.saveGeometry(), window_state=self.saveState(),
+                           last_profile=self.model.profile_path, last_scenario=self.model.world_source,
+                           sensor=self.model.sensor_spec.partition(":")[0] if self.model.sensor_spec.startswith("sim")
+                           else self.model.sensor_spec, drive=self.model.drive_spec)
+
+    def shutdown(self, timeout_ms: int = 3000) -> None:
+        """Stop the chair and the workers (closing the window, or the end of ``--screenshot``)."""
+        if self.exec_worker is not None:
+            self.exec_worker.request_stop("window closed")
+            if not self.exec_worker.wait(timeout_ms):
+                log.error("the execution loop did not stop in %d ms", timeout_ms)
+        if self.preview_worker is not None:
+            self.preview_worker.cancel()
+            self.preview_worker.wait(timeout_ms)
+        self.frame_timer.stop()
+
+    def closeEvent(self, event: QCloseEvent) -> None:
+        self.shutdown()
+        if self.persist:
+            err = self.current_settings().save(self.settings_dir)
+            if err:
+                log.warning(err)
+        app = QApplication.instance()
+        if app is not None:
+            app.removeEventFilter(self.key_filter)
+        event.accept()
+
+
+def _wait_for(app: QApplication, predicate: Any, timeout_s: float) -> bool:
+    """Run the event loop until ``predicate()`` holds (used by --screenshot; tests use qtbot)."""
+    from PySide6.QtCore import QDeadlineTimer, QEventLoop
+
+    deadline = QDeadlineTimer(int(timeout_s * 1000))
+    while not predicate():
+        if deadline.hasExpired():
+            return False
+        app.processEvents(QEventLoop.ProcessEventsFlag.AllEvents, 50)
+    return True
+
+
+def gui_main(scenario: str | None, preview: bool, screenshot: str | None, params: Params, *,
+             profile: str | None = None, execute_s: float | None = None, settings_dir: Path | None = None) -> int:
+    """Run the GUI (``wcnav gui``). With ``screenshot``, render the window (after the preview when
+    ``preview``; after ``execute_s`` simulated-execution seconds when given) to that PNG and exit.
+    Returns the exit status (0 ok, 2 bad input)."""
+    if screenshot and not screenshot.lower().endswith(".png"):
+        print(f"wcnav gui: --screenshot {screenshot}: expected a .png file name", file=sys.stderr)
+        return 2
+    app = QApplication.instance() or QApplication(sys.argv[:1])
+    app.setApplicationName("wcnav")
+    app.setOrganizationName("wcnav")
+    app.setWindowIcon(app_icon())
+    settings = AppSettings.load(settings_dir)
+    model = SessionModel(params)
+    window = MainWindow(model, settings_dir=settings_dir, realtime=8.0 if screenshot else 1.0)
+    window.persist = screenshot is None
+    if screenshot is None:
+        window.apply_settings(settings)
+    if profile and not window.load_profile(profile):
+        print(f"wcnav gui: {window.statusBar().currentMessage()}", file=sys.stderr)
+        return 2
+    source = scenario or settings.last_scenario or DEFAULT_SCENARIO
+    if not window.load_scenario(source):
+        if scenario:  # the user named it: a clear error
+            print(f"wcnav gui: {window.statusBar().currentMessage()}", file=sys.stderr)
+            return 2
+        window.load_scenario(DEFAULT_SCENARIO)
+    window.show()
+    if preview or execute_s:
+        w = window.start_preview()
+        if w is not None:
+            _wait_for(app, lambda: window.preview_worker is None, 300.0)
+    if execute_s and window.execute() is not None:
+        _wait_for(app, lambda: window.model.telemetry.t >= execute_s or window.exec_worker is None, 300.0)
+        window._pull_frame()
+    if screenshot:
+        _wait_for(app, lambda: False, 0.3)  # let layouts and GL settle
+        ok = window.grab().save(screenshot)
+        window.close()
+        if not ok:
+            print(f"wcnav gui: cannot write {screenshot}", file=sys.stderr)
+            return 2
+        return 0
+    return app.exec()

@@ -1,0 +1,190 @@
+"""The session model: everything the window shows, as one QObject with signals.
+
+Views take this model in ``__init__`` and subscribe to its signals (STYLE.md: napari's ``Qt*`` views);
+they never talk to each other. The model also owns the safety gating of DESIGN.md, "Safety rules":
+
+* Execute is allowed only after a preview that reached the target without a collision, for the same
+  target, parameters, world and sensor source; any change to one of them invalidates the preview.
+* A Stop or a fault latches: nothing moves again until ``rearm()``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from PySide6.QtCore import QObject, Signal
+
+from wcnav_core.config import Params
+from wcnav_core.sim.result import SimResult
+
+#: Execution states: idle (nothing running), running, latched (stopped by Stop or a fault, needs Re-arm).
+IDLE, RUNNING, LATCHED = "idle", "running", "latched"
+
+
+@dataclass(frozen=True)
+class Fingerprint:
+    """What a preview was computed for; Execute needs the current fingerprint to equal the preview's."""
+
+    world: tuple[str, int]  # (scenario source, revision): a reload counts as a different world
+    target: tuple[float, float]
+    params: Params
+    sensor: str
+
+
+@dataclass(frozen=True)
+class Preview:
+    result: SimResult
+    fingerprint: Fingerprint
+
+    @property
+    def safe(self) -> bool:
+        """Reached the target and never touched anything."""
+        return self.result.reached and not self.result.collided and self.result.collision_t is None
+
+
+@dataclass(frozen=True)
+class Telemetry:
+    """The latest state of an executing run, for the status bar and the views (SI units)."""
+
+    t: float = 0.0
+    x: float = 0.0
+    y: float = 0.0
+    heading: float = 0.0
+    v_left: float = 0.0
+    v_right: float = 0.0
+    mode: str = "STOP"
+    intrusion: float = 0.0
+    sensor_hz: float = 0.0
+    link: str = "—"
+    latency_ms: float = math.nan
+
+
+class SessionModel(QObject):
+    """Params, world, target, preview and execution state of one GUI session."""
+
+    paramsChanged = Signal(object)  # Params
+    scenarioChanged = Signal(object)  # Scenario | None
+    targetChanged = Signal(float, float)
+    previewChanged = Signal(object)  # Preview | None
+    gateChanged = Signal(bool, str)  # execute allowed, why not (for the tooltip)
+    executionChanged = Signal(str, str)  # state, reason
+    telemetryChanged = Signal(object)  # Telemetry
+    scrubChanged = Signal(object)  # Sample | None: the previewed sample being shown
+    message = Signal(str)  # one line for the status bar / the user
+    sourcesChanged = Signal(str, str)  # sensor spec, drive spec
+
+    def __init__(self, params: Params | None = None, parent: QObject | None = None) -> None:
+        super().__init__(parent)
+        self.params: Params = params if params is not None else Params()
+        self.scenario: Any = None
+        self.world_source: str = ""
+        self._world_rev = 0
+        self.target: tuple[float, float] = (0.0, 0.0)
+        self.preview: Preview | None = None
+        self.state: str = IDLE
+        self.reason: str = ""
+        self.sensor_spec: str = "sim"
+        self.drive_spec: str = "sim"
+        self.profile_path: str = ""
+        self.telemetry = Telemetry()
+        self._gate: tuple[bool, str] = (False, "")
+
+    # --- inputs -----------------------------------------------------------------------------
+    def set_params(self, params: Params) -> None:
+        if params == self.params:
+            return
+        self.params = params
+        self.paramsChanged.emit(params)
+        self._update_gate()
+
+    def set_scenario(self, source: str, scenario: Any, params: Params | None = None) -> None:
+        """Switch the world; the target and (when given) the parameters follow the scenario."""
+        self.scenario = scenario
+        self.world_source = source
+        self._world_rev += 1
+        self.scenarioChanged.emit(scenario)
+        if params is not None:
+            self.set_params(params)
+        if scenario is not None:
+            self.set_target(float(scenario.target.x), float(scenario.target.y))
+        self._update_gate()
+
+    def set_target(self, x: float, y: float) -> None:
+        if not (math.isfinite(x) and math.isfinite(y)):
+            self.message.emit("target: x and y must be finite numbers")
+            return
+        if (x, y) == self.target:
+            return
+        self.target = (float(x), float(y))
+        self.targetChanged.emit(self.target[0], self.target[1])
+        self._update_gate()
+
+    def set_sources(self, sensor: str, drive: str) -> None:
+        if (sensor, drive) == (self.sensor_spec, self.drive_spec):
+            return
+        self.sensor_spec, self.drive_spec = sensor, drive
+        self.sourcesChanged.emit(sensor, drive)
+        self._update_gate()
+
+    def fingerprint(self) -> Fingerprint:
+        return Fingerprint((self.world_source, self._world_rev), self.target, self.params, self.sensor_spec)
+
+    def set_preview(self, preview: Preview | None) -> None:
+        self.preview = preview
+        self.previewChanged.emit(preview)
+        self._update_gate()
+
+    # --- execution state --------------------------------------------------------------------
+    def execute_allowed(self) -> tuple[bool, str]:
+        """(allowed, reason when not). The one place the Execute rule lives."""
+        if self.state == RUNNING:
+            return False, "already executing"
+        if self.state == LATCHED:
+            return False, f"stopped ({self.reason}): press Re-arm first" if self.reason else "stopped: press Re-arm first"
+        if self.preview is None:
+            return False, "preview the path first"
+        if not self.preview.safe:
+            return False, "the preview did not reach the target safely"
+        if self.preview.fingerprint != self.fingerprint():
+            return False, "target, parameters or world changed since the preview: preview again"
+        return True, ""
+
+    def _update_gate(self) -> None:
+        gate = self.execute_allowed()
+        if gate != self._gate:
+            self._gate = gate
+            self.gateChanged.emit(*gate)
+
+    def set_running(self) -> None:
+        self.state, self.reason = RUNNING, ""
+        self.executionChanged.emit(self.state, "")
+        self._update_gate()
+
+    def latch(self, reason: str) -> None:
+        """A Stop or a fault: the chair is stopped and stays stopped until Re-arm."""
+        self.state, self.reason = LATCHED, reason
+        self.executionChanged.emit(self.state, reason)
+        self.message.emit(f"Chair stopped: {reason}. Press Re-arm to allow motion again.")
+        self._update_gate()
+
+    def finish(self, reason: str) -> None:
+        """A run that ended by itself (target reached, duration over)."""
+        self.state, self.reason = IDLE, reason
+        self.executionChanged.emit(self.state, reason)
+        self.message.emit(reason)
+        self._update_gate()
+
+    def rearm(self) -> bool:
+        if self.state != LATCHED:
+            return False
+        self.state, self.reason = IDLE, ""
+        self.executionChanged.emit(self.state, "re-armed")
+        self.message.emit("Re-armed: Execute is possible again after a valid preview.")
+        self._update_gate()
+        return True
+
+    def set_telemetry(self, tel: Telemetry) -> None:
+        self.telemetry = tel
+        self.telemetryChanged.emit(tel)

@@ -1,0 +1,382 @@
+"""Parameter panels generated from the core's field metadata, and the target / world / sources panels.
+
+Every field of every ``wcnav_core.config`` section gets a labelled editor with its unit; the tooltip is the
+field's doc and valid range. A value is committed through ``Params.with_value`` — the same validation as
+profiles and ``--set`` — so a bad value (out of range, wrong type, breaking a cross-field rule) is refused:
+the field turns red, says why, and the model keeps its previous parameters.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import fields
+from typing import Any
+
+from PySide6.QtCore import Qt, Signal
+from PySide6.QtGui import QDoubleValidator
+from PySide6.QtWidgets import (
+    QCheckBox,
+    QComboBox,
+    QDoubleSpinBox,
+    QFormLayout,
+    QGroupBox,
+    QHBoxLayout,
+    QLabel,
+    QLineEdit,
+    QPushButton,
+    QScrollArea,
+    QTabWidget,
+    QVBoxLayout,
+    QWidget,
+)
+
+from wcnav_core.config import SECTIONS, ConfigError, Params, field_info
+
+from .models import SessionModel
+
+SECTION_TITLES = {
+    "wheelchair": "Wheelchair",
+    "sensor": "Sensor mount",
+    "flc": "FLC",
+    "dvz": "DVZ",
+    "supervisor": "Supervisor",
+}
+ERROR_STYLE = "QLineEdit { border: 2px solid #d33; background: #fff0f0; }"
+
+
+def range_text(info: dict[str, Any]) -> str:
+    """'0.1 – 3.0 m' style text for a field's valid range ('' when unbounded)."""
+    lo, hi, unit = info.get("lo"), info.get("hi"), info.get("unit") or ""
+    if info.get("choices"):
+        return "one of " + ", ".join(info["choices"])
+    if lo is None and hi is None:
+        return ""
+    lo_s = "" if lo is None else (f"> {lo:g}" if info.get("lo_open") else f"≥ {lo:g}")
+    hi_s = "" if hi is None else f"≤ {hi:g}"
+    return (" and ".join(s for s in (lo_s, hi_s) if s) + (f" {unit}" if unit else "")).strip()
+
+
+def tooltip_for(section: str, key: str) -> str:
+    info = field_info(section, key)
+    rng = range_text(info)
+    tip = f"{section}.{key}: {info.get('doc', '')}"
+    if info.get("unit"):
+        tip += f" [{info['unit']}]"
+    if rng:
+        tip += f"\nValid: {rng}"
+    if info.get("optional"):
+        tip += "\nLeave empty to derive it from the other parameters."
+    return tip
+
+
+def format_value(value: Any) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    if isinstance(value, tuple):
+        return ", ".join(f"{v:.6g}" for v in value)
+    return str(value)
+
+
+def parse_text(kind: str, text: str) -> Any:
+    """Text typed in a field -> a Python value for ``Params.with_value``; the config does the range checks."""
+    text = text.strip()
+    if kind == "tuple":
+        parts = [p for p in text.replace(";", ",").split(",") if p.strip()]
+        try:
+            return [float(p) for p in parts]
+        except ValueError:
+            raise ConfigError(f"expected numbers separated by commas, got {text!r}") from None
+    if text == "":
+        return None
+    try:
+        value = tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        raise ConfigError(f"expected a number, got {text!r}") from None
+    if isinstance(value, float) and not math.isfinite(value):
+        raise ConfigError(f"expected a finite number, got {text!r}")
+    return value
+
+
+class QtParamField(QWidget):
+    """One parameter's editor; emits ``committed(section, key, value)`` after a value was edited."""
+
+    committed = Signal(str, str, object)
+
+    def __init__(self, section: str, key: str, annotation: str, parent: QWidget | None = None) -> None:
+        super().__init__(parent)
+        self.section, self.key = section, key
+        self.info = field_info(section, key)
+        base = annotation.replace(" | None", "").strip()
+        self.kind = "tuple" if base.startswith("tuple") else base
+        lay = QHBoxLayout(self)
+        lay.setContentsMargins(0, 0, 0, 0)
+        self.editor: QWidget
+        if self.kind == "bool":
+            self.editor = QCheckBox()
+            self.editor.toggled.connect(lambda on: self.committed.emit(section, key, bool(on)))
+        elif self.info.get("choices"):
+            self.editor = QComboBox()
+            self.editor.addItems(list(self.info["choices"]))
+            self.editor.currentTextChanged.connect(lambda txt: self.committed.emit(section, key, txt))
+        else:
+            self.editor = QLineEdit()
+            self.editor.setAlignment(Qt.AlignmentFlag.AlignRight)
+            if self.kind in ("float", "int"):
+                v = QDoubleValidator()  # refuses letters while typing; the range is checked on commit
+                v.setNotation(QDoubleValidator.Notation.ScientificNotation)
+                v.setLocale(v.locale().c())
+                self.editor.setValidator(v)
+            if self.info.get("optional"):
+                self.editor.setPlaceholderText("derived")
+            self.editor.editingFinished.connect(self._on_edited)
+        self.editor.setObjectName(f"{section}.{key}")
+        self.editor.setToolTip(tooltip_for(section, key))
+        lay.addWidget(self.editor, 1)
+        unit = self.info.get("unit") or ""
+        self.unit_label = QLabel(unit)
+        self.unit_label.setMinimumWidth(34)
+        lay.addWidget(self.unit_label)
+        self.error = ""
+
+    def _on_edited(self) -> None:
+        assert isinstance(self.editor, QLineEdit)
+        try:
+            value = parse_text(self.kind, self.editor.text())
+        except ConfigError as e:
+            self.show_error(f"{self.section}.{self.key}: {e}")
+            return
+        self.committed.emit(self.section, self.key, value)
+
+    def show_value(self, value: Any) -> None:
+        self.clear_error()
+        self.editor.blockSignals(True)
+        try:
+            if isinstance(self.editor, QCheckBox):
+                self.editor.setChecked(bool(value))
+            elif isinstance(self.editor, QComboBox):
+                self.editor.setCurrentText(str(value))
+            elif isinstance(self.editor, QLineEdit):
+                self.editor.setText(format_value(value))
+        finally:
+            self.editor.blockSignals(False)
+
+    def show_error(self, msg: str) -> None:
+        self.error = msg
+        self.editor.setStyleSheet(ERROR_STYLE)
+        self.editor.setToolTip(msg + "\n\n" + tooltip_for(self.section, self.key))
+
+    def clear_error(self) -> None:
+        if self.error:
+            self.error = ""
+            self.editor.setStyleSheet("")
+            self.editor.setToolTip(tooltip_for(self.section, self.key))
+
+
+class QtParamsPanel(QTabWidget):
+    """One tab per parameter section, generated from the dataclass fields and their metadata."""
+
+    def __init__(self, model: SessionModel, parent: QWidget | None = None) -> None:
+        super().__init__(parent)
+        self.model = model
+        self.fields: dict[str, QtParamField] = {}
+        self.error_label = QLabel()
+        self.error_label.setStyleSheet("color: #c22;")
+        self.error_label.setWordWrap(True)
+        for name, cls in SECTIONS.items():
+            page = QWidget()
+            form = QFormLayout(page)
+            form.setFieldGrowthPolicy(QFormLayout.FieldGrowthPolicy.AllNonFixedFieldsGrow)
+            for f in fields(cls):  # type: ignore[arg-type]
+                widget = QtParamField(name, f.name, str(cls.__annotations__[f.name]))
+                widget.committed.connect(self._on_committed)
+                label = QLabel(f.name)
+                label.setToolTip(tooltip_for(name, f.name))
+                form.addRow(label, widget)
+                self.fields[f"{name}.{f.name}"] = widget
+            scroll = QScrollArea()
+            scroll.setWidgetResizable(True)
+            scroll.setWidget(page)
+            self.addTab(scroll, SECTION_TITLES.get(name, name))
+        model.paramsChanged.connect(self._on_params_changed)
+        self._on_params_changed(model.params)
+
+    def _on_committed(self, section: str, key: str, value: Any) -> None:
+        widget = self.fields[f"{section}.{key}"]
+        try:
+            params = self.model.params.with_value(f"{section}.{key}", value)
+        except ConfigError as e:
+            widget.show_error(str(e))
+            self.error_label.setText(f"Refused: {e}")
+            self.model.message.emit(f"Refused: {e}")
+            return
+        widget.clear_error()
+        self.error_label.setText("")
+        self.model.set_params(params)
+
+    def _on_params_changed(self, params: Params) -> None:
+        for dotted, widget in self.fields.items():
+            section, key = dotted.split(".")
+            widget.show_value(getattr(getattr(params, section), key))
+
+
+class QtTargetPanel(QGroupBox):
+    """The target as typed x, y [m] (clicking the map sets it too)."""
+
+    def __init__(self, model: SessionModel, parent: QWidget | None = None) -> None:
+        super().__init__("Target", parent)
+        self.model = model
+        lay = QFormLayout(self)
+        self.x = self._spin("x")
+        self.y = self._spin("y")
+        lay.addRow("x", self.x)
+        lay.addRow("y", self.y)
+        hint = QLabel("or click the map")
+        hint.setStyleSheet("color: gray;")
+        lay.addRow(hint)
+        model.targetChanged.connect(self._on_target)
+        self._on_target(*model.target)
+
+    def _spin(self, axis: str) -> QDoubleSpinBox:
+        s = QDoubleSpinBox()
+        s.setObjectName(f"target.{axis}")
+        s.setRange(-100.0, 100.0)
+        s.setDecimals(2)
+        s.setSingleStep(0.1)
+        s.setSuffix(" m")
+        s.setKeyboardTracking(False)
+        s.setToolTip(f"Target {axis} in the world frame [m] (odometry frame for live sensors: x forward, y left)")
+        s.valueChanged.connect(lambda _v: self.model.set_target(self.x.value(), self.y.value()))
+        return s
+
+    def _on_target(self, x: float, y: float) -> None:
+        for spin, v in ((self.x, x), (self.y, y)):
+            spin.blockSignals(True)
+            spin.setValue(v)
+            spin.blockSignals(False)
+
+
+class QtSourcesPanel(QGroupBox):
+    """World (scenario), sensor source and drive link (with the serial port list)."""
+
+    scenarioRequested = Signal(str)  # a built-in name or a file path
+    openScenarioRequested = Signal()
+
+    SENSORS = (("Simulated Kinect", "sim"), ("Kinect (libfreenect)", "freenect"), ("Replay recording…", "replay"))
+    DRIVES = (("Simulated chair", "sim"), ("Serial bridge", "bridge"), ("WHILL Model C/CR", "whill"))
+
+    def __init__(self, model: SessionModel, scenarios: dict[str, str], parent: QWidget | None = None) -> None:
+        super().__init__("World and hardware", parent)
+        self.model = model
+        lay = QVBoxLayout(self)
+        form = QFormLayout()
+        lay.addLayout(form)
+        row = QHBoxLayout()
+        self.scenario = QComboBox()
+        self.scenario.setObjectName("scenario")
+        for name, desc in scenarios.items():
+            self.scenario.addItem(name, name)
+            self.scenario.setItemData(self.scenario.count() - 1, desc, Qt.ItemDataRole.ToolTipRole)
+        self.scenario.activated.connect(lambda i: self.scenarioRequested.emit(self.scenario.itemData(i)))
+        row.addWidget(self.scenario, 1)
+        open_btn = QPushButton("Open…")
+        open_btn.setToolTip("Load a scenario file (TOML)")
+        open_btn.clicked.connect(self.openScenarioRequested.emit)
+        row.addWidget(open_btn)
+        form.addRow("World", row)
+        self.sensor = QComboBox()
+        self.sensor.setObjectName("sensor")
+        for label, spec in self.SENSORS:
+            self.sensor.addItem(label, spec)
+        self.replay_path = QLineEdit()
+        self.replay_path.setPlaceholderText("recording path (replay)")
+        form.addRow("Sensor", self.sensor)
+        form.addRow("", self.replay_path)
+        self.drive = QComboBox()
+        self.drive.setObjectName("drive")
+        for label, spec in self.DRIVES:
+            self.drive.addItem(label, spec)
+        form.addRow("Drive", self.drive)
+        prow = QHBoxLayout()
+        self.port = QComboBox()
+        self.port.setObjectName("port")
+        self.port.setEditable(True)
+        self.port.setToolTip("Serial port of the drive link")
+        prow.addWidget(self.port, 1)
+        refresh = QPushButton("↻")
+        refresh.setToolTip("Refresh the list of serial ports")
+        refresh.clicked.connect(self.refresh_ports)
+        prow.addWidget(refresh)
+        form.addRow("Port", prow)
+        for w in (self.sensor, self.drive):
+            w.currentIndexChanged.connect(self._emit_sources)
+        self.replay_path.editingFinished.connect(self._emit_sources)
+        self.port.currentTextChanged.connect(self._emit_sources)
+        model.scenarioChanged.connect(self._on_scenario)
+        self.refresh_ports()
+        self._update_enabled()
+
+    def refresh_ports(self) -> None:
+        try:
+            from serial.tools import list_ports
+
+            ports = [p.device for p in list_ports.comports()]
+        except Exception:  # no serial support on this system: the list stays empty
+            ports = []
+        current = self.port.currentText()
+        self.port.blockSignals(True)
+        self.port.clear()
+        self.port.addItems(ports)
+        if current:
+            self.port.setCurrentText(current)
+        self.port.blockSignals(False)
+
+    def sensor_spec(self) -> str:
+        spec = self.sensor.currentData()
+        if spec == "replay":
+            return f"replay:{self.replay_path.text().strip()}"
+        if spec == "sim" and self.model.world_source:
+            return f"sim:{self.model.world_source}"
+        return str(spec)
+
+    def drive_spec(self) -> str:
+        spec = str(self.drive.currentData())
+        if spec in ("bridge", "whill"):
+            return f"{spec}:{self.port.currentText().strip()}"
+        return spec
+
+    def set_specs(self, sensor: str, drive: str) -> None:
+        kind, _, arg = sensor.partition(":")
+        i = self.sensor.findData(kind)
+        if i >= 0:
+            self.sensor.setCurrentIndex(i)
+        if kind == "replay":
+            self.replay_path.setText(arg)
+        dkind, _, port = drive.partition(":")
+        i = self.drive.findData(dkind)
+        if i >= 0:
+            self.drive.setCurrentIndex(i)
+        if port:
+            self.port.setCurrentText(port)
+        self._emit_sources()
+
+    def _update_enabled(self) -> None:
+        self.replay_path.setEnabled(self.sensor.currentData() == "replay")
+        self.port.setEnabled(self.drive.currentData() in ("bridge", "whill"))
+
+    def _emit_sources(self) -> None:
+        self._update_enabled()
+        self.model.set_sources(self.sensor_spec(), self.drive_spec())
+
+    def _on_scenario(self, _scenario: Any) -> None:
+        i = self.scenario.findData(self.model.world_source)
+        if i < 0 and self.model.world_source:
+            self.scenario.addItem(self.model.world_source, self.model.world_source)
+            i = self.scenario.count() - 1
+        if i >= 0:
+            self.scenario.blockSignals(True)
+            self.scenario.setCurrentIndex(i)
+            self.scenario.blockSignals(False)
+        self._emit_sources()

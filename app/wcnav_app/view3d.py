@@ -1,0 +1,251 @@
+"""The 3D view (pyqtgraph.opengl): floor grid, obstacles, the chair, the DVZ zone, the path, the live cloud,
+and what the sensor mount sees and cannot see.
+
+Shapes come from :mod:`wcnav_app.scene` (pure numpy); this module only owns GL items and updates each with
+one ``setData``/``setMeshData`` call per tick. Orbit (left drag), pan (middle drag or shift+left) and zoom
+(wheel) are pyqtgraph's; "Top view" and "Follow chair" set the camera.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pyqtgraph.opengl as gl
+from PySide6.QtCore import Qt
+from PySide6.QtGui import QOffscreenSurface, QOpenGLContext, QVector3D
+from PySide6.QtWidgets import QCheckBox, QHBoxLayout, QLabel, QPushButton, QVBoxLayout, QWidget
+
+from wcnav_core.config import Params
+
+from .models import Preview, SessionModel, Telemetry
+from .scene import (
+    MODE_COLORS,
+    blind_floor_polygon,
+    chair_mesh,
+    decimate,
+    dvz_ellipsoid,
+    ellipsoid_mesh,
+    frustum_lines,
+    grid_extent,
+    height_colors,
+    obstacle_mesh,
+    obstacle_z_range,
+    segment_colors,
+)
+
+MAX_CLOUD_POINTS = 30_000
+
+
+def gl_available() -> bool:
+    """True when this platform can make a current OpenGL context (not so on Qt's offscreen platform)."""
+    import shiboken6
+
+    ctx = QOpenGLContext()
+    surf = QOffscreenSurface()
+    try:
+        if not ctx.create():
+            return False
+        surf.create()
+        ok = bool(ctx.makeCurrent(surf))
+        if ok:
+            ctx.doneCurrent()
+        return ok
+    except Exception:
+        return False
+    finally:
+        # delete now: left to the garbage collector they outlive the application and crash its teardown
+        surf.destroy()
+        shiboken6.delete(ctx)
+        shiboken6.delete(surf)
+
+
+class QtView3D(QWidget):
+    """3D scene view with camera presets; takes the session model and subscribes to it."""
+
+    def __init__(self, model: SessionModel, parent: QWidget | None = None) -> None:
+        super().__init__(parent)
+        self.model = model
+        lay = QVBoxLayout(self)
+        lay.setContentsMargins(0, 0, 0, 0)
+        bar = QHBoxLayout()
+        self.top_btn = QPushButton("Top view")
+        self.top_btn.clicked.connect(self.top_view)
+        self.follow_box = QCheckBox("Follow chair")
+        self.fov_box = QCheckBox("Sensor view")
+        self.fov_box.setChecked(True)
+        self.fov_box.setToolTip("Show the field of view, the 0.5 m blind zone and the floor the mount cannot see")
+        self.fov_box.toggled.connect(self._on_fov_toggled)
+        for w in (self.top_btn, self.follow_box, self.fov_box):
+            bar.addWidget(w)
+        bar.addStretch(1)
+        self.info = QLabel()
+        self.info.setStyleSheet("color: gray;")
+        bar.addWidget(self.info)
+        lay.addLayout(bar)
+        self.view = gl.GLViewWidget()
+        self.view.setObjectName("view3d")
+        self.view.setBackgroundColor((245, 245, 248))
+        lay.addWidget(self.view, 1)
+
+        self.grid = gl.GLGridItem(color=(120, 120, 120, 120))
+        self.view.addItem(self.grid)
+        self.obstacle_items: list[gl.GLMeshItem] = []
+        self.chair = gl.GLMeshItem(color=(0.15, 0.35, 0.85, 0.9), smooth=False, shader="shaded", drawEdges=True,
+                                   edgeColor=(0.05, 0.1, 0.3, 1.0))
+        self.zone = gl.GLMeshItem(color=(1.0, 0.6, 0.1, 0.18), smooth=True, shader=None, glOptions="translucent")
+        self.path = gl.GLLinePlotItem(width=3, antialias=True, mode="line_strip")
+        self.cloud = gl.GLScatterPlotItem(size=2.0, pxMode=True)
+        self.fov = gl.GLLinePlotItem(width=1, mode="lines", color=(0.2, 0.2, 0.2, 0.7))
+        self.blind = gl.GLMeshItem(color=(0.9, 0.1, 0.1, 0.25), glOptions="translucent", shader=None)
+        for item in (self.chair, self.zone, self.path, self.cloud, self.fov, self.blind):
+            self.view.addItem(item)
+        self.pose = (0.0, 0.0, 0.0)
+        self.speed = 0.0
+        self.cloud_points = 0
+
+        model.scenarioChanged.connect(self._on_scenario)
+        model.paramsChanged.connect(self._on_params)
+        model.previewChanged.connect(self._on_preview)
+        model.scrubChanged.connect(self._on_scrub)
+        model.telemetryChanged.connect(self._on_telemetry)
+        self._on_scenario(model.scenario)
+
+    # --- camera -----------------------------------------------------------------------------
+    def top_view(self) -> None:
+        x0, y0, x1, y1 = grid_extent(self.model.scenario)
+        self.follow_box.setChecked(False)
+        self.view.setCameraPosition(pos=QVector3D((x0 + x1) / 2, (y0 + y1) / 2, 0.0),
+                                    distance=1.3 * max(x1 - x0, y1 - y0), elevation=90, azimuth=-90)
+
+    def perspective_view(self) -> None:
+        x0, y0, x1, y1 = grid_extent(self.model.scenario)
+        self.view.setCameraPosition(pos=QVector3D((x0 + x1) / 2, (y0 + y1) / 2, 0.0),
+                                    distance=1.2 * max(x1 - x0, y1 - y0), elevation=35, azimuth=-60)
+
+    def _follow(self) -> None:
+        if self.follow_box.isChecked():
+            x, y, h = self.pose
+            self.view.setCameraPosition(pos=QVector3D(x, y, 0.6), distance=5.0, elevation=25,
+                                        azimuth=math.degrees(h) + 180.0)
+
+    # --- scene ------------------------------------------------------------------------------
+    def _on_scenario(self, scenario: Any) -> None:
+        x0, y0, x1, y1 = grid_extent(scenario)
+        self.grid.setSize(x=x1 - x0, y=y1 - y0)
+        self.grid.resetTransform()
+        self.grid.translate((x0 + x1) / 2, (y0 + y1) / 2, 0.0)
+        self.grid.setSpacing(0.5, 0.5)
+        for item in self.obstacle_items:
+            self.view.removeItem(item)
+        self.obstacle_items = []
+        body_top = self.model.params.wheelchair.height
+        for ob in list(getattr(scenario, "obstacles", []) or []):
+            v, f = obstacle_mesh(ob, 0.0)
+            above = obstacle_z_range(ob)[0] >= body_top
+            color = (0.55, 0.55, 0.6, 0.55) if above else (0.55, 0.55, 0.6, 1.0)
+            item = gl.GLMeshItem(vertexes=v, faces=f, color=color, shader="shaded", smooth=False,
+                                 drawEdges=True, edgeColor=(0.25, 0.25, 0.3, 1.0))
+            self.view.addItem(item)
+            self.obstacle_items.append(item)
+        room = getattr(scenario, "room", None) if scenario is not None else None
+        if room is not None:
+            v, f = _walls_mesh(room)
+            item = gl.GLMeshItem(vertexes=v, faces=f, color=(0.7, 0.7, 0.75, 0.25), glOptions="translucent",
+                                 shader=None)
+            self.view.addItem(item)
+            self.obstacle_items.append(item)
+        if scenario is not None:
+            self.pose = (float(scenario.start.x), float(scenario.start.y), float(scenario.start.heading))
+        self.path.setData(pos=np.zeros((0, 3)))
+        self.set_cloud(None)
+        self.perspective_view()
+        self._draw_chair()
+
+    def _on_params(self, _params: Params) -> None:
+        self._draw_chair()
+
+    def _on_fov_toggled(self, on: bool) -> None:
+        self.fov.setVisible(on)
+        self.blind.setVisible(on)
+
+    def _on_preview(self, preview: Preview | None) -> None:
+        if preview is None or not preview.result.samples:
+            self.path.setData(pos=np.zeros((0, 3)))
+            return
+        s = preview.result.samples
+        pos = np.array([[p.x, p.y, 0.02] for p in s], dtype=np.float32)
+        self.path.setData(pos=pos, color=segment_colors([p.mode for p in s]))
+
+    def _on_scrub(self, sample: Any) -> None:
+        if sample is None:
+            return
+        self.pose = (sample.x, sample.y, sample.heading_rad)
+        self.speed = 0.5 * (sample.v_left + sample.v_right)
+        self._move_obstacles(sample.t)
+        self._draw_chair()
+
+    def _on_telemetry(self, tel: Telemetry) -> None:
+        self.pose = (tel.x, tel.y, tel.heading)
+        self.speed = 0.5 * (tel.v_left + tel.v_right)
+        self._move_obstacles(tel.t)
+        self._draw_chair()
+
+    def _move_obstacles(self, t: float) -> None:
+        obstacles = list(getattr(self.model.scenario, "obstacles", []) or [])
+        for item, ob in zip(self.obstacle_items, obstacles):
+            if getattr(ob, "velocity", None) or getattr(ob, "waypoints", None):
+                v, f = obstacle_mesh(ob, t)
+                item.setMeshData(vertexes=v, faces=f)
+
+    def _draw_chair(self) -> None:
+        params = self.model.params
+        x, y, h = self.pose
+        v, f = chair_mesh(params, x, y, h)
+        self.chair.setMeshData(vertexes=v, faces=f)
+        try:
+            e = dvz_ellipsoid(params, x, y, h, abs(self.speed))
+            ev, ef = ellipsoid_mesh(e)
+            self.zone.setMeshData(vertexes=ev, faces=ef)
+            self.zone.setVisible(True)
+        except (ImportError, AttributeError):  # the zone helper is not available: draw no zone
+            self.zone.setVisible(False)
+        self.fov.setData(pos=frustum_lines(params, x, y, h))
+        bv = blind_floor_polygon(params, x, y, h)
+        self.blind.setMeshData(vertexes=bv, faces=np.array([[0, 1, 2], [0, 2, 3]], dtype=np.int32))
+        self.info.setText(f"V = {self.speed:.2f} m/s")
+        self._follow()
+
+    def set_cloud(self, points: np.ndarray | None) -> None:
+        """Show a live cloud (N, 3) in the world frame, coloured by height; decimated to 30,000 points."""
+        if points is None or len(points) == 0:
+            self.cloud.setData(pos=np.zeros((0, 3), dtype=np.float32))
+            self.cloud_points = 0
+            return
+        pts = decimate(np.asarray(points, dtype=np.float32), MAX_CLOUD_POINTS)
+        self.cloud.setData(pos=pts, color=height_colors(pts[:, 2], 0.0, 2.0))
+        self.cloud_points = int(pts.shape[0])
+
+    def mode_legend(self) -> str:
+        return "  ".join(f"{m}" for m in MODE_COLORS)
+
+
+def _walls_mesh(room: Any) -> tuple[np.ndarray, np.ndarray]:
+    x0, y0, x1, y1 = (float(v) for v in room.bounds)
+    h = float(getattr(room, "height", 2.5) or 2.5)
+    corners = [(x0, y0), (x1, y0), (x1, y1), (x0, y1)]
+    verts, faces = [], []
+    for k in range(4):
+        (ax, ay), (bx, by) = corners[k], corners[(k + 1) % 4]
+        i = len(verts)
+        verts += [(ax, ay, 0.0), (bx, by, 0.0), (bx, by, h), (ax, ay, h)]
+        faces += [(i, i + 1, i + 2), (i, i + 2, i + 3)]
+    return np.asarray(verts, dtype=float), np.asarray(faces, dtype=np.int32)
+
+
+def placeholder(text: str = "The 3D view needs OpenGL (run under a display or Xvfb).") -> QWidget:
+    w = QLabel(text)
+    w.setAlignment(Qt.AlignmentFlag.AlignCenter)
+    w.setStyleSheet("color: gray;")
+    return w
