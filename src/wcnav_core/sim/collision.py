@@ -1,0 +1,288 @@
+"""The wheelchair's body box against the world: collision, clearance and a swept (non-tunnelling) check.
+
+DESIGN.md, "The wheelchair body and what counts as a collision": the body is a box in the wheelchair
+frame, x from ``-axle_from_rear`` to ``length - axle_from_rear``, y within ``±width/2``, z from 0 to
+``height`` (the origin is the axle midpoint on the floor). A collision is any intersection with an
+obstacle solid or a wall; clearance is the smallest distance to any solid reaching below the body's
+top, 0 on contact. A solid entirely above the body (underside at or above ``height``) is neither.
+
+Every solid here is a vertical prism (a turned box or a vertical cylinder) or a sphere, and the body
+is a vertical prism too, so the distance between body and prism is exact and cheap:
+``sqrt(d_xy² + d_z²)`` with d_xy the distance between their footprints and d_z the gap between their
+height intervals (the distance between two Cartesian products of convex sets).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..config import WheelchairParams
+from ..scenario import Obstacle
+from ..types import Pose
+from .world import BOX, CYLINDER, SPHERE, SolidSet, World
+
+DEFAULT_SWEEP_STEP_M = 0.01  # no point of the body moves further than this between two checks
+
+
+def _body_dims(wc: WheelchairParams) -> tuple[float, float, float, float]:
+    """(offset of the box centre ahead of the axle, half length, half width, height) [m]."""
+    return (wc.front - wc.axle_from_rear) / 2.0, wc.length / 2.0, wc.width / 2.0, wc.height
+
+
+def inscribed_radius(wc: WheelchairParams) -> float:
+    """Radius of the largest disc about the axle midpoint that the body always covers [m]."""
+    return min(wc.width / 2.0, wc.axle_from_rear, wc.front)
+
+
+def circumscribed_radius(wc: WheelchairParams) -> float:
+    """Radius of the smallest disc about the axle midpoint holding the body (the swing of turning) [m]."""
+    return math.hypot(max(wc.front, wc.axle_from_rear), wc.width / 2.0)
+
+
+def body_corners(pose: Pose, wc: WheelchairParams) -> np.ndarray:
+    """The body's footprint corners in the world (4, 2) [m]: front-left, rear-left, rear-right, front-right."""
+    local = np.array(
+        [
+            [wc.front, wc.width / 2],
+            [-wc.axle_from_rear, wc.width / 2],
+            [-wc.axle_from_rear, -wc.width / 2],
+            [wc.front, -wc.width / 2],
+        ]
+    )
+    c, s = math.cos(pose.heading), math.sin(pose.heading)
+    rot = np.array([[c, -s], [s, c]])
+    return local @ rot.T + np.array([pose.x, pose.y])
+
+
+def _as_solidset(solids: SolidSet | tuple[Obstacle, ...] | list[Obstacle]) -> SolidSet:
+    return solids if isinstance(solids, SolidSet) else SolidSet.from_obstacles(tuple(solids))
+
+
+def _pair_distances(
+    kind: np.ndarray,
+    lx: np.ndarray,
+    ly: np.ndarray,
+    zc: np.ndarray,
+    phi: np.ndarray,
+    half: np.ndarray,
+    radius: np.ndarray,
+    wc: WheelchairParams,
+) -> np.ndarray:
+    """Exact body-to-solid distances for P pairs (1-D arrays), the solid given in the body-box frame.
+
+    (lx, ly) is the solid's centre relative to the body box's centre along the body's axes, ``zc`` its
+    centre height, ``phi`` a box's yaw relative to the body [rad]. Returns (P,) [m], 0 on contact.
+    """
+    _, hl, hw, height = _body_dims(wc)
+    out = np.empty(lx.shape[0])
+    zmin, zmax = zc - half[:, 2], zc + half[:, 2]
+    gap_z = np.maximum(np.maximum(zmin - height, -zmax), 0.0)
+
+    rnd = kind != BOX
+    if np.any(rnd):
+        qx = np.maximum(np.abs(lx[rnd]) - hl, 0.0)
+        qy = np.maximum(np.abs(ly[rnd]) - hw, 0.0)
+        sph = kind[rnd] == SPHERE
+        r = radius[rnd]
+        # cylinder: footprint distance, then the height gap; sphere: point-to-box distance minus radius
+        d_cyl = np.hypot(np.maximum(np.hypot(qx, qy) - r, 0.0), gap_z[rnd])
+        qz = np.maximum(np.abs(zc[rnd] - height / 2.0) - height / 2.0, 0.0)
+        d_sph = np.maximum(np.sqrt(qx * qx + qy * qy + qz * qz) - r, 0.0)
+        out[rnd] = np.where(sph, d_sph, d_cyl)
+
+    box = kind == BOX
+    if np.any(box):
+        bx, by, hx, hy = lx[box], ly[box], half[box, 0], half[box, 1]
+        c, s = np.cos(phi[box]), np.sin(phi[box])
+        ac, as_ = np.abs(c), np.abs(s)
+        # Separating axes: the body's two axes and the box's two axes.
+        overlap = (
+            (np.abs(bx) <= hl + ac * hx + as_ * hy)
+            & (np.abs(by) <= hw + as_ * hx + ac * hy)
+            & (np.abs(c * bx + s * by) <= hx + ac * hl + as_ * hw)
+            & (np.abs(-s * bx + c * by) <= hy + as_ * hl + ac * hw)
+        )
+        # Disjoint convex polygons: the closest pair has a vertex of one of them.
+        best = np.full(bx.shape, np.inf)
+        for sx, sy in ((1, 1), (1, -1), (-1, 1), (-1, -1)):
+            # the box's corner in the body frame, to the body rectangle
+            px = bx + c * sx * hx - s * sy * hy
+            py = by + s * sx * hx + c * sy * hy
+            best = np.minimum(best, np.hypot(np.maximum(np.abs(px) - hl, 0.0), np.maximum(np.abs(py) - hw, 0.0)))
+            # the body's corner in the box frame, to the box rectangle
+            ux, uy = sx * hl - bx, sy * hw - by
+            qx = c * ux + s * uy
+            qy = -s * ux + c * uy
+            best = np.minimum(best, np.hypot(np.maximum(np.abs(qx) - hx, 0.0), np.maximum(np.abs(qy) - hy, 0.0)))
+        d_xy = np.where(overlap, 0.0, best)
+        out[box] = np.hypot(d_xy, gap_z[box])
+    return out
+
+
+def _distance_matrix(
+    px: np.ndarray,
+    py: np.ndarray,
+    heading: np.ndarray,
+    solids: SolidSet,
+    centers: np.ndarray,
+    wc: WheelchairParams,
+    mode: str,
+) -> np.ndarray:
+    """Distances (K, M) from K body poses to M solids whose centres at each pose's time are ``centers``.
+
+    Solids entirely above the body get inf. ``mode`` picks the bounding-circle prefilter: ``"contact"``
+    computes exactly only the pairs that might touch (the rest get inf), ``"min"`` only the pairs that
+    might hold each pose's smallest distance, ``"all"`` every pair.
+    """
+    off, hl, hw, height = _body_dims(wc)
+    c, s = np.cos(heading)[:, None], np.sin(heading)[:, None]
+    rx = centers[..., 0] - (px + np.cos(heading) * off)[:, None]
+    ry = centers[..., 1] - (py + np.sin(heading) * off)[:, None]
+    lx, ly = c * rx + s * ry, -s * rx + c * ry
+    k, m = lx.shape
+    zc = centers[..., 2]
+    above = (zc - solids.half[None, :, 2]) >= height
+    centre_xy = np.hypot(lx, ly)
+    lower = centre_xy - math.hypot(hl, hw) - solids.footprint_radius[None, :]
+    if mode == "contact":
+        cand = (lower <= 1e-9) & ~above
+    elif mode == "min":
+        upper = np.where(above, np.inf, np.hypot(centre_xy, zc - height / 2.0))
+        cand = (lower <= upper.min(axis=1, keepdims=True)) & ~above
+    else:
+        cand = ~above
+    out = np.full((k, m), np.inf)
+    ki, mi = np.nonzero(cand)
+    if ki.size:
+        phi = solids.yaw[mi] - heading[ki]
+        out[ki, mi] = _pair_distances(
+            solids.kind[mi], lx[ki, mi], ly[ki, mi], zc[ki, mi], phi, solids.half[mi], solids.radius[mi], wc
+        )
+    return out
+
+
+def body_solid_distances(
+    pose: Pose, solids: SolidSet | tuple[Obstacle, ...] | list[Obstacle], wc: WheelchairParams
+) -> np.ndarray:
+    """Distance [m] from the body at ``pose`` to each solid (M,), 0 on contact, inf above the body."""
+    ss = _as_solidset(solids)
+    if len(ss) == 0:
+        return np.zeros(0)
+    one = np.array([0.0])
+    return _distance_matrix(one + pose.x, one + pose.y, one + pose.heading, ss, ss.center[None], wc, "all")[0]
+
+
+def point_solid_distances(
+    xy: tuple[float, float], solids: SolidSet | tuple[Obstacle, ...] | list[Obstacle], z_max: float
+) -> np.ndarray:
+    """Horizontal distance [m] from a floor point to the footprint of each solid's part below ``z_max``
+    (M,): 0 inside it, inf for a solid entirely above ``z_max``."""
+    ss = _as_solidset(solids)
+    px, py = float(xy[0]), float(xy[1])
+    out = np.full(len(ss), np.inf)
+    for j in range(len(ss)):
+        r = footprint_radius_below(ss, j, z_max)
+        if r is None:
+            continue
+        cx, cy = ss.center[j, 0] - px, ss.center[j, 1] - py
+        if ss.kind[j] == BOX:
+            c, s = math.cos(ss.yaw[j]), math.sin(ss.yaw[j])
+            qx = max(abs(c * cx + s * cy) - ss.half[j, 0], 0.0)
+            qy = max(abs(-s * cx + c * cy) - ss.half[j, 1], 0.0)
+            out[j] = math.hypot(qx, qy)
+        else:
+            out[j] = max(math.hypot(cx, cy) - r, 0.0)
+    return out
+
+
+def footprint_radius_below(ss: SolidSet, j: int, z_max: float) -> float | None:
+    """For a cylinder or sphere: the radius of its footprint below ``z_max`` (a sphere reaching only a
+    little below it shows a small cap); for a box: its half diagonal. None when entirely above."""
+    zc, hz = float(ss.center[j, 2]), float(ss.half[j, 2])
+    if zc - hz >= z_max:
+        return None
+    if ss.kind[j] == SPHERE:
+        r = float(ss.radius[j])
+        return r if zc <= z_max else math.sqrt(max(r * r - (zc - z_max) ** 2, 0.0))
+    if ss.kind[j] == CYLINDER:
+        return float(ss.radius[j])
+    return math.hypot(ss.half[j, 0], ss.half[j, 1])
+
+
+def collides(pose: Pose, world: World, t: float, wc: WheelchairParams) -> bool:
+    """Whether the body at ``pose`` touches any obstacle or wall at time t [s]."""
+    return bool(
+        _collides_many(np.array([pose.x]), np.array([pose.y]), np.array([pose.heading]), np.array([t]), world, wc)[0]
+    )
+
+
+def _collides_many(px, py, heading, times, world: World, wc: WheelchairParams) -> np.ndarray:
+    solids = world.solids_at(0.0)
+    if len(solids) == 0:
+        return np.zeros(px.shape[0], dtype=bool)
+    centers = (
+        world.centers_at(times) if world.has_moving else np.broadcast_to(solids.center, (px.shape[0], len(solids), 3))
+    )
+    d = _distance_matrix(px, py, heading, solids, centers, wc, "contact")
+    return np.any(d <= 0.0, axis=1)
+
+
+def clearance(pose: Pose, world: World, t: float, wc: WheelchairParams) -> float:
+    """Smallest 3D distance [m] between the body and any solid reaching below its top, or a wall;
+    0 on contact, inf in an empty world."""
+    solids = world.solids_at(t)
+    if len(solids) == 0:
+        return math.inf
+    one = np.array([0.0])
+    d = _distance_matrix(one + pose.x, one + pose.y, one + pose.heading, solids, solids.center[None], wc, "min")
+    return float(d.min())
+
+
+def swept_collision(
+    pose_a: Pose,
+    pose_b: Pose,
+    world: World,
+    t_a: float,
+    t_b: float,
+    wc: WheelchairParams,
+    step_m: float = DEFAULT_SWEEP_STEP_M,
+) -> float | None:
+    """Time [s] of the first contact while the body moves from ``pose_a`` (at ``t_a``) to ``pose_b``
+    (at ``t_b``), or None.
+
+    The motion is interpolated linearly in (x, y, heading) — a chord of the control tick's arc, within
+    a fraction of a millimetre for ticks of a few centimetres — and checked at steps where no point
+    of the body, and no obstacle, moves more than ``step_m``: nothing thinner than that can slip
+    between two checks (a 4 cm table leg needs a step under 4 cm). The time of contact is refined by
+    bisection to within 1/64 of a step.
+    """
+    dth = math.remainder(pose_b.heading - pose_a.heading, 2.0 * math.pi)
+    travel = math.hypot(pose_b.x - pose_a.x, pose_b.y - pose_a.y) + abs(dth) * circumscribed_radius(wc)
+    travel += world.max_obstacle_speed * abs(t_b - t_a)
+    n = max(1, math.ceil(travel / step_m))
+
+    def poses_at(f: np.ndarray) -> tuple[np.ndarray, ...]:
+        return (
+            pose_a.x + f * (pose_b.x - pose_a.x),
+            pose_a.y + f * (pose_b.y - pose_a.y),
+            pose_a.heading + f * dth,
+            t_a + f * (t_b - t_a),
+        )
+
+    fr = np.linspace(0.0, 1.0, n + 1)
+    hits = _collides_many(*poses_at(fr), world, wc)
+    if not np.any(hits):
+        return None
+    k = int(np.argmax(hits))
+    if k == 0:
+        return t_a
+    lo, hi = fr[k - 1], fr[k]
+    for _ in range(6):  # bisection: the contact lies between a free and a touching sample
+        mid = np.array([(lo + hi) / 2.0])
+        if _collides_many(*poses_at(mid), world, wc)[0]:
+            hi = mid[0]
+        else:
+            lo = mid[0]
+    return float(t_a + hi * (t_b - t_a))

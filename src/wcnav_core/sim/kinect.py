@@ -1,0 +1,171 @@
+"""The simulated Kinect v1: depth frames raycast from the sensor mount into the 3D world.
+
+DESIGN.md, "Frames and units": libfreenect's intrinsics at 640x480 (scaled for other resolutions by
+binning, :meth:`Intrinsics.scaled`), valid depth 0.5-4 m (NaN outside, and where nothing is hit),
+random depth error σ(z) = 0.0012 + 0.0019 (z − 0.4)² m (Nguyen et al. 2012), and invalid pixels near
+depth edges (the Kinect's mixed pixels and projector shadows drop out there), all drawn from the
+generator passed in, so a seed gives the same frames.
+
+Speed: the rays are computed once per resolution in the wheelchair frame with unit optical depth,
+so a hit's ray parameter *is* the pixel's depth; per frame they are only turned by the chair's
+heading. The floor's depth does not depend on the pose at all (precomputed), the walls use the
+room-interior exit test, and each obstacle is tested only on the image rectangle its bounding box
+projects to (and not at all when beyond range or behind the camera).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..config import SensorParams
+from ..geometry import camera_to_wheelchair, pixel_rays, sensor_intrinsics
+from ..types import DepthFrame, Intrinsics, Pose
+from .world import World, _inside_room, ray_room_interior, ray_solid
+
+# Edge dropouts: a pixel whose 4-neighbour differs in depth by more than this (relative to its depth,
+# with a floor) is near a depth edge; each such pixel is invalid with this probability.
+EDGE_REL_THRESHOLD = 0.04
+EDGE_MIN_THRESHOLD_M = 0.05
+EDGE_DROPOUT_P = 0.5
+
+
+def depth_sigma(z: np.ndarray | float) -> np.ndarray | float:
+    """Standard deviation of the Kinect v1's axial depth error at depth z [m] (Nguyen et al. 2012)."""
+    return 0.0012 + 0.0019 * (z - 0.4) ** 2
+
+
+class SimulatedKinect:
+    """Renders :class:`DepthFrame` s of a :class:`World` as the mounted Kinect sees them.
+
+    ``width`` x ``height`` is the output resolution (the sensor's intrinsics are given at
+    ``sensor.width_px`` x ``sensor.height_px`` and scaled). ``rng`` draws the noise and dropouts.
+    """
+
+    def __init__(
+        self,
+        world: World,
+        sensor: SensorParams,
+        width: int | None = None,
+        height: int | None = None,
+        rng: np.random.Generator | None = None,
+        *,
+        edge_dropout: float = EDGE_DROPOUT_P,
+    ) -> None:
+        self.world = world
+        self.sensor = sensor
+        base = sensor_intrinsics(sensor)
+        w = int(width if width is not None else sensor.width_px)
+        h = int(height if height is not None else sensor.height_px)
+        if w < 2 or h < 2:
+            raise ValueError(f"image size must be at least 2x2, got {w}x{h}")
+        self.intrinsics: Intrinsics = base if (w, h) == (base.width, base.height) else base.scaled(w, h)
+        self.rng = rng if rng is not None else np.random.default_rng(0)
+        self.edge_dropout = float(edge_dropout)
+        self._seq = 0
+        cam = camera_to_wheelchair(sensor)
+        self._rot = cam[:3, :3]
+        self._mount = cam[:3, 3].copy()
+        rays = pixel_rays(self.intrinsics) @ self._rot.T  # (H, W, 3) in the wheelchair frame, unit optical z
+        self._dx = np.ascontiguousarray(rays[..., 0], dtype=np.float32)
+        self._dy = np.ascontiguousarray(rays[..., 1], dtype=np.float32)
+        self._dz = np.ascontiguousarray(rays[..., 2], dtype=np.float32)
+        with np.errstate(divide="ignore"):
+            floor = np.where(self._dz < 0, -sensor.mount_z / self._dz, np.inf)
+        self._floor = floor.astype(np.float32)
+        self._ray_len_max = float(np.sqrt(self._dx**2 + self._dy**2 + self._dz**2).max())
+
+    @property
+    def seq(self) -> int:
+        return self._seq
+
+    def camera_pose(self, pose: Pose) -> tuple[np.ndarray, np.ndarray]:
+        """(position (3,), rotation optical -> world (3, 3)) of the camera for the chair at ``pose``."""
+        c, s = math.cos(pose.heading), math.sin(pose.heading)
+        rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        return np.array([pose.x, pose.y, 0.0]) + rz @ self._mount, rz @ self._rot
+
+    def true_depth(self, pose: Pose, t: float) -> np.ndarray:
+        """Noise-free depth [m] (H, W) float32 of the first hit along each pixel's ray; inf for none."""
+        origin, rot = self.camera_pose(pose)
+        ox, oy, oz = (float(v) for v in origin)
+        c, s = math.cos(pose.heading), math.sin(pose.heading)
+        dx = c * self._dx - s * self._dy
+        dy = s * self._dx + c * self._dy
+        dz = self._dz
+        depth = self._floor.copy()
+        solids = self.world.solids_at(t)
+        room = self.world.room
+        walls_done = False
+        if room is not None and _inside_room(room.bounds, room.height, ox, oy, oz):
+            np.minimum(depth, ray_room_interior(room.bounds, room.height, ox, oy, oz, dx, dy, dz), out=depth)
+            walls_done = True
+        reach = self.sensor.max_range * self._ray_len_max
+        intr = self.intrinsics
+        corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
+        rot_t = rot.T
+        for j in range(len(solids)):
+            if walls_done and solids.is_wall[j]:
+                continue
+            centre = solids.center[j]
+            if np.linalg.norm(centre - origin) - solids.bounding_radius[j] > reach:
+                continue  # beyond range
+            # the solid's bounding box (turned with a box's yaw) in the optical frame
+            cy_, sy_ = math.cos(solids.yaw[j]), math.sin(solids.yaw[j])
+            local = corners * solids.half[j]
+            world_pts = centre + np.column_stack(
+                (cy_ * local[:, 0] - sy_ * local[:, 1], sy_ * local[:, 0] + cy_ * local[:, 1], local[:, 2])
+            )
+            cam_pts = (world_pts - origin) @ rot_t.T
+            z = cam_pts[:, 2]
+            if np.all(z <= 0.0):
+                continue  # behind the camera
+            if np.all(z > 1e-3):
+                u = intr.fx * cam_pts[:, 0] / z + intr.cx
+                v = intr.fy * cam_pts[:, 1] / z + intr.cy
+                u0, u1 = max(math.floor(u.min()), 0), min(math.ceil(u.max()) + 1, intr.width)
+                v0, v1 = max(math.floor(v.min()), 0), min(math.ceil(v.max()) + 1, intr.height)
+                if u0 >= u1 or v0 >= v1:
+                    continue  # outside the field of view
+            else:  # straddles the camera plane: test the whole image
+                u0, u1, v0, v1 = 0, intr.width, 0, intr.height
+            win = (slice(v0, v1), slice(u0, u1))
+            hit = ray_solid(solids, j, ox, oy, oz, dx[win], dy[win], dz[win])
+            np.minimum(depth[win], hit, out=depth[win], casting="unsafe")
+        return depth
+
+    def render(self, pose: Pose, t: float) -> DepthFrame:
+        """One depth frame [m] (H, W) float32, NaN where invalid, for the chair at ``pose`` at time t [s]."""
+        depth = self.true_depth(pose, t)
+        sensor = self.sensor
+        if sensor.noise:
+            finite = np.isfinite(depth)
+            z = np.where(finite, depth, 0.0).astype(np.float32)
+            noise = self.rng.standard_normal(z.shape, dtype=np.float32)
+            sigma = (0.0012 + 0.0019 * (z - 0.4) ** 2).astype(np.float32)
+            edges = _near_depth_edges(depth)
+            drop = edges & (self.rng.random(z.shape, dtype=np.float32) < self.edge_dropout)
+            depth = np.where(finite, z + sigma * noise, np.inf).astype(np.float32)
+            depth[drop] = np.nan
+        out = np.where((depth >= sensor.min_range) & (depth <= sensor.max_range), depth, np.nan).astype(np.float32)
+        frame = DepthFrame(out, float(t), self.intrinsics, self._seq)
+        self._seq += 1
+        return frame
+
+
+def _near_depth_edges(depth: np.ndarray) -> np.ndarray:
+    """Pixels next to a jump in depth (including a hit next to no hit): both sides of each jump."""
+    z = np.where(np.isfinite(depth), depth, 1e6).astype(np.float32)
+    edges = np.zeros(depth.shape, dtype=bool)
+    for axis in (0, 1):
+        a = z[:-1, :] if axis == 0 else z[:, :-1]
+        b = z[1:, :] if axis == 0 else z[:, 1:]
+        jump = np.abs(a - b) > np.maximum(EDGE_REL_THRESHOLD * np.minimum(a, b), EDGE_MIN_THRESHOLD_M)
+        if axis == 0:
+            edges[:-1, :] |= jump
+            edges[1:, :] |= jump
+        else:
+            edges[:, :-1] |= jump
+            edges[:, 1:] |= jump
+    return edges

@@ -1,0 +1,271 @@
+"""The simulated 3D world: a scenario's solids at time t, and a vectorised raycast against them.
+
+Solids are boxes (turned about z), vertical cylinders (with caps) and spheres, plus the floor z = 0
+and the room's walls (0.1 m boxes whose inner faces are the room bounds). A ray is ``o + s * d``;
+distances are in units of ``|d|`` (metres for unit directions; the simulated Kinect passes rays
+whose optical-axis component is 1, so the distance it gets back is the depth z itself).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..scenario import Obstacle, Scenario
+
+BOX, CYLINDER, SPHERE = 0, 1, 2
+_KIND_CODE = {"box": BOX, "cylinder": CYLINDER, "sphere": SPHERE}
+
+
+@dataclass(frozen=True)
+class SolidSet:
+    """Solids as arrays (M,) / (M, 3) for vectorised geometry; all positions at one instant.
+
+    ``half`` is the half extents along the solid's own axes (cylinder: r, r, h/2; sphere: r, r, r),
+    ``yaw`` [rad] turns a box about z, ``radius`` is the cylinder/sphere radius (0 for boxes).
+    ``is_wall`` marks the room's walls. ``index`` maps back to ``Scenario.solids()`` order.
+    """
+
+    kind: np.ndarray
+    center: np.ndarray
+    half: np.ndarray
+    yaw: np.ndarray
+    radius: np.ndarray
+    is_wall: np.ndarray
+    names: tuple[str, ...]
+
+    @staticmethod
+    def from_obstacles(solids: tuple[Obstacle, ...] | list[Obstacle], n_walls: int = 0) -> SolidSet:
+        m = len(solids)
+        is_wall = np.zeros(m, dtype=bool)
+        if n_walls:
+            is_wall[m - n_walls :] = True
+        return SolidSet(
+            kind=np.array([_KIND_CODE[o.kind] for o in solids], dtype=np.int8),
+            center=np.array([o.center for o in solids], dtype=float).reshape(m, 3),
+            half=np.array([o.half_extents for o in solids], dtype=float).reshape(m, 3),
+            yaw=np.array([math.radians(o.yaw_deg) for o in solids], dtype=float),
+            radius=np.array([o.radius for o in solids], dtype=float),
+            is_wall=is_wall,
+            names=tuple(o.name or f"{o.kind} {i}" for i, o in enumerate(solids)),
+        )
+
+    def __len__(self) -> int:
+        return int(self.kind.shape[0])
+
+    @property
+    def z_min(self) -> np.ndarray:
+        return self.center[:, 2] - self.half[:, 2]
+
+    @property
+    def z_max(self) -> np.ndarray:
+        return self.center[:, 2] + self.half[:, 2]
+
+    @property
+    def footprint_radius(self) -> np.ndarray:
+        """Radius of the vertical cylinder about each centre that holds the solid [m]."""
+        return np.where(self.kind == BOX, np.hypot(self.half[:, 0], self.half[:, 1]), self.radius)
+
+    @property
+    def bounding_radius(self) -> np.ndarray:
+        """Radius of the sphere about each centre that holds the solid [m]."""
+        return np.linalg.norm(self.half, axis=1)
+
+    def moved(self, center: np.ndarray) -> SolidSet:
+        return SolidSet(self.kind, center, self.half, self.yaw, self.radius, self.is_wall, self.names)
+
+
+class World:
+    """A scenario's solids over time, and raycasts against them (the floor z = 0 counts as a hit)."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.scenario = scenario
+        self.room = scenario.room
+        self.obstacles = scenario.obstacles
+        walls = scenario.room.walls() if scenario.room is not None else ()
+        self._static = SolidSet.from_obstacles(tuple(scenario.obstacles) + walls, n_walls=len(walls))
+        self._moving = [i for i, o in enumerate(scenario.obstacles) if o.is_moving]
+        # Constant-velocity and shuttling obstacles, prepared for vectorised positions over many times.
+        self._vel = {
+            i: np.array(scenario.obstacles[i].velocity)
+            for i in self._moving
+            if scenario.obstacles[i].velocity is not None
+        }
+        self._shuttle: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, float]] = {}
+        for i in self._moving:
+            o = scenario.obstacles[i]
+            if o.waypoints is not None:
+                pts = np.array(o.waypoints, dtype=float)
+                cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+                self._shuttle[i] = (pts[:, 0], pts[:, 1], cum, o.speed)
+
+    @property
+    def has_moving(self) -> bool:
+        return bool(self._moving)
+
+    @property
+    def max_obstacle_speed(self) -> float:
+        """The fastest obstacle's speed [m/s] (0 for a static world)."""
+        speeds = [float(np.linalg.norm(v)) for v in self._vel.values()]
+        speeds += [sh[3] for sh in self._shuttle.values()]
+        return max(speeds, default=0.0)
+
+    def centers_at(self, times: np.ndarray) -> np.ndarray:
+        """Every solid's centre at each of ``times`` (K,): (K, M, 3) [m]."""
+        times = np.asarray(times, dtype=float).reshape(-1)
+        out = np.broadcast_to(self._static.center, (times.shape[0], *self._static.center.shape)).copy()
+        for i, v in self._vel.items():
+            out[:, i, :] = self._static.center[i] + times[:, None] * v
+        for i, (xs, ys, cum, speed) in self._shuttle.items():
+            total = cum[-1]
+            if total <= 0.0:
+                continue
+            s = np.mod(speed * np.maximum(times, 0.0), 2.0 * total)
+            s = np.where(s > total, 2.0 * total - s, s)  # walking back
+            out[:, i, 0] = np.interp(s, cum, xs)
+            out[:, i, 1] = np.interp(s, cum, ys)
+        return out
+
+    def solids_at(self, t: float) -> SolidSet:
+        """Obstacles then walls, positioned at time t [s]."""
+        if not self._moving:
+            return self._static
+        return self._static.moved(self.centers_at(np.array([t]))[0])
+
+    def raycast(self, origins: np.ndarray, dirs: np.ndarray, t: float = 0.0, max_range: float = math.inf) -> np.ndarray:
+        """Distance along each ray ``o + s d`` to the first solid or the floor, in units of |d|.
+
+        ``origins`` is (3,) (one for all rays) or (N, 3); ``dirs`` is (N, 3). Returns (N,) float64,
+        ``inf`` where nothing is hit within ``max_range``. A ray starting inside a solid gets 0.
+        """
+        d = np.asarray(dirs, dtype=float)
+        if d.ndim != 2 or d.shape[1] != 3:
+            raise ValueError(f"dirs must be (N, 3), got {d.shape}")
+        o = np.asarray(origins, dtype=float)
+        if o.shape == (3,):
+            ox, oy, oz = float(o[0]), float(o[1]), float(o[2])
+        elif o.shape == d.shape:
+            ox, oy, oz = o[:, 0], o[:, 1], o[:, 2]
+        else:
+            raise ValueError(f"origins must be (3,) or {d.shape}, got {o.shape}")
+        dx, dy, dz = d[:, 0], d[:, 1], d[:, 2]
+        best = ray_floor(oz, dz)
+        solids = self.solids_at(t)
+        walls_done = False
+        if self.room is not None and _inside_room(self.room.bounds, self.room.height, ox, oy, oz):
+            best = np.minimum(best, ray_room_interior(self.room.bounds, self.room.height, ox, oy, oz, dx, dy, dz))
+            walls_done = True
+        reach = max_range * float(np.max(np.linalg.norm(d, axis=1))) if d.shape[0] else 0.0
+        origin_pts = np.reshape(o, (-1, 3))
+        for j in range(len(solids)):
+            if walls_done and solids.is_wall[j]:
+                continue
+            c = solids.center[j]
+            if math.isfinite(reach):
+                gap = float(np.min(np.linalg.norm(origin_pts - c, axis=1))) - float(solids.bounding_radius[j])
+                if gap > reach:  # cull: out of range
+                    continue
+            best = np.minimum(best, ray_solid(solids, j, ox, oy, oz, dx, dy, dz))
+        best = np.where(best <= max_range, best, np.inf)
+        return best
+
+
+def _inside_room(bounds: tuple[float, float, float, float], height: float, ox, oy, oz) -> bool:
+    x0, y0, x1, y1 = bounds
+    return bool(np.all((ox > x0) & (ox < x1) & (oy > y0) & (oy < y1) & (oz >= 0.0) & (oz < height)))
+
+
+def ray_floor(oz, dz: np.ndarray) -> np.ndarray:
+    """Distance to the floor plane z = 0 for rays going down from above it; inf otherwise."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = -oz / dz
+    return np.where((dz < 0) & (s >= 0), s, np.inf)
+
+
+def ray_room_interior(bounds, height: float, ox, oy, oz, dx, dy, dz) -> np.ndarray:
+    """Distance to the room's walls from inside it (the walls' inner faces; nothing above ``height``).
+
+    Cheaper than four box slab tests: from inside, each axis has one exit face, the farther of the
+    two plane crossings (±inf for a ray parallel to it).
+    """
+    x0, y0, x1, y1 = bounds
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ix, iy = 1.0 / dx, 1.0 / dy
+        tx = np.maximum((x0 - ox) * ix, (x1 - ox) * ix)
+        ty = np.maximum((y0 - oy) * iy, (y1 - oy) * iy)
+    s = np.minimum(tx, ty)
+    z = oz + s * dz
+    return np.where(z <= height, s, np.inf)
+
+
+def ray_solid(solids: SolidSet, j: int, ox, oy, oz, dx, dy, dz) -> np.ndarray:
+    """Distance to solid ``j`` of ``solids`` along each ray (inf for a miss)."""
+    kind = int(solids.kind[j])
+    c = solids.center[j]
+    if kind == BOX:
+        return ray_box(ox - c[0], oy - c[1], oz - c[2], dx, dy, dz, solids.half[j], float(solids.yaw[j]))
+    if kind == CYLINDER:
+        return ray_cylinder(
+            ox - c[0], oy - c[1], oz - c[2], dx, dy, dz, float(solids.radius[j]), float(solids.half[j, 2])
+        )
+    return ray_sphere(ox - c[0], oy - c[1], oz - c[2], dx, dy, dz, float(solids.radius[j]))
+
+
+def _interval_hit(lo, hi) -> np.ndarray:
+    """First non-negative entry of the interval [lo, hi] along each ray, inf when empty or behind."""
+    return np.where((lo <= hi) & (hi >= 0), np.maximum(lo, 0.0), np.inf)
+
+
+def ray_box(ox, oy, oz, dx, dy, dz, half: np.ndarray, yaw: float) -> np.ndarray:
+    """Slab test for a box centred at the origin with half extents ``half``, turned by ``yaw`` [rad]."""
+    if yaw != 0.0:
+        c, s = math.cos(yaw), math.sin(yaw)
+        ox, oy = c * ox + s * oy, -s * ox + c * oy
+        dx, dy = c * dx + s * dy, -s * dx + c * dy
+    lo = hi = None
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for o, d, h in ((ox, dx, half[0]), (oy, dy, half[1]), (oz, dz, half[2])):
+            inv = 1.0 / d
+            t1 = (-h - o) * inv
+            t2 = (h - o) * inv
+            a, b = np.minimum(t1, t2), np.maximum(t1, t2)
+            lo = a if lo is None else np.maximum(lo, a)
+            hi = b if hi is None else np.minimum(hi, b)
+    return _interval_hit(lo, hi)
+
+
+def ray_cylinder(ox, oy, oz, dx, dy, dz, radius: float, half_height: float) -> np.ndarray:
+    """A vertical cylinder centred at the origin: the side's quadratic intersected with the caps' slab."""
+    a = dx * dx + dy * dy
+    b = ox * dx + oy * dy  # half of the usual b
+    c = ox * ox + oy * oy - radius * radius
+    disc = b * b - a * c
+    with np.errstate(divide="ignore", invalid="ignore"):
+        root = np.sqrt(np.maximum(disc, 0.0))
+        t_in = (-b - root) / a
+        t_out = (-b + root) / a
+        inv = 1.0 / dz
+        z1 = (-half_height - oz) * inv
+        z2 = (half_height - oz) * inv
+    # A vertical ray (a = 0) is inside the side for all s when its origin is within the radius.
+    vertical = a <= 1e-18
+    t_in = np.where(vertical, np.where(c <= 0, -np.inf, np.inf), t_in)
+    t_out = np.where(vertical, np.where(c <= 0, np.inf, -np.inf), t_out)
+    miss = (disc < 0) & ~vertical
+    lo = np.maximum(t_in, np.minimum(z1, z2))
+    hi = np.minimum(t_out, np.maximum(z1, z2))
+    return np.where(miss, np.inf, _interval_hit(lo, hi))
+
+
+def ray_sphere(ox, oy, oz, dx, dy, dz, radius: float) -> np.ndarray:
+    a = dx * dx + dy * dy + dz * dz
+    b = ox * dx + oy * dy + oz * dz
+    c = ox * ox + oy * oy + oz * oz - radius * radius
+    disc = b * b - a * c
+    root = np.sqrt(np.maximum(disc, 0.0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_in = (-b - root) / a
+        t_out = (-b + root) / a
+    return np.where(disc < 0, np.inf, _interval_hit(t_in, t_out))
