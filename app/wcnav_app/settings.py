@@ -54,10 +54,12 @@ class AppSettings:
             if q.status() != QSettings.Status.NoError:
                 raise ValueError("not a valid settings file")
             version = q.value("version", None)
-            if version is not None and str(version) != str(SETTINGS_VERSION):
+            if version is None:
+                raise ValueError("no settings version")
+            if str(version) != str(SETTINGS_VERSION):
                 raise ValueError(f"unsupported settings version {version!r}")
-            out.geometry = _bytes(q.value("window/geometry"))
-            out.window_state = _bytes(q.value("window/state"))
+            out.geometry = _bytes(q.value("window/geometry"), "window/geometry")
+            out.window_state = _bytes(q.value("window/state"), "window/state")
             out.last_profile = _text(q.value("session/last_profile"))
             out.last_scenario = _text(q.value("session/last_scenario"))
             out.sensor = _text(q.value("session/sensor")) or "sim"
@@ -89,8 +91,12 @@ class AppSettings:
         return ""
 
 
-def _bytes(v: object) -> QByteArray:
-    return v if isinstance(v, QByteArray) else QByteArray()
+def _bytes(v: object, key: str) -> QByteArray:
+    if v is None:
+        return QByteArray()
+    if not isinstance(v, QByteArray):
+        raise ValueError(f"{key}: not a saved window layout")
+    return v
 
 
 def _text(v: object) -> str:
