@@ -1,0 +1,641 @@
+"""Peer controllers for the navigation benchmarks: DWA, an artificial potential field (APF) and VFH+.
+
+Each is our own implementation of the published method, driving the same simulated chair through the
+same interface as :class:`wcnav_core.navigator.Navigator`: ``step(observation, pose, target, t) ->
+WheelCommand``. They see what wcnav sees: the observation's obstacle points (wheelchair frame, from
+the same simulated Kinect and perception), kept in the same :class:`wcnav_core.memory.ObstacleMemory`
+(so obstacles that leave the 57° view or enter the 0.5 m blind zone are remembered the same way).
+
+Shared rules, the same for every peer (and what wcnav's supervisor does too):
+
+- Every command passes :func:`wcnav_core.kinematics.limit_wheel_speeds` from the previous one (wheel
+  speed cap, acceleration and braking limits); a NaN anywhere (pose, target, result) stops the chair.
+- Obstacles are the remembered points below the body's top (a point above it cannot touch the body).
+- The body is the wheelchair's box, covered by a row of discs along its length (:class:`Footprint`),
+  checked against a clearance map (distance to the nearest obstacle point, :class:`ClearanceMap`).
+- A footprint guard (APF and VFH+; DWA checks every arc it scores anyway): before a command is sent its
+  arc over ``guard_horizon_s`` is checked; if the body would come closer than the margin, the chair
+  turns on the spot if that is clear, else stops.
+
+Methods:
+
+- DWA: Fox, Burgard, Thrun, "The dynamic window approach to collision avoidance", IEEE RAM 1997.
+  Circular arcs (v, w) sampled in the window reachable within ``window_s``; admissible when the chair can
+  brake before the first contact on the arc (v ≤ sqrt(2 · dist · decel)); the best of
+  α·heading + β·clearance + γ·velocity, each term normalised over the admissible set.
+- APF: Khatib, "Real-time obstacle avoidance for manipulators and mobile robots", IJRR 1986. Attractive
+  force to the target (conic far, quadratic near), repulsion ``k (1/d − 1/d0) / d²`` from every point
+  within d0 of the body; the chair steers along the resulting force, its speed set by the force's
+  direction and a braking law on the free distance ahead.
+- VFH+: Ulrich, Borenstein, "VFH+: reliable obstacle avoidance for fast mobile robots", ICRA 1998. Polar
+  histogram of obstacle magnitudes ``a − b·d²`` enlarged by the body's half width plus a safety
+  distance, a binary histogram with hysteresis, a mask for the sectors the turning radius blocks, and
+  the candidate direction of least cost μ1·Δ(target) + μ2·Δ(heading) + μ3·Δ(previous).
+
+When a peer has stood still for ``supervisor.blocked_timeout_s`` its ``last.blocked_s`` says so and the
+simulation ends the run as blocked, as it does for wcnav.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy import ndimage
+
+from ..config import Params, WheelchairParams
+from ..kinematics import body_to_wheels, limit_wheel_speeds, wheels_to_body, wrap_angle
+from ..types import Mode, Observation, Pose, WheelCommand
+
+# ----------------------------------------------------------------------------- shared geometry
+
+
+@dataclass(frozen=True)
+class Footprint:
+    """The body box covered by ``n`` discs of one radius centred on the body's x axis.
+
+    Discs of radius sqrt((l / 2n)² + (w / 2)²) at the centres of n equal slices of the length cover the
+    box (each slice's corners are on its disc); n = ceil(2 l / w) keeps the overhang beside the body
+    under a fifth of the half width.
+    """
+
+    centers_x: np.ndarray  # [m] disc centres along the body's x axis (from the axle)
+    radius: float  # [m]
+
+    @staticmethod
+    def of(wc: WheelchairParams) -> Footprint:
+        n = max(2, math.ceil(2.0 * wc.length / wc.width))
+        slice_len = wc.length / n
+        centers = -wc.axle_from_rear + slice_len * (np.arange(n) + 0.5)
+        return Footprint(centers, math.hypot(slice_len / 2.0, wc.width / 2.0))
+
+
+class ClearanceMap:
+    """Distance [m] from any place of a square window of the floor to the nearest obstacle point.
+
+    A Euclidean distance transform of the points rasterised on a grid of ``cell`` [m]; places outside
+    the window are ``half_size`` from everything (nothing is known there). Looking up a place returns the
+    distance of its cell's centre less half a cell diagonal, so the map never overstates a clearance.
+    """
+
+    def __init__(self, points_xy: np.ndarray, center_xy: tuple[float, float], half_size: float, cell: float) -> None:
+        self.cell = cell
+        self.half_size = half_size
+        self.n = max(2, math.ceil(2.0 * half_size / cell))
+        self.x0 = center_xy[0] - half_size
+        self.y0 = center_xy[1] - half_size
+        occ = np.zeros((self.n, self.n), dtype=bool)
+        if len(points_xy):
+            ix = np.floor((points_xy[:, 0] - self.x0) / cell).astype(np.int64)
+            iy = np.floor((points_xy[:, 1] - self.y0) / cell).astype(np.int64)
+            ok = (ix >= 0) & (ix < self.n) & (iy >= 0) & (iy < self.n)
+            occ[ix[ok], iy[ok]] = True
+        self.empty = not occ.any()
+        if self.empty:
+            self.dist = np.full((self.n, self.n), half_size)
+        else:
+            self.dist = ndimage.distance_transform_edt(~occ) * cell - cell * math.sqrt(0.5)
+            np.minimum(self.dist, half_size, out=self.dist)
+
+    def distance(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Distance to the nearest obstacle point from each place (x, y) [m], same shape as x."""
+        ix = np.floor((x - self.x0) / self.cell).astype(np.int64)
+        iy = np.floor((y - self.y0) / self.cell).astype(np.int64)
+        inside = (ix >= 0) & (ix < self.n) & (iy >= 0) & (iy < self.n)
+        out = np.full(np.shape(x), self.half_size)
+        out[inside] = self.dist[ix[inside], iy[inside]]
+        return out
+
+
+def predict_arcs(
+    pose: Pose, v: np.ndarray, w: np.ndarray, horizon_s: float, dt: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Poses along constant-(v, w) arcs (exact circles): x, y, heading (K, S) [m, m, rad] and times (S,) [s]."""
+    times = dt * np.arange(1, max(1, round(horizon_s / dt)) + 1)
+    v = np.asarray(v, dtype=float)[:, None]
+    w = np.asarray(w, dtype=float)[:, None]
+    th = pose.heading + w * times[None, :]
+    straight = np.abs(w) < 1e-6
+    w_safe = np.where(straight, 1.0, w)
+    sx = np.where(straight, v * times * np.cos(pose.heading), v / w_safe * (np.sin(th) - math.sin(pose.heading)))
+    sy = np.where(straight, v * times * np.sin(pose.heading), -v / w_safe * (np.cos(th) - math.cos(pose.heading)))
+    return pose.x + sx, pose.y + sy, th, times
+
+
+def footprint_clearance(cmap: ClearanceMap, fp: Footprint, x: np.ndarray, y: np.ndarray, th: np.ndarray) -> np.ndarray:
+    """Clearance [m] of the body's discs at each pose (any shape): the nearest disc's distance less its radius."""
+    c, s = np.cos(th)[..., None], np.sin(th)[..., None]
+    dx = x[..., None] + c * fp.centers_x
+    dy = y[..., None] + s * fp.centers_x
+    return cmap.distance(dx, dy).min(axis=-1) - fp.radius
+
+
+def _finite_pose(pose: Pose) -> bool:
+    return math.isfinite(pose.x) and math.isfinite(pose.y) and math.isfinite(pose.heading)
+
+
+def to_world(points_body: np.ndarray, pose: Pose) -> np.ndarray:
+    """Body-frame points (N, ≥2) to world-frame (N, 2) [m]."""
+    c, s = math.cos(pose.heading), math.sin(pose.heading)
+    px, py = points_body[:, 0], points_body[:, 1]
+    return np.stack([pose.x + c * px - s * py, pose.y + s * px + c * py], axis=1)
+
+
+# ----------------------------------------------------------------------------- the shared controller shell
+
+
+@dataclass
+class BaselineInfo:
+    """What the simulation reads from a controller after a step (like the Navigator's ``last``)."""
+
+    intrusion: float = 0.0
+    fault: str = ""
+    blocked_s: float = 0.0
+    note: str = ""
+
+
+def _memory_factory(params: Params) -> Any:
+    from ..memory import ObstacleMemory
+
+    return ObstacleMemory(params)
+
+
+class BaselineController:
+    """The shell every peer shares: obstacle memory, clearance map, limits, NaN stop, blocked timer.
+
+    Subclasses implement :meth:`plan` (wanted wheel speeds from the clearance map) and may leave the
+    guard on. ``memory_factory`` is for tests that feed points straight in; by default the same
+    ObstacleMemory as wcnav's.
+    """
+
+    name = "baseline"
+    guard = True
+
+    def __init__(self, params: Params, memory_factory: Callable[[Params], Any] | None = None) -> None:
+        self.params = params
+        self.wc = params.wheelchair
+        self.dt = 1.0 / params.supervisor.control_hz
+        self.footprint = Footprint.of(self.wc)
+        self.memory = (memory_factory or _memory_factory)(params)
+        self.wheels = (0.0, 0.0)  # the last command sent (the drive applies exactly this: same limits)
+        self.last = BaselineInfo()
+        self._still_since: float | None = None
+        self._map: ClearanceMap | None = None
+        self._map_key: tuple[float, float, float] | None = None
+        self.margin = 0.03  # [m] clearance kept around the body; subclasses set it from their params
+        self.guard_horizon_s = 0.6  # [s]
+
+    # -- obstacle points
+    def _obstacle_points(self, observation: Observation, pose: Pose, t: float) -> np.ndarray:
+        """Remembered obstacle points below the body's top, world frame (N, 2) [m]."""
+        self.memory.update(observation, pose, t)
+        pts = np.asarray(self.memory.points_body(pose, t), dtype=float).reshape(-1, 3)
+        pts = pts[np.isfinite(pts).all(axis=1)]
+        pts = pts[pts[:, 2] < self.wc.height]
+        return to_world(pts, pose)
+
+    def _clearance_map(self, observation: Observation, pose: Pose, t: float) -> ClearanceMap:
+        # The memory changes only when a frame arrives: the map (in the world frame) is rebuilt then, or
+        # when the chair has moved far enough from the window's centre to need re-centring.
+        if (
+            self._map is not None
+            and self._map_key is not None
+            and self._map_key[0] == observation.stamp
+            and math.hypot(pose.x - self._map_key[1], pose.y - self._map_key[2]) < 0.5
+        ):
+            return self._map
+        pts = self._obstacle_points(observation, pose, t)
+        self._map = ClearanceMap(pts, (pose.x, pose.y), self.map_half_size(), self.map_cell())
+        self._map_key = (observation.stamp, pose.x, pose.y)
+        return self._map
+
+    def map_half_size(self) -> float:
+        return min(self.params.dvz.memory_radius, 4.0)
+
+    def map_cell(self) -> float:
+        return 0.025
+
+    # -- the control step
+    def step(self, observation: Observation, pose: Pose, target: tuple[float, float] | None, t: float) -> WheelCommand:
+        if target is None or not _finite_pose(pose) or not all(math.isfinite(c) for c in target):
+            return self._send((0.0, 0.0), Mode.STOP, "no valid pose or target", t)
+        if observation.blind:
+            return self._send((0.0, 0.0), Mode.STOP, "sensor blind", t)
+        cmap = self._clearance_map(observation, pose, t)
+        v_now, w_now = wheels_to_body(*self.wheels, self.wc.wheelbase)
+        wanted = self.plan(cmap, pose, (float(target[0]), float(target[1])), v_now, w_now, t)
+        if not all(math.isfinite(x) for x in wanted):
+            return self._send((0.0, 0.0), Mode.STOP, "non-finite command", t)
+        if self.guard:
+            wanted = self._guarded(cmap, pose, wanted)
+        return self._send(wanted, Mode.FLC, "", t)
+
+    def plan(
+        self, cmap: ClearanceMap, pose: Pose, target: tuple[float, float], v: float, w: float, t: float
+    ) -> tuple[float, float]:
+        """Wanted wheel speeds (v_left, v_right) [m/s]; subclasses implement."""
+        raise NotImplementedError
+
+    def _arc_clear(self, cmap: ClearanceMap, pose: Pose, v: float, w: float) -> bool:
+        x, y, th, _ = predict_arcs(pose, np.array([v]), np.array([w]), self.guard_horizon_s, 0.05)
+        return bool(footprint_clearance(cmap, self.footprint, x, y, th).min() > self.margin)
+
+    def _guarded(self, cmap: ClearanceMap, pose: Pose, wanted: tuple[float, float]) -> tuple[float, float]:
+        """The footprint guard: keep the command if its arc stays clear, else turn on the spot or stop."""
+        v, w = wheels_to_body(*wanted, self.wc.wheelbase)
+        if abs(v) < 1e-6 and abs(w) < 1e-6:
+            return (0.0, 0.0)
+        if self._arc_clear(cmap, pose, v, w):
+            return wanted
+        if abs(w) > 1e-6 and self._arc_clear(cmap, pose, 0.0, w):
+            return body_to_wheels(0.0, w, self.wc.wheelbase)
+        return (0.0, 0.0)
+
+    def _send(self, wanted: tuple[float, float], mode: Mode, reason: str, t: float) -> WheelCommand:
+        wc = self.wc
+        out = limit_wheel_speeds(self.wheels, wanted, wc.max_wheel_speed, wc.max_accel, wc.max_decel, self.dt)
+        if not all(math.isfinite(x) for x in out):  # never reached: the limiter returns finite values
+            out = (0.0, 0.0)
+        self.wheels = out
+        v, w = wheels_to_body(*out, wc.wheelbase)
+        if abs(v) < 0.02 and abs(w) < 0.05:
+            self._still_since = t if self._still_since is None else self._still_since
+        else:
+            self._still_since = None
+        self.last = BaselineInfo(blocked_s=0.0 if self._still_since is None else t - self._still_since, note=reason)
+        if mode is Mode.STOP or (out[0] == 0.0 and out[1] == 0.0):
+            return WheelCommand(out[0], out[1], Mode.STOP, reason)
+        return WheelCommand(out[0], out[1], mode, reason)
+
+
+def _goal_brake_speed(pose: Pose, target: tuple[float, float], decel: float) -> float:
+    """The largest speed from which the chair still stops on the target [m/s]: sqrt(2 · d · decel)."""
+    return math.sqrt(2.0 * max(0.0, math.hypot(target[0] - pose.x, target[1] - pose.y)) * decel)
+
+
+# ----------------------------------------------------------------------------- DWA
+
+
+@dataclass(frozen=True)
+class DwaParams:
+    """The Dynamic Window Approach's parameters (Fox et al. 1997; names after the paper)."""
+
+    v_samples: int = 9  # samples of v in the window
+    w_samples: int = 21  # samples of w in the window
+    window_s: float = 0.5  # [s] the window holds the speeds reachable in this time
+    horizon_s: float = 2.5  # [s] arcs are simulated this far
+    sim_dt: float = 0.1  # [s] step along the arcs
+    heading_gain: float = 1.0  # α
+    clearance_gain: float = 0.5  # β
+    velocity_gain: float = 0.4  # γ
+    clearance_cap_m: float = 1.0  # [m] clearance beyond this scores the same
+    margin_m: float = 0.03  # [m] an arc closer than this to an obstacle is a contact
+    w_max: float = 1.0  # [rad/s]
+    decel_fraction: float = 0.8  # braking admissibility uses this fraction of max_decel
+
+
+class DwaController(BaselineController):
+    """The Dynamic Window Approach: the best admissible circular arc in the reachable velocity window."""
+
+    name = "dwa"
+    guard = False  # every scored arc is already checked for contact
+
+    def __init__(self, params: Params, dwa: DwaParams | None = None, memory_factory: Callable[[Params], Any] | None = None) -> None:
+        super().__init__(params, memory_factory)
+        self.cfg = dwa or DwaParams()
+        self.margin = self.cfg.margin_m
+
+    def window(self, v: float, w: float) -> tuple[np.ndarray, np.ndarray]:
+        """The (v, w) samples [m/s, rad/s] reachable within ``window_s`` that the wheels can follow (flattened)."""
+        c, wc = self.cfg, self.wc
+        half_l = wc.wheelbase / 2.0
+        v_max = wc.max_wheel_speed
+        w_cap = min(c.w_max, v_max / half_l)
+        dv_up, dv_down = wc.max_accel * c.window_s, wc.max_decel * c.window_s
+        # A wheel's acceleration limit bounds the body's angular acceleration by 2 a / L.
+        dw = 2.0 * wc.max_accel / wc.wheelbase * c.window_s
+        vs = np.linspace(max(0.0, v - dv_down), min(v_max, v + dv_up), c.v_samples)
+        ws = np.linspace(max(-w_cap, w - dw), min(w_cap, w + dw), c.w_samples)
+        ws = np.union1d(ws, [0.0]) if ws[0] < 0.0 < ws[-1] else ws
+        vv, ww = np.meshgrid(np.union1d(vs, [0.0]) if vs[0] == 0.0 else vs, ws, indexing="ij")
+        vv, ww = vv.ravel(), ww.ravel()
+        ok = np.abs(vv) + np.abs(ww) * half_l <= v_max + 1e-9  # both wheels within the cap
+        return vv[ok], ww[ok]
+
+    def plan(
+        self, cmap: ClearanceMap, pose: Pose, target: tuple[float, float], v: float, w: float, t: float
+    ) -> tuple[float, float]:
+        c, wc = self.cfg, self.wc
+        vs, ws = self.window(v, w)
+        if len(vs) == 0:
+            return (0.0, 0.0)
+        x, y, th, times = predict_arcs(pose, vs, ws, c.horizon_s, c.sim_dt)
+        clear = footprint_clearance(cmap, self.footprint, x, y, th)  # (K, S)
+        hit = clear <= c.margin_m
+        first_hit = np.where(hit.any(axis=1), times[np.argmax(hit, axis=1)] - c.sim_dt, np.inf)
+        # Admissible: the chair can brake before the first contact (Fox et al., Eq. 13), and no contact
+        # at all while turning on the spot (there is no braking distance for the rear's swing).
+        decel = wc.max_decel * c.decel_fraction
+        dist = np.where(np.isinf(first_hit), np.inf, np.abs(vs) * np.maximum(first_hit, 0.0))
+        admissible = vs**2 <= 2.0 * decel * dist
+        admissible &= ~(hit.any(axis=1) & (np.abs(vs) < 1e-6))
+        admissible &= ~hit[:, 0]
+        if not admissible.any():
+            return (0.0, 0.0)
+        # heading: the angle between the chair's heading at the arc's end and the direction to the target
+        bearing = np.arctan2(target[1] - y[:, -1], target[0] - x[:, -1])
+        err = np.abs(np.angle(np.exp(1j * (bearing - th[:, -1]))))
+        heading = 1.0 - err / math.pi
+        clearance = np.minimum(clear.min(axis=1), c.clearance_cap_m)
+        velocity = vs / max(wc.max_wheel_speed, 1e-9)
+
+        def norm(a: np.ndarray) -> np.ndarray:
+            sel = a[admissible]
+            lo, hi = sel.min(), sel.max()
+            return (a - lo) / (hi - lo) if hi - lo > 1e-9 else np.zeros_like(a)
+
+        score = c.heading_gain * norm(heading) + c.clearance_gain * norm(clearance) + c.velocity_gain * norm(velocity)
+        score = np.where(admissible, score, -np.inf)
+        k = int(np.argmax(score))
+        v_best, w_best = float(vs[k]), float(ws[k])
+        v_best = min(v_best, _goal_brake_speed(pose, target, decel))
+        return body_to_wheels(v_best, w_best, wc.wheelbase)
+
+
+# ----------------------------------------------------------------------------- APF
+
+
+@dataclass(frozen=True)
+class ApfParams:
+    """The artificial potential field's parameters (Khatib 1986, planar, for a differential drive)."""
+
+    k_att: float = 1.0  # attractive gain [1/m] (quadratic within att_radius_m, conic beyond)
+    att_radius_m: float = 1.0  # [m]
+    k_rep: float = 0.15  # repulsive gain [m²]
+    influence_m: float = 0.8  # d0 [m]: points farther than this from the body do not repel
+    k_w: float = 1.5  # turn rate per radian of heading error [1/s]
+    w_max: float = 1.0  # [rad/s]
+    margin_m: float = 0.03  # [m] the guard's clearance
+    decel_fraction: float = 0.8  # the braking law uses this fraction of max_decel
+    max_points: int = 3000  # repulsion uses at most this many of the nearest points
+
+
+class ApfController(BaselineController):
+    """The artificial potential field: steer along attraction to the target plus repulsion from points."""
+
+    name = "apf"
+
+    def __init__(self, params: Params, apf: ApfParams | None = None, memory_factory: Callable[[Params], Any] | None = None) -> None:
+        super().__init__(params, memory_factory)
+        self.cfg = apf or ApfParams()
+        self.margin = self.cfg.margin_m
+        self._points = np.zeros((0, 2))
+
+    def _obstacle_points(self, observation: Observation, pose: Pose, t: float) -> np.ndarray:
+        self._points = super()._obstacle_points(observation, pose, t)
+        return self._points
+
+    def force(self, pose: Pose, target: tuple[float, float]) -> tuple[float, float]:
+        """The total force (Fx, Fy) in the world frame at the chair's pose."""
+        c = self.cfg
+        gx, gy = target[0] - pose.x, target[1] - pose.y
+        dg = math.hypot(gx, gy)
+        # quadratic potential near the target, conic (constant pull) beyond att_radius
+        scale = c.k_att if dg <= c.att_radius_m else c.k_att * c.att_radius_m / dg
+        fx, fy = scale * gx, scale * gy
+        pts = self._points
+        if len(pts):
+            # distance from each point to the body's nearest disc surface
+            ch, sh = math.cos(pose.heading), math.sin(pose.heading)
+            cx = pose.x + ch * self.footprint.centers_x
+            cy = pose.y + sh * self.footprint.centers_x
+            dx = pts[:, 0, None] - cx[None, :]
+            dy = pts[:, 1, None] - cy[None, :]
+            dc = np.hypot(dx, dy)
+            j = np.argmin(dc, axis=1)
+            rows = np.arange(len(pts))
+            d = np.maximum(dc[rows, j] - self.footprint.radius, 0.02)
+            near = d < c.influence_m
+            if near.any():
+                d_n = d[near]
+                ux = -dx[rows, j][near] / dc[rows, j][near]
+                uy = -dy[rows, j][near] / dc[rows, j][near]
+                mag = c.k_rep * (1.0 / d_n - 1.0 / c.influence_m) / d_n**2
+                # Each point stands for a voxel of surface: normalise by the count so that a dense wall
+                # and a sparse one push alike (otherwise the gain depends on the sensor's resolution).
+                weight = 1.0 / max(1.0, math.sqrt(near.sum()))
+                fx += weight * float(np.sum(mag * ux))
+                fy += weight * float(np.sum(mag * uy))
+        return fx, fy
+
+    def plan(
+        self, cmap: ClearanceMap, pose: Pose, target: tuple[float, float], v: float, w: float, t: float
+    ) -> tuple[float, float]:
+        c, wc = self.cfg, self.wc
+        fx, fy = self.force(pose, target)
+        if math.hypot(fx, fy) < 1e-9:
+            return (0.0, 0.0)
+        err = wrap_angle(math.atan2(fy, fx) - pose.heading)
+        w_cmd = max(-c.w_max, min(c.w_max, c.k_w * err))
+        # speed: along the force when facing it, and never faster than the chair can brake within the
+        # free distance straight ahead (the clearance map's distance from the front disc)
+        decel = wc.max_decel * c.decel_fraction
+        ahead = self._free_ahead(cmap, pose)
+        v_cmd = wc.max_wheel_speed * max(0.0, math.cos(err)) ** 2
+        v_cmd = min(v_cmd, math.sqrt(2.0 * decel * max(0.0, ahead - c.margin_m)), _goal_brake_speed(pose, target, decel))
+        return body_to_wheels(v_cmd, w_cmd, wc.wheelbase)
+
+    def _free_ahead(self, cmap: ClearanceMap, pose: Pose) -> float:
+        """How far [m] the body can go straight ahead before its discs come within the margin."""
+        s = np.arange(0.0, 3.0, 0.05)
+        x = pose.x + s * math.cos(pose.heading)
+        y = pose.y + s * math.sin(pose.heading)
+        clear = footprint_clearance(cmap, self.footprint, x, y, np.full_like(s, pose.heading))
+        bad = np.nonzero(clear <= self.cfg.margin_m)[0]
+        return float(s[bad[0]]) if len(bad) else 3.0
+
+
+# ----------------------------------------------------------------------------- VFH+
+
+
+@dataclass(frozen=True)
+class VfhParams:
+    """VFH+'s parameters (Ulrich & Borenstein 1998; names after the paper)."""
+
+    sector_deg: float = 5.0  # α
+    window_m: float = 3.0  # radius of the active window [m]
+    safety_m: float = 0.08  # d_s, added to the body's half width for the enlargement angle [m]
+    tau_low: float = 0.3  # binary histogram thresholds (hysteresis), on magnitudes a - b d² with a = 1
+    tau_high: float = 0.6
+    wide_valley_sectors: int = 16  # s_max
+    mu_target: float = 5.0  # μ1
+    mu_heading: float = 2.0  # μ2
+    mu_previous: float = 2.0  # μ3
+    k_w: float = 1.5  # turn rate per radian of heading error [1/s]
+    w_max: float = 1.0  # [rad/s]
+    margin_m: float = 0.03  # [m] the guard's clearance
+    decel_fraction: float = 0.8
+    h_m: float = 3.0  # the speed falls to zero as the heading sector's smoothed magnitude reaches h_m
+
+
+class VfhController(BaselineController):
+    """VFH+: the candidate direction of least cost among the free valleys of a masked polar histogram."""
+
+    name = "vfh"
+
+    def __init__(self, params: Params, vfh: VfhParams | None = None, memory_factory: Callable[[Params], Any] | None = None) -> None:
+        super().__init__(params, memory_factory)
+        self.cfg = vfh or VfhParams()
+        self.margin = self.cfg.margin_m
+        self.n_sectors = round(360.0 / self.cfg.sector_deg)
+        self._binary = np.zeros(self.n_sectors, dtype=bool)
+        self._previous: float | None = None  # previous chosen direction [rad, world]
+        self._points = np.zeros((0, 2))
+
+    def _obstacle_points(self, observation: Observation, pose: Pose, t: float) -> np.ndarray:
+        self._points = super()._obstacle_points(observation, pose, t)
+        return self._points
+
+    def histogram(self, pose: Pose) -> np.ndarray:
+        """The primary polar histogram H^p (n_sectors,), sector k covering world angles [k α, (k+1) α)."""
+        c = self.cfg
+        h = np.zeros(self.n_sectors)
+        pts = self._points
+        if not len(pts):
+            return h
+        dx, dy = pts[:, 0] - pose.x, pts[:, 1] - pose.y
+        d = np.hypot(dx, dy)
+        keep = (d < c.window_m) & (d > 1e-3)
+        if not keep.any():
+            return h
+        dx, dy, d = dx[keep], dy[keep], d[keep]
+        beta = np.mod(np.arctan2(dy, dx), 2 * math.pi)
+        r = self.wc.width / 2.0 + c.safety_m
+        gamma = np.arcsin(np.clip(r / np.maximum(d, r), 0.0, 1.0))  # enlargement angle
+        mag = 1.0 - (d / c.window_m) ** 2  # a - b d² with a = 1, b = 1 / window²
+        alpha = math.radians(c.sector_deg)
+        centers = (np.arange(self.n_sectors) + 0.5) * alpha
+        # a point adds to every sector whose centre lies within its enlargement angle
+        diff = np.abs(np.angle(np.exp(1j * (centers[None, :] - beta[:, None]))))
+        inside = diff <= gamma[:, None]
+        h = (inside * mag[:, None]).sum(axis=0)
+        # Each memory voxel is a point of surface: scale by the voxel size so the thresholds do not
+        # depend on the memory's resolution (a 5 cm voxel counts 1).
+        return h * (self.params.dvz.memory_voxel / 0.05)
+
+    def plan(
+        self, cmap: ClearanceMap, pose: Pose, target: tuple[float, float], v: float, w: float, t: float
+    ) -> tuple[float, float]:
+        c, wc = self.cfg, self.wc
+        hp = self.histogram(pose)
+        # binary histogram with hysteresis
+        binary = np.where(hp > c.tau_high, True, np.where(hp < c.tau_low, False, self._binary))
+        self._binary = binary
+        # masked histogram: a differential drive turns on the spot, so the turning-radius mask only blocks
+        # sectors behind an obstacle beside the chair when moving fast; with r = v / w_max:
+        masked = binary.copy()
+        r_turn = abs(v) / c.w_max if c.w_max > 0 else 0.0
+        if r_turn > 0.05 and len(self._points):
+            masked |= self._turn_mask(pose, r_turn)
+        free = ~masked
+        alpha = math.radians(c.sector_deg)
+        k_target = int(np.mod(math.atan2(target[1] - pose.y, target[0] - pose.x), 2 * math.pi) // alpha)
+        k_heading = int(np.mod(pose.heading, 2 * math.pi) // alpha) % self.n_sectors
+        if not free.any():
+            return (0.0, 0.0)
+        candidates = self._candidates(free, k_target)
+        k_prev = k_heading if self._previous is None else int(np.mod(self._previous, 2 * math.pi) // alpha)
+        n = self.n_sectors
+
+        def delta(a: int, b: int) -> int:
+            d = abs(a - b) % n
+            return min(d, n - d)
+
+        costs = [c.mu_target * delta(k, k_target) + c.mu_heading * delta(k, k_heading) + c.mu_previous * delta(k, k_prev) for k in candidates]
+        k_best = candidates[int(np.argmin(costs))]
+        direction = (k_best + 0.5) * alpha
+        if k_best == k_target:
+            direction = math.atan2(target[1] - pose.y, target[0] - pose.x)
+        self._previous = direction
+        err = wrap_angle(direction - pose.heading)
+        w_cmd = max(-c.w_max, min(c.w_max, c.k_w * err))
+        h_c = float(hp[k_heading])
+        decel = wc.max_decel * c.decel_fraction
+        v_cmd = wc.max_wheel_speed * (1.0 - min(h_c, c.h_m) / c.h_m) * max(0.0, math.cos(err)) ** 2
+        v_cmd *= 1.0 - abs(w_cmd) / (2.0 * c.w_max)  # slow down in tight turns (VFH+'s speed law)
+        v_cmd = min(v_cmd, _goal_brake_speed(pose, target, decel))
+        return body_to_wheels(v_cmd, w_cmd, wc.wheelbase)
+
+    def _turn_mask(self, pose: Pose, r_turn: float) -> np.ndarray:
+        """Sectors blocked by an obstacle inside the left or right turning circle (VFH+'s masked histogram)."""
+        c = self.cfg
+        pts = self._points
+        ch, sh = math.cos(pose.heading), math.sin(pose.heading)
+        dx, dy = pts[:, 0] - pose.x, pts[:, 1] - pose.y
+        lx, ly = ch * dx + sh * dy, -sh * dx + ch * dy  # body frame
+        r_s = self.wc.width / 2.0 + c.safety_m
+        d = np.hypot(lx, ly)
+        near = d < c.window_m
+        left_block = near & (np.hypot(lx, ly - r_turn) < r_turn + r_s)
+        right_block = near & (np.hypot(lx, ly + r_turn) < r_turn + r_s)
+        alpha = math.radians(c.sector_deg)
+        beta = np.arctan2(ly, lx)  # body-frame bearing
+        phi_left = float(beta[left_block & (beta > 0)].min()) if (left_block & (beta > 0)).any() else math.pi
+        phi_right = float(beta[right_block & (beta < 0)].max()) if (right_block & (beta < 0)).any() else -math.pi
+        rel = np.angle(np.exp(1j * ((np.arange(self.n_sectors) + 0.5) * alpha - pose.heading)))
+        return (rel > phi_left) | (rel < phi_right)
+
+    def _candidates(self, free: np.ndarray, k_target: int) -> list[int]:
+        """Candidate sectors: each valley's edges (offset s_max/2 into a wide valley) and the target's, if free."""
+        n, s_max = self.n_sectors, self.cfg.wide_valley_sectors
+        if free.all():
+            return [k_target]
+        out: list[int] = []
+        # rotate so that the array starts at an occupied sector: valleys never wrap then
+        start = int(np.argmin(free))
+        rolled = np.roll(free, -start)
+        k = 0
+        while k < n:
+            if not rolled[k]:
+                k += 1
+                continue
+            j = k
+            while j < n and rolled[j]:
+                j += 1
+            lo, hi = (k + start) % n, (j - 1 + start) % n
+            width = j - k
+            if width > s_max:
+                out += [(lo + s_max // 2) % n, (hi - s_max // 2) % n]
+                if free[k_target % n] and any((k + start + i) % n == k_target for i in range(width)):
+                    out.append(k_target % n)
+            else:
+                out.append((lo + width // 2) % n)
+            k = j
+        return out
+
+
+# ----------------------------------------------------------------------------- registry
+
+BASELINES: dict[str, type[BaselineController]] = {"dwa": DwaController, "apf": ApfController, "vfh": VfhController}
+
+
+def baseline_names() -> tuple[str, ...]:
+    return tuple(BASELINES)
+
+
+@dataclass
+class BaselineFactory:
+    """A picklable ``controller_factory(params)`` for :func:`wcnav_core.sim.loop.simulate`."""
+
+    name: str
+    kwargs: dict[str, Any] = field(default_factory=dict)
+
+    def __call__(self, params: Params) -> BaselineController:
+        try:
+            cls = BASELINES[self.name]
+        except KeyError:
+            raise ValueError(f"unknown baseline {self.name!r} (known: {', '.join(BASELINES)})") from None
+        return cls(params, **self.kwargs)
