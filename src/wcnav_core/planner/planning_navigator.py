@@ -1,0 +1,288 @@
+"""The planning navigator (issue 9): a global route on the local map, followed by the reactive Navigator.
+
+Each step: add the new Kinect frame to the local map (at the pose the frame was taken from), mark the
+chair's footprint free, replan when needed, and hand the route's waypoints to an inner
+:class:`wcnav_core.navigator.Navigator` (``set_route``). The inner navigator's FLC steers to the waypoints
+and its DVZ and supervisor still guard every step: the route only says where to go, never that it is safe.
+
+Replanning: at once when there is no route, when the target changes, or when the remaining route passes
+within the body's half width of a cell now occupied; otherwise at most every ``replan_period_s`` while the
+map keeps changing. Unknown floor is passable at a cost, so the chair explores around what it has not seen.
+When the search finds nothing for ``no_route_confirm_s`` (the map must agree with itself for a while, so a
+noise point or a person in a doorway does not end the run), the chair stops, ``no_route`` is True and the
+reason is "no route to the target"; that stop latches until :meth:`rearm` (or a new target).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy import ndimage
+
+from ..config import Params
+from ..types import Observation, Pose, WheelCommand
+from .floorplan import FloorPlan, load_floor_plan
+from .grid_search import cheapest_path, cost_grid, segment_cells, shorten_path
+from .local_map import LocalMap, circumscribed_radius
+from .params import PlannerParams
+
+NO_ROUTE_REASON = "no route to the target"
+_ESCAPE_COST = 50.0  # per metre: leaving the inflation is allowed, never preferred
+_TARGET_MOVED_M = 1e-6
+
+
+def hard_radius(params: Params, planner: PlannerParams) -> float:
+    """How close [m] the axle midpoint may come to an occupied cell: half the body width plus a margin."""
+    return params.wheelchair.width / 2 + planner.inflation_margin_m
+
+
+def soft_radius(params: Params, planner: PlannerParams) -> float:
+    """Where the wall-keeping cost ends [m]: the body's circumscribed radius unless set."""
+    if planner.soft_radius_m is not None:
+        return planner.soft_radius_m
+    return circumscribed_radius(params.wheelchair)
+
+
+class PlanningNavigator:
+    """Same interface as :class:`wcnav_core.navigator.Navigator`: ``step``, ``rearm``, ``fault``, ``last``;
+    plus ``route`` (the current plan, world (x, y) [m] from the chair to the target), ``no_route`` and
+    ``local_map``."""
+
+    def __init__(
+        self,
+        params: Params,
+        floor_plan: FloorPlan | str | Path | None = None,
+        *,
+        planner: PlannerParams | None = None,
+        inner: Any = None,
+    ) -> None:
+        """``floor_plan``: a loaded plan or the path of a map_server YAML (used from the first step).
+        ``inner``: the reactive navigator to feed (default: a new ``Navigator(params)``)."""
+        self.params = params
+        self.planner = planner or PlannerParams()
+        if isinstance(floor_plan, (str, Path)):
+            floor_plan = load_floor_plan(floor_plan)
+        self.floor_plan: FloorPlan | None = floor_plan
+        if inner is None:
+            from ..navigator import Navigator
+
+            inner = Navigator(params)
+        self.inner = inner
+        self.local_map: LocalMap | None = None
+        self._route: list[tuple[float, float]] = []
+        self._no_route = False
+        self._target: tuple[float, float] | None = None
+        self._fail_since: float | None = None
+        self._last_plan_t = -math.inf
+        self._planned_version = -1
+        self._last_frame_stamp: float | None = None
+        self._poses: deque[tuple[float, Pose]] = deque(maxlen=64)
+        self.plans = 0  # how many searches ran (for benchmarks and tests)
+
+    # --- the Navigator interface ---------------------------------------------------------------------------
+    @property
+    def last(self) -> Any:
+        """The inner navigator's StepInfo of the last step."""
+        return getattr(self.inner, "last", None)
+
+    @property
+    def route(self) -> list[tuple[float, float]]:
+        """The current plan: world (x, y) [m] from where the chair was when it was planned to the target."""
+        return list(self._route)
+
+    @property
+    def no_route(self) -> bool:
+        """True once the search has failed for ``no_route_confirm_s``: the chair is stopped for good."""
+        return self._no_route
+
+    def rearm(self) -> None:
+        """Clear a latched stop (the inner navigator's faults and "no route"); the map is kept."""
+        self._no_route = False
+        self._fail_since = None
+        self._route = []
+        self.inner.rearm()
+
+    def fault(self, reason: str) -> None:
+        """Latch a fault stop (passed to the inner navigator, which owns the fault latch)."""
+        self.inner.fault(reason)
+
+    def step(self, observation: Observation | None, pose: Pose, target: tuple[float, float] | None, t: float) -> WheelCommand:
+        """One control step: update the map, replan when needed, then the inner navigator's step."""
+        self._poses.append((t, pose))
+        if target is not None:
+            target = (float(target[0]), float(target[1]))
+            if self._target is None or math.dist(target, self._target) > _TARGET_MOVED_M:
+                self._set_target(target, pose)
+        self._ensure_map(pose, target)
+        assert self.local_map is not None
+        if observation is not None and not observation.blind and observation.stamp != self._last_frame_stamp:
+            if math.isfinite(observation.stamp):
+                self.local_map.integrate(observation.points, self._pose_at(observation.stamp, pose), self.params)
+                self._last_frame_stamp = observation.stamp
+        self.local_map.clear_footprint(pose, self.params.wheelchair)
+        if target is None:
+            return self.inner.step(observation, pose, target, t)
+        if self._no_route:
+            return WheelCommand.stop(NO_ROUTE_REASON)
+        if self._needs_plan(pose, t):
+            self._plan(pose, target, t)
+            if self._no_route:
+                return WheelCommand.stop(NO_ROUTE_REASON)
+        return self.inner.step(observation, pose, target, t)
+
+    # --- internals -------------------------------------------------------------------------------------------
+    def _set_target(self, target: tuple[float, float], pose: Pose) -> None:
+        self._target = target
+        self._no_route = False
+        self._fail_since = None
+        self._route = []
+        self._planned_version = -1
+        if self.local_map is not None:
+            m = self.planner.map_margin_m
+            self.local_map.ensure_covers(min(pose.x, target[0]) - m, min(pose.y, target[1]) - m,
+                                         max(pose.x, target[0]) + m, max(pose.y, target[1]) + m)
+
+    def _ensure_map(self, pose: Pose, target: tuple[float, float] | None) -> None:
+        if self.local_map is not None:
+            return
+        m = self.planner.map_margin_m
+        xs = [pose.x] + ([target[0]] if target else [])
+        ys = [pose.y] + ([target[1]] if target else [])
+        self.local_map = LocalMap(self.planner, (min(xs) - m, min(ys) - m, max(xs) + m, max(ys) + m))
+        if self.floor_plan is not None:
+            self.floor_plan.apply_to(self.local_map)
+
+    def _pose_at(self, stamp: float, fallback: Pose) -> Pose:
+        """The chair's pose when the frame was taken (the nearest control tick), so the map is not smeared."""
+        if not self._poses:
+            return fallback
+        return min(self._poses, key=lambda tp: abs(tp[0] - stamp))[1]
+
+    def _needs_plan(self, pose: Pose, t: float) -> bool:
+        assert self.local_map is not None
+        if not self._route or self._fail_since is not None:
+            return True
+        if self.local_map.version == self._planned_version:
+            return False
+        if t - self._last_plan_t >= self.planner.replan_period_s:
+            return True
+        return self._route_blocked(pose)
+
+    def _route_blocked(self, pose: Pose) -> bool:
+        """Whether the rest of the route (from the chair on) passes too close to an occupied cell."""
+        lm = self.local_map
+        assert lm is not None
+        pts = [(pose.x, pose.y), *self._remaining_waypoints(pose)]
+        r = hard_radius(self.params, self.planner)
+        occ = lm.occupied
+        rows, cols = lm.cell_of(np.array(pts))
+        k = math.ceil(r / lm.resolution)
+        for (r0, c0), (r1, c1) in zip(zip(rows, cols), zip(rows[1:], cols[1:])):
+            sr, sc = segment_cells((int(r0), int(c0)), (int(r1), int(c1)))
+            lo_r, hi_r = max(min(sr.min(), sr.max()) - k, 0), min(sr.max() + k + 1, occ.shape[0])
+            lo_c, hi_c = max(sc.min() - k, 0), min(sc.max() + k + 1, occ.shape[1])
+            orr, occ_c = np.nonzero(occ[lo_r:hi_r, lo_c:hi_c])
+            if not len(orr):
+                continue
+            orr, occ_c = orr + lo_r, occ_c + lo_c
+            d2 = (orr[None, :] - sr[:, None]) ** 2 + (occ_c[None, :] - sc[:, None]) ** 2
+            if d2.min() * lm.resolution**2 < r * r:
+                return True
+        return False
+
+    def _remaining_waypoints(self, pose: Pose) -> list[tuple[float, float]]:
+        """The route's points after the one nearest the chair."""
+        if len(self._route) < 2:
+            return list(self._route)
+        d = [math.hypot(x - pose.x, y - pose.y) for x, y in self._route]
+        i = int(np.argmin(d))
+        return list(self._route[i + 1 :]) if i + 1 < len(self._route) else [self._route[-1]]
+
+    def _plan(self, pose: Pose, target: tuple[float, float], t: float) -> None:
+        lm = self.local_map
+        assert lm is not None
+        self.plans += 1
+        self._last_plan_t = t
+        self._planned_version = lm.version
+        cells = self._search(pose, target)
+        if cells is None:
+            if self._fail_since is None:
+                self._fail_since = t
+            if t - self._fail_since >= self.planner.no_route_confirm_s:
+                self._no_route = True
+                self._route = []
+            return
+        self._fail_since = None
+        centers = lm.cell_center(np.array([c[0] for c in cells]), np.array([c[1] for c in cells]))
+        route = [(pose.x, pose.y)] + [(float(x), float(y)) for x, y in centers[1:-1]] + [target]
+        self._route = route
+        self.inner.set_route(route[1:])
+
+    def _search(self, pose: Pose, target: tuple[float, float]) -> list[tuple[int, int]] | None:
+        """Cell path (rows, cols of the full map) from the chair to the target, or None."""
+        lm = self.local_map
+        assert lm is not None
+        p = self.planner
+        m = p.map_margin_m
+        lm.ensure_covers(min(pose.x, target[0]) - m, min(pose.y, target[1]) - m,
+                         max(pose.x, target[0]) + m, max(pose.y, target[1]) + m)
+        # search only the known part of the map plus a margin: beyond it everything is unknown anyway
+        known = lm.seen | lm.static_occupied | lm.static_free
+        kr, kc = np.nonzero(known)
+        pr, pc = lm.cell_of(np.array([[pose.x, pose.y], [target[0], target[1]]]))
+        margin = math.ceil(m / lm.resolution)
+        r0 = max(0, min(int(pr.min()), int(kr.min()) if len(kr) else int(pr.min())) - margin)
+        r1 = min(lm.shape[0], max(int(pr.max()), int(kr.max()) if len(kr) else int(pr.max())) + margin + 1)
+        c0 = max(0, min(int(pc.min()), int(kc.min()) if len(kc) else int(pc.min())) - margin)
+        c1 = min(lm.shape[1], max(int(pc.max()), int(kc.max()) if len(kc) else int(pc.max())) + margin + 1)
+        occ = lm.occupied[r0:r1, c0:c1]
+        unk = lm.unknown[r0:r1, c0:c1]
+        hr = hard_radius(self.params, p)
+        cost = cost_grid(occ, unk, lm.resolution, hard_radius=hr, soft_radius=soft_radius(self.params, p),
+                         soft_cost=p.soft_cost, unknown_cost=p.unknown_cost)
+        start = (int(pr[0]) - r0, int(pc[0]) - c0)
+        _free_start(cost, occ, start, lm.resolution, circumscribed_radius(self.params.wheelchair))
+        goals = _goal_cells(lm, target, p.goal_tolerance_m, (r0, c0), cost.shape)
+        path = cheapest_path(cost, start, goals)
+        if path is None:
+            return None
+        path = shorten_path(path, cost)
+        return [(r + r0, c + c0) for r, c in path]
+
+
+def _free_start(cost: np.ndarray, occupied: np.ndarray, start: tuple[int, int], resolution: float, radius: float) -> None:
+    """Let the chair leave where it stands: when the start cell itself is inside the inflation (the chair
+    stopped close to a wall), the inflated, not occupied cells around it within ``radius`` [m] that connect
+    to it become passable at a high cost, so it can back out instead of being told there is no route."""
+    if np.isfinite(cost[start]) or occupied[start]:
+        return
+    k = math.ceil(radius / resolution)
+    r0, r1 = max(0, start[0] - k), min(cost.shape[0], start[0] + k + 1)
+    c0, c1 = max(0, start[1] - k), min(cost.shape[1], start[1] + k + 1)
+    rr, cc = np.mgrid[r0:r1, c0:c1]
+    near = (rr - start[0]) ** 2 + (cc - start[1]) ** 2 <= k * k
+    window = cost[r0:r1, c0:c1]
+    escape = near & ~np.isfinite(window) & ~occupied[r0:r1, c0:c1]
+    labels, _ = ndimage.label(escape, structure=np.ones((3, 3)))
+    own = labels[start[0] - r0, start[1] - c0]
+    window[labels == own] = _ESCAPE_COST
+
+
+def _goal_cells(
+    lm: LocalMap, target: tuple[float, float], tolerance: float, offset: tuple[int, int], shape: tuple[int, int]
+) -> list[tuple[int, int]]:
+    """Cells of the cropped grid within ``tolerance`` [m] of the target (at least the target's own cell)."""
+    tr, tc = lm.cell_of(np.array([target]))
+    k = math.ceil(tolerance / lm.resolution)
+    out = []
+    for dr in range(-k, k + 1):
+        for dc in range(-k, k + 1):
+            if (dr == 0 and dc == 0) or math.hypot(dr, dc) * lm.resolution <= tolerance:
+                r, c = int(tr[0]) + dr - offset[0], int(tc[0]) + dc - offset[1]
+                if 0 <= r < shape[0] and 0 <= c < shape[1]:
+                    out.append((r, c))
+    return out

@@ -1,0 +1,99 @@
+"""The weighted grid search (issue 9): inflation by the body, unknown passable at a cost, shortcuts."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+
+from wcnav_core.planner.grid_search import cheapest_path, clearance_grid, cost_grid, segment_cells, shorten_path
+
+RES = 0.1
+
+
+def costs(occ: np.ndarray, unknown: np.ndarray | None = None, hard: float = 0.35, soft: float = 0.35) -> np.ndarray:
+    unknown = np.zeros_like(occ) if unknown is None else unknown
+    return cost_grid(occ, unknown, RES, hard_radius=hard, soft_radius=soft, soft_cost=4.0, unknown_cost=1.0)
+
+
+def test_clearance_is_the_distance_to_the_nearest_occupied_cell() -> None:
+    occ = np.zeros((5, 5), bool)
+    occ[2, 2] = True
+    d = clearance_grid(occ, RES)
+    assert d[2, 2] == 0.0 and math.isclose(d[2, 4], 0.2) and math.isclose(d[0, 0], math.hypot(0.2, 0.2))
+    assert np.isinf(clearance_grid(np.zeros((3, 3), bool), RES)).all()
+
+
+def test_inflation_makes_cells_near_obstacles_lethal_and_soft_cost_falls_off() -> None:
+    occ = np.zeros((1, 20), bool)
+    occ[0, 0] = True
+    c = cost_grid(occ, np.zeros_like(occ), RES, hard_radius=0.3, soft_radius=0.8, soft_cost=4.0, unknown_cost=1.0)
+    assert np.isinf(c[0, :3]).all()  # 0, 0.1, 0.2 m
+    assert c[0, 3] > c[0, 5] > c[0, 7] > 1.0  # falls off with distance
+    assert c[0, 8:].tolist() == [1.0] * 12  # open floor beyond the soft radius
+
+
+def test_path_goes_through_the_gap_of_a_wall() -> None:
+    occ = np.zeros((40, 40), bool)
+    occ[20, :] = True
+    occ[20, 30:39] = False  # a 0.9 m gap near one end
+    path = cheapest_path(costs(occ), (5, 5), [(35, 5)])
+    assert path is not None and path[0] == (5, 5) and path[-1] == (35, 5)
+    crossing = [c for r, c in path if r == 20]
+    assert crossing and all(30 + 3 <= c <= 38 - 3 for c in crossing)  # through the gap, kept off its posts
+
+
+def test_a_gap_narrower_than_the_body_is_not_a_route() -> None:
+    occ = np.zeros((40, 40), bool)
+    occ[20, :] = True
+    occ[20, 18:23] = False  # 0.5 m: narrower than 2 x 0.35 m
+    assert cheapest_path(costs(occ), (5, 5), [(35, 5)]) is None
+
+
+def test_walled_in_goal_has_no_route_even_through_unknown() -> None:
+    occ = np.zeros((40, 40), bool)
+    occ[25:36, 25] = occ[25:36, 35] = occ[25, 25:36] = occ[35, 25:36] = True
+    unknown = np.ones_like(occ)
+    assert cheapest_path(costs(occ, unknown), (5, 5), [(30, 30)]) is None
+
+
+def test_unknown_is_passable_but_known_floor_is_preferred() -> None:
+    occ = np.zeros((30, 30), bool)
+    unknown = np.zeros_like(occ)
+    unknown[:, 10:20] = True  # an unknown band across the straight line...
+    unknown[:3, 10:20] = False  # ...with a known-free strip along one edge
+    straight = cheapest_path(costs(occ, unknown), (15, 2), [(15, 27)])
+    assert straight is not None  # unknown costs, it does not block
+    all_unknown = np.ones_like(occ)
+    assert cheapest_path(costs(occ, all_unknown), (15, 2), [(15, 27)]) is not None
+    # a long way round over known floor wins when the unknown stretch is costly enough
+    c = cost_grid(occ, unknown, RES, hard_radius=0.0, soft_radius=0.0, soft_cost=0.0, unknown_cost=5.0)
+    detour = cheapest_path(c, (15, 2), [(15, 27)])
+    assert detour is not None and all(not unknown[p] for p in detour)
+
+
+def test_cheapest_of_several_goals_and_blocked_start() -> None:
+    occ = np.zeros((20, 20), bool)
+    c = costs(occ, hard=0.0, soft=0.0)
+    path = cheapest_path(c, (0, 0), [(19, 19), (0, 5)])
+    assert path is not None and path[-1] == (0, 5)
+    c[0, 0] = np.inf
+    assert cheapest_path(c, (0, 0), [(0, 5)]) is None
+
+
+def test_shortcut_keeps_the_ends_and_never_crosses_lethal_cells() -> None:
+    occ = np.zeros((40, 40), bool)
+    occ[10:30, 20] = True
+    c = costs(occ, hard=0.3, soft=0.3)
+    path = cheapest_path(c, (20, 5), [(20, 35)])
+    assert path is not None
+    short = shorten_path(path, c)
+    assert short[0] == path[0] and short[-1] == path[-1]
+    assert 2 < len(short) < len(path) / 3
+    for a, b in itertools.pairwise(short):
+        rows, cols = segment_cells(a, b)
+        assert np.isfinite(c[rows, cols]).all()
+    length = sum(math.dist(a, b) for a, b in itertools.pairwise(short))
+    raw = sum(math.dist(a, b) for a, b in itertools.pairwise(path))
+    assert length <= raw + 1e-9
