@@ -222,17 +222,21 @@ class FlcParams(_Section):
 
     SECTION = "flc"
     d_max: float = param(10.0, "m", "Largest distance of the navigation area (the VL shoulder)", lo=0.1, hi=1000.0)
+    # Defaults chosen by driving the tracker with the kinematics alone from 200 random starts
+    # (tests/unit/test_flc.py): an S peak at 0.4 m and S = 0.1 m/s make the last approach take ~3 s
+    # instead of ~10 s with (0.6 m, 0.1 m/s), while VS x PL (S, B) still turns tightly enough that no
+    # start needs a full loop; VB = 0.7 m/s keeps 30 % headroom under the 1.0 m/s wheel limit.
     distance_peaks: tuple[float, ...] = param(
-        (0.0, 0.6, 1.5, 3.0, 5.0), "m", "Peaks of the sets VS S M L VL (triangles between neighbours; VL a shoulder to d_max)"
+        (0.0, 0.4, 1.2, 2.5, 4.0), "m", "Peaks of the sets VS S M L VL (triangles between neighbours; VL a shoulder to d_max)"
     )
     angle_peaks_deg: tuple[float, ...] = param(
         (-120.0, -60.0, -20.0, 0.0, 20.0, 60.0, 120.0), "deg", "Peaks of the sets NL NM NS Z PS PM PL (outer sets are shoulders)"
     )
     z: float = param(0.0, "m/s", "Output singleton Z (zero)", lo=-1.8, hi=1.8)
     s: float = param(0.1, "m/s", "Output singleton S (small)", lo=-1.8, hi=1.8)
-    m: float = param(0.25, "m/s", "Output singleton M (medium)", lo=-1.8, hi=1.8)
-    b: float = param(0.45, "m/s", "Output singleton B (big)", lo=-1.8, hi=1.8)
-    vb: float = param(0.6, "m/s", "Output singleton VB (very big)", lo=-1.8, hi=1.8)
+    m: float = param(0.3, "m/s", "Output singleton M (medium)", lo=-1.8, hi=1.8)
+    b: float = param(0.5, "m/s", "Output singleton B (big)", lo=-1.8, hi=1.8)
+    vb: float = param(0.7, "m/s", "Output singleton VB (very big)", lo=-1.8, hi=1.8)
 
     def _check(self) -> None:
         if len(self.distance_peaks) != 5:
@@ -258,8 +262,11 @@ class DvzParams(_Section):
     zone_height: float | None = param(None, "m", "Top of the security zone (default: body height + 0.05)", lo=0.05, hi=3.0, optional=True)
     origin_height: float | None = param(None, "m", "Height z0 of the zone origin O (default: half the zone height)", lo=0.0, hi=3.0, optional=True)
     origin_back: float | None = param(None, "m", "Distance of the zone origin O behind the axle (derived when unset)", lo=-2.0, hi=3.0, optional=True)
-    i_flc_to_dvz: float = param(0.02, "", "Intrusion above which the DVZ takes over", lo=0.0, hi=1e6, lo_open=True)
-    i_dvz_to_flc: float = param(0.005, "", "Intrusion below which the FLC returns", lo=0.0, hi=1e6)
+    # I = sum (d_h/d - 1) dth dph does not depend on the bin size; a 0.15 m pole 0.45 m ahead of
+    # the bumper at 0.7 m/s gives I ~ 0.014, so 0.02 let the FLC drive on until the swept-footprint
+    # check had to stop the chair. 0.002 hands over at first real contact.
+    i_flc_to_dvz: float = param(0.002, "", "Intrusion above which the DVZ takes over", lo=0.0, hi=1e6, lo_open=True)
+    i_dvz_to_flc: float = param(0.0005, "", "Intrusion below which the FLC returns", lo=0.0, hi=1e6)
     k_v: float = param(1.0, "", "Speed gain K_V of the avoidance law", lo=0.0, hi=1e6)
     k_r: float = param(1.0, "", "Steering gain K_r of the paper's law", lo=0.0, hi=1e9)
     w_s: float = param(0.8, "rad/s", "Avoidance turn rate W_s of the robust law", lo=0.0, hi=5.0)
@@ -268,9 +275,17 @@ class DvzParams(_Section):
     w_max: float = param(1.0, "rad/s", "Largest turn rate", lo=0.0, hi=10.0, lo_open=True)
     dw_max: float = param(3.0, "rad/s²", "Largest turn acceleration", lo=0.0, hi=50.0, lo_open=True)
     grid_deg: float = param(2.0, "deg", "Bin size of the (theta, phi) range grid", lo=0.25, hi=10.0)
+    # +-66 deg: with O at mid-height (0.725 m for the 1.45 m zone) a floor-level obstacle 0.33 m
+    # beside O (the body's side) is at -65 deg; the poles, where dth dph degenerates, stay out.
+    grid_elevation_deg: float = param(66.0, "deg", "Half-range of the grid's elevation: |phi| <= this", lo=5.0, hi=85.0)
+    ratio_y: float = param(math.sqrt(5.0) / 3.0, "", "Zone half-width ratio c_y / c_x (paper: sqrt5/3, O at the rear focus)", lo=0.05, hi=5.0, lo_open=True)
+    ratio_z: float | None = param(None, "", "Zone half-height ratio c_z / c_x (derived: tall enough to reach the floor and the zone top)", lo=0.05, hi=20.0, lo_open=True, optional=True)
     memory_s: float = param(4.0, "s", "How long unseen obstacle points are remembered", lo=HARD_MIN_MEMORY, hi=600.0)
     memory_voxel: float = param(0.05, "m", "Voxel size of the obstacle memory", lo=0.005, hi=0.5)
     memory_radius: float = param(4.5, "m", "Radius around the chair beyond which memory is dropped", lo=0.5, hi=50.0)
+    memory_keep_near: float = param(
+        0.3, "m", "Remembered points this close to the body never expire by age (a stopped chair keeps its door posts)", lo=0.0, hi=2.0
+    )
 
     def _check(self) -> None:
         if self.i_dvz_to_flc >= self.i_flc_to_dvz:

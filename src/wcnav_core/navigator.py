@@ -1,0 +1,253 @@
+"""The one loop step (DESIGN.md, "The loop"): observation + pose + target -> WheelCommand.
+
+Per step: obstacle memory update -> points relative to the zone origin O -> (th, ph) range grid ->
+I, S, J_a, F, G (dvz) -> FLC nominal command -> FLC/DVZ hysteresis -> avoidance law and its
+saturation -> swept-footprint check against the memory -> speed/accel limits. The simulator,
+the GUI and the live chair all call :meth:`Navigator.step`; target reached is the caller's call.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import dvz
+from .config import Params
+from .flc import FuzzyGoalTracker
+from .kinematics import body_to_wheels, wheels_to_body, wrap_angle
+from .memory import ObstacleMemory, sensor_view
+from .supervisor import Supervisor, swept_footprint_blocked
+from .types import Mode, Observation, Pose, WheelCommand
+
+_V_STOPPED = 0.02  # [m/s] below this (and |w| below 0.05 rad/s) the chair counts as stopped
+
+
+@dataclass(frozen=True)
+class StepInfo:
+    """What one step decided and why (for the GUI, logs and the simulator's result)."""
+
+    mode: Mode
+    intrusion: float
+    c_x: float  # [m]
+    v: float  # [m/s] commanded body speed
+    w: float  # [rad/s] commanded turn rate
+    blocked_s: float  # [s] how long the chair has been stopped by obstacles
+    fault: str
+    reason: str
+    t: float = 0.0
+    j_alpha: float = 0.0
+    f_x: float = 0.0
+    n_points: int = 0
+    tie_dir: int = 0
+    ranges: np.ndarray | None = field(default=None, repr=False, compare=False)
+    zone: np.ndarray | None = field(default=None, repr=False, compare=False)
+
+
+class Navigator:
+    """FLC goal tracking + 3D DVZ avoidance + supervisor, one :meth:`step` per control period."""
+
+    def __init__(self, params: Params, *, grid: dvz.RangeGrid | None = None, keep_arrays: bool = True) -> None:
+        self.params = params
+        self.geometry = dvz.zone_geometry(params)
+        self.grid = grid or dvz.RangeGrid.default(params.dvz)
+        self.shape = dvz.ZoneShape(self.geometry, self.grid)
+        self.flc = FuzzyGoalTracker(params.flc)
+        self.memory = ObstacleMemory(params.dvz, params.wheelchair)
+        self.visible = sensor_view(params.sensor)
+        self.supervisor = Supervisor(params)
+        self.keep_arrays = keep_arrays
+        self.route: list[tuple[float, float]] = []
+        self.timings_ms: dict[str, float] = {}
+        self._reset_state()
+
+    def _reset_state(self) -> None:
+        self._t_prev: float | None = None
+        self._last_valid: float | None = None
+        self._v = 0.0
+        self._w = 0.0
+        self._tie = 0
+        self._blocked_since: float | None = None
+        self.last = StepInfo(Mode.STOP, 0.0, self.geometry.c_xmin, 0.0, 0.0, 0.0, "", "not started")
+
+    # -- operator actions ----------------------------------------------------------------------
+    def fault(self, reason: str) -> None:
+        """Latch a fault: every step returns a stop until :meth:`rearm`."""
+        self.supervisor.fault(reason)
+
+    def rearm(self) -> None:
+        """Clear a latched fault and the loop's memory of previous commands (not the obstacle memory)."""
+        self.supervisor.rearm()
+        self._reset_state()
+
+    def set_route(self, waypoints: list[tuple[float, float]]) -> None:
+        """Waypoints the FLC follows before the target (each dropped once within 0.4 m)."""
+        self.route = [(float(x), float(y)) for x, y in waypoints]
+
+    # -- the loop step ------------------------------------------------------------------------
+    def _stop(self, t: float, reason: str, intrusion: float = 0.0, c_x: float | None = None, mode: Mode = Mode.STOP,
+              terms: dvz.ZoneTerms | None = None, ranges: np.ndarray | None = None, n_points: int = 0) -> WheelCommand:
+        self.supervisor.output((0.0, 0.0), 1.0)
+        self._v, self._w = 0.0, 0.0
+        blocked = 0.0 if self._blocked_since is None else t - self._blocked_since
+        self.last = StepInfo(mode, intrusion, c_x if c_x is not None else self.geometry.c_xmin, 0.0, 0.0, blocked,
+                             self.supervisor.fault_reason, reason, t,
+                             terms.j_alpha_eff if terms else 0.0, terms.f_x if terms else 0.0, n_points, self._tie,
+                             ranges if self.keep_arrays else None,
+                             (terms.d if terms is not None else None) if self.keep_arrays else None)
+        return WheelCommand.stop(reason)
+
+    def _goal(self, pose: Pose, target: tuple[float, float]) -> tuple[float, float]:
+        while self.route and math.hypot(self.route[0][0] - pose.x, self.route[0][1] - pose.y) < 0.4:
+            self.route.pop(0)
+        gx, gy = self.route[0] if self.route else target
+        return gx, gy
+
+    def step(self, observation: Observation, pose: Pose, target: tuple[float, float] | None, t: float) -> WheelCommand:
+        """One control period at time t [s]: the command for the chair until the next step."""
+        try:
+            return self._step(observation, pose, target, t)
+        except Exception as e:  # a controller exception is a fault: stop and latch (Safety rules)
+            self.fault(f"controller error: {type(e).__name__}: {e}")
+            return self._stop(t, self.supervisor.fault_reason)
+
+    def _step(self, obs: Observation, pose: Pose, target: tuple[float, float] | None, t: float) -> WheelCommand:
+        p = self.params
+        tick = time.perf_counter
+        t0 = tick()
+        sup = self.supervisor
+        dt_nom = 1.0 / p.supervisor.control_hz
+        dt = dt_nom if self._t_prev is None else min(max(t - self._t_prev, 0.0), 4.0 * dt_nom)
+        self._t_prev = t
+        if self._last_valid is None:
+            self._last_valid = t
+        if not obs.blind:
+            self._last_valid = t
+        if sup.faulted:
+            return self._stop(t, sup.fault_reason)
+        if not all(math.isfinite(v) for v in (pose.x, pose.y, pose.heading, t)):
+            self.fault("pose or time is not finite")
+            return self._stop(t, sup.fault_reason)
+        if t - self._last_valid > p.supervisor.sensor_timeout_s:
+            self.fault(f"sensor stale: no valid frame for {t - self._last_valid:.2f} s")
+            return self._stop(t, sup.fault_reason)
+        # 1. memory (what the sensor sees now replaces memory inside its view)
+        pts_now = np.asarray(obs.points, dtype=float).reshape(-1, 3)
+        if not obs.blind:
+            self.memory.update(pts_now, pose, t, self.visible)
+        t1 = tick()
+        remembered = self.memory.points_in_body_frame(pose, t)
+        pts = np.concatenate([pts_now, remembered]) if not obs.blind else remembered
+        geo = self.geometry
+        in_zone_height = (pts[:, 2] <= geo.zone_height) & (pts[:, 2] > 0.0)
+        pts = pts[in_zone_height]
+        labels = None
+        if obs.labels is not None and obs.tracks and not obs.blind:
+            lab = np.concatenate([np.asarray(obs.labels, dtype=np.intp).reshape(-1), np.full(len(remembered), -1)])
+            labels = lab[in_zone_height]
+        rel = pts - geo.origin
+        t2 = tick()
+        ranges = dvz.bin_points(rel, self.grid)
+        label_grid = dvz.bin_labels(rel, labels, self.grid, ranges) if labels is not None else None
+        t3 = tick()
+        v_prev, w_prev = self._v, self._w
+        c_x = geo.c_x(v_prev)
+        vel = np.array([tr.velocity for tr in obs.tracks], dtype=float) if label_grid is not None else None
+        terms = dvz.zone_terms(self.shape, ranges, c_x, label_grid, vel)
+        t4 = tick()
+        intrusion = terms.intrusion
+        mode = sup.update_mode(intrusion)
+        if target is None:
+            cmd = self._stop(t, "no target", intrusion, c_x, Mode.STOP, terms, ranges, len(pts))
+            self._record_times(t0, t1, t2, t3, t4)
+            return cmd
+        # 2. nominal: the FLC towards the next waypoint or the target
+        gx, gy = self._goal(pose, target)
+        d = math.hypot(gx - pose.x, gy - pose.y)
+        phi = wrap_angle(math.atan2(gy - pose.y, gx - pose.x) - pose.heading)
+        vl_nom, vr_nom = self.flc.wheel_speeds(d, phi)
+        v_nom, w_nom = wheels_to_body(vl_nom, vr_nom, p.wheelchair.wheelbase)
+        reason = "goal seeking"
+        if mode == Mode.FLC:
+            self._tie = 0
+            v_cmd, w_cmd = v_nom, w_nom
+        else:
+            v_dot_nom = (v_nom - v_prev) / dt
+            goal_side = 1 if phi >= 0.0 else -1
+            if p.dvz.law == "paper":
+                law = dvz.paper_law(terms, v_prev, p.dvz, geo.lambda_cx)
+            else:
+                law = dvz.robust_law(terms, v_prev, w_nom, v_dot_nom, p.dvz, geo.lambda_cx, self._tie, goal_side)
+            self._tie = law.tie_dir
+            v_cmd, w_cmd, _ = dvz.saturate(v_prev, w_prev, law.v_dot, law.w, dt, p.dvz, p.wheelchair)
+            reason = "avoiding"
+        # 3. limits, then the swept footprint of what would really be sent, against memory + frame.
+        #    Candidates in order: the command; braking as hard as allowed on the same turn; turning
+        #    in place; a stop (always allowed at once).
+        wc, spv = p.wheelchair, p.supervisor
+        candidates = [(v_cmd, w_cmd, reason), (max(0.0, v_prev - wc.max_decel * dt), w_cmd, "swept footprint: braking"),
+                      (0.0, w_cmd, "swept footprint: turning in place")]
+        chosen: tuple[float, float, str] | None = None
+        for v_c, w_c, why in candidates:
+            if v_c < _V_STOPPED and abs(w_c) < 0.05 and not (v_c == v_cmd and w_c == w_cmd and mode == Mode.FLC):
+                continue
+            lim = sup.limited(body_to_wheels(v_c, w_c, wc.wheelbase), dt)
+            v_l, w_l = wheels_to_body(lim[0], lim[1], wc.wheelbase)
+            horizon = max(spv.check_horizon_s, max(v_l, 0.0) / wc.max_decel + dt)
+            if not swept_footprint_blocked(v_l, w_l, pts, wc, horizon, spv.safety_margin):
+                chosen = (v_l, w_l, why)
+                break
+        if chosen is None or (mode != Mode.FLC and chosen[0] < _V_STOPPED and abs(chosen[1]) < 0.05):
+            why = "no free way: swept footprint blocked" if chosen is None else "no free way: the zone leaves no motion"
+            if self._blocked_since is None:
+                self._blocked_since = t
+            cmd = self._stop(t, why, intrusion, c_x, Mode.STOP, terms, ranges, len(pts))
+            self._record_times(t0, t1, t2, t3, t4)
+            return cmd
+        v_l, w_l, reason = chosen
+        if abs(v_l) >= _V_STOPPED or abs(w_l) >= 0.05:
+            self._blocked_since = None
+        out_l, out_r = sup.output(body_to_wheels(v_l, w_l, wc.wheelbase), dt)
+        self._v, self._w = wheels_to_body(out_l, out_r, wc.wheelbase)
+        self._v = max(self._v, 0.0)
+        blocked = 0.0 if self._blocked_since is None else t - self._blocked_since
+        self.last = StepInfo(mode, intrusion, c_x, self._v, self._w, blocked, "", reason, t, terms.j_alpha_eff, terms.f_x,
+                             len(pts), self._tie, ranges if self.keep_arrays else None,
+                             terms.d if self.keep_arrays else None)
+        self._record_times(t0, t1, t2, t3, t4)
+        return WheelCommand(out_l, out_r, mode, reason)
+
+    def _record_times(self, t0: float, t1: float, t2: float, t3: float, t4: float) -> None:
+        t5 = time.perf_counter()
+        self.timings_ms = {"memory": (t1 - t0) * 1e3, "gather": (t2 - t1) * 1e3, "bin": (t3 - t2) * 1e3,
+                           "zone": (t4 - t3) * 1e3, "control": (t5 - t4) * 1e3, "total": (t5 - t0) * 1e3}
+
+
+def naive_step_reference(nav: Navigator, obs: Observation, pose: Pose, target: tuple[float, float] | None, t: float) -> WheelCommand:
+    """The benchmark's naive reference of the zone part of a step: per-bin minimum in a Python dict
+    and I, S, J_a, F_x (smooth part) in a Python loop over intruded bins; then the real step (the
+    comparison is its time, the command is the real one)."""
+    geo, grid, shape = nav.geometry, nav.grid, nav.shape
+    pts = np.asarray(obs.points, dtype=float) - geo.origin
+    best: dict[int, float] = {}
+    for x, y, z in pts.tolist():
+        r = math.sqrt(x * x + y * y + z * z)
+        it = int((math.atan2(y, x) - grid.theta_min) // grid.d_theta) % grid.n_theta
+        ip = int((math.atan2(z, math.hypot(x, y)) - grid.phi_min) // grid.d_phi)
+        if 0 <= ip < grid.n_phi:
+            k = ip * grid.n_theta + it
+            if r < best.get(k, math.inf):
+                best[k] = r
+    c_x = geo.c_x(nav._v)
+    acc = [0.0, 0.0, 0.0, 0.0]
+    rho = shape.rho.ravel().tolist()
+    for k, r in best.items():
+        dh = c_x * rho[k]
+        if r < dh:
+            acc[0] += dh / r - 1.0
+            acc[1] += dh / r
+            acc[2] -= c_x * float(shape.rho_th.flat[k]) / r
+            acc[3] += dh * float(shape.flow["x"]["uv"].flat[k]) / (r * r)
+    return nav.step(obs, pose, target, t)
