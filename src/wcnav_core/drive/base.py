@@ -95,11 +95,16 @@ class DriveLink:
                 self._stop_locked()
                 return
             self.counters["commands"] += 1
-            self._write_command(vl, vr)  # backends see the previous command in self._commanded
+            try:
+                self._write_command(vl, vr)  # backends see the previous command in self._commanded
+            except DriveError as e:
+                if self._fault is None:
+                    self._declare_fault(str(e))
+                return
             self._commanded = (vl, vr)
 
     def stop(self, reason: str = "") -> None:
-        """Zero speed at once (never rate-limited). ``reason`` is only for the log."""
+        """Zero speed at once (never rate-limited, never raises). ``reason`` is only for the log."""
         with self._lock:
             self._stop_locked()
 
@@ -144,10 +149,7 @@ class DriveLink:
     def close(self) -> None:
         """Stop and release the link (idempotent)."""
         with self._lock:
-            try:
-                self._stop_locked()
-            except DriveError:
-                pass
+            self._stop_locked()
         self._close()
 
     def __enter__(self) -> DriveLink:
@@ -158,11 +160,15 @@ class DriveLink:
 
     # ----- helpers for backends ---------------------------------------------------------
     def _stop_locked(self) -> None:
+        # never raises: a stop that cannot be written means the port is gone, which the
+        # backend has already latched as a fault (and reports through ``fault``)
         self.counters["stops"] += 1
+        self._commanded = (0.0, 0.0)
         try:
             self._write_stop()
-        finally:
-            self._commanded = (0.0, 0.0)
+        except DriveError as e:
+            if self._fault is None:
+                self._declare_fault(str(e))
 
     def _declare_fault(self, reason: str) -> None:
         """Latch a fault and stop. The first reason wins until re-armed."""
@@ -172,10 +178,7 @@ class DriveLink:
             self._fault = reason
             self._fault_time = time.monotonic()
             self.counters["faults"] += 1
-            try:
-                self._stop_locked()
-            except Exception:  # the port may be gone; the fault is what matters
-                pass
+            self._stop_locked()
         for fn in list(self._fault_listeners):
             fn(reason)
 

@@ -150,10 +150,14 @@ class SerialDriveLink(DriveLink):
             try:
                 port.write(data)
             except (serial.SerialException, OSError) as e:
-                self._port_vanished(e)
-                raise DriveError(f"{self.name}: the port vanished ({e})") from None
-            self._last_write = time.monotonic()
-            self.counters["written"] += 1
+                error: BaseException = e
+            else:
+                self._last_write = time.monotonic()
+                self.counters["written"] += 1
+                return
+        # outside the write lock: declaring the fault writes a stop (which then finds no port)
+        self._port_vanished(error)
+        raise DriveError(f"{self.name}: the port vanished ({error})")
 
     def _port_vanished(self, error: BaseException) -> None:
         # Called with or without self._lock; drop the port first so nobody writes to it again.

@@ -1,0 +1,503 @@
+"""The live loop: frame source -> perception -> navigator -> drive link, with the watchdogs of
+DESIGN.md ("Safety rules"), and ``run_main`` behind ``wcnav run``.
+
+Threads: a sensor thread takes every frame from the source (so a recording holds every frame,
+not only those a control tick happened to see) and remembers the newest valid one; the control
+loop runs at ``supervisor.control_hz`` in the caller's thread. Every way out of a tick that is
+not a normal command ends in ``drive.stop()`` at once:
+
+=========================  =========================================================  =====
+watchdog                   condition                                                  exit
+=========================  =========================================================  =====
+sensor                     no valid frame for ``sensor_timeout_s`` (or the source       3
+                           ended, or failed)
+drive link                 the link latched a fault (silent for ``link_timeout_s``,     3
+                           garbled, port gone, non-zero board status)
+controller                 ``step_fn`` raised, or returned a non-finite command          3
+operator                   Ctrl-C / SIGTERM (``request_stop``)                         130/143
+=========================  =========================================================  =====
+
+A fault latches until ``rearm()``. A stop command (zero speed, or a ``Mode.STOP`` command from
+the navigator) is sent at once and never rate-limited; every other command is limited to the
+speed and acceleration limits (``kinematics.limit_wheel_speeds``) before it reaches the link,
+and NaN never does.
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, TextIO
+
+from .config import Params
+from .drive.base import DriveError, DriveLink, drive_names, is_real_drive, open_drive
+from .kinematics import limit_wheel_speeds, wrap_angle
+from .record import Recorder, RecordingError
+from .sensors.base import (
+    FrameSource,
+    NoDeviceError,
+    SensorError,
+    SourceContext,
+    is_live_source,
+    open_source,
+    source_names,
+    valid_fraction,
+)
+from .types import DepthFrame, Mode, Observation, Pose, WheelCommand
+
+EXIT_OK, EXIT_USAGE, EXIT_FAULT, EXIT_STOPPED, EXIT_SIGINT, EXIT_SIGTERM = 0, 2, 3, 4, 130, 143
+
+StepFn = Callable[[Observation, Pose, tuple[float, float], float], WheelCommand]
+ObserveFn = Callable[..., Observation]
+
+
+@dataclass
+class FaultEvent:
+    """One stop the loop made for a fault, with its timing (``time.monotonic()`` seconds)."""
+
+    kind: str  # sensor | drive | controller | signal
+    reason: str
+    onset: float  # when the condition began (last valid frame / ack, the exception, the signal)
+    stopped: float  # when the stop command was sent
+
+    @property
+    def latency_s(self) -> float:
+        return self.stopped - self.onset
+
+
+@dataclass
+class LiveResult:
+    outcome: str  # reached | duration | fault | blocked | no_route | interrupted
+    reason: str
+    exit_code: int
+    time_s: float
+    pose: Pose
+    ticks: int
+    faults: list[FaultEvent] = field(default_factory=list)
+
+
+def compose(origin: Pose, local: Pose) -> Pose:
+    """The pose ``local`` (odometry frame) expressed in the frame where ``origin`` is given."""
+    c, s = math.cos(origin.heading), math.sin(origin.heading)
+    return Pose(origin.x + c * local.x - s * local.y, origin.y + s * local.x + c * local.y,
+                wrap_angle(origin.heading + local.heading))
+
+
+def _takes_pose(fn: Callable[..., Any]) -> bool:
+    try:
+        params = [p for p in inspect.signature(fn).parameters.values()
+                  if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
+    except (TypeError, ValueError):
+        return False
+    return len(params) >= 2
+
+
+class LiveLoop:
+    """Runs the navigator on a live (or replayed, or simulated) sensor and a drive link.
+
+    ``step_fn(observation, pose, target, t) -> WheelCommand`` is ``Navigator.step``-like;
+    ``observe_fn(frame[, pose]) -> Observation`` is perception (``Perception.fast``). With no
+    ``observe_fn`` the observation is empty (a test controller that ignores it).
+    """
+
+    def __init__(self, source: FrameSource, drive: DriveLink, step_fn: StepFn, params: Params,
+                 recorder: Recorder | None = None, *, observe_fn: ObserveFn | None = None,
+                 origin: Pose | None = None, startup_timeout_s: float = 3.0, tolerance_m: float = 0.15,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self.source = source
+        self.drive = drive
+        self.step_fn = step_fn
+        self.observe_fn = observe_fn
+        self._observe_with_pose = observe_fn is not None and _takes_pose(observe_fn)
+        self.params = params
+        self.recorder = recorder
+        self.origin = origin or Pose(0.0, 0.0, 0.0)
+        self.startup_timeout_s = startup_timeout_s
+        self.tolerance_m = tolerance_m
+        self.clock = clock
+        sup = params.supervisor
+        self.period = 1.0 / sup.control_hz
+        self.sensor_timeout_s = sup.sensor_timeout_s
+        self.link_timeout_s = sup.link_timeout_s
+        self._lock = threading.Lock()
+        self._latest: DepthFrame | None = None
+        self._latest_new = False
+        self._last_valid_t: float | None = None
+        self._last_frame_t: float | None = None
+        self._sensor_error: str | None = None
+        self._sensor_thread: threading.Thread | None = None
+        self._closing = threading.Event()
+        self._stop_request: tuple[str, float] | None = None  # set from signal handlers: a plain store
+        self._fault: FaultEvent | None = None
+        self._sent: tuple[float, float] = (0.0, 0.0)
+        self._obs: Observation | None = None
+        self.faults: list[FaultEvent] = []
+        self.frames_seen = 0
+        self.frames_valid = 0
+        self.commands_sent = 0
+        self.max_abs_speed_sent = 0.0
+
+    # ----- sensor thread -----------------------------------------------------------------
+    def start(self) -> None:
+        """Start the source and the sensor thread (idempotent)."""
+        if self._sensor_thread is not None:
+            return
+        self.source.start()
+        self._sensor_thread = threading.Thread(target=self._sensor_loop, name="live-sensor", daemon=True)
+        self._sensor_thread.start()
+
+    def _sensor_loop(self) -> None:
+        s = self.params.sensor
+        while not self._closing.is_set():
+            try:
+                frame = self.source.read(0.05)
+            except SensorError as e:
+                with self._lock:
+                    self._sensor_error = str(e)
+                return
+            if frame is None:
+                if self.source.ended:
+                    return
+                continue
+            now = self.clock()
+            vf = valid_fraction(frame, s.min_range, s.max_range)
+            if self.recorder is not None:
+                try:
+                    self.recorder.depth(frame, vf)
+                except RecordingError:
+                    pass  # a failed recording must not stop the sensor; the control loop reports it
+            with self._lock:
+                self.frames_seen += 1
+                self._last_frame_t = now
+                if vf >= s.min_valid_fraction:
+                    self.frames_valid += 1
+                    self._latest, self._latest_new = frame, True
+                    self._last_valid_t = now
+
+    # ----- operator ------------------------------------------------------------------------
+    def request_stop(self, reason: str) -> None:
+        """Ask the loop to stop (Ctrl-C, SIGTERM, the GUI's Stop). Safe from a signal handler:
+        it only stores a value; the control loop sends the stop within one tick."""
+        self._stop_request = (reason, self.clock())
+
+    @property
+    def fault(self) -> FaultEvent | None:
+        return self._fault
+
+    def rearm(self) -> None:
+        """The operator's Re-arm: clear the latched fault (raises DriveError if the link cannot work)."""
+        self.drive.rearm()
+        self._fault = None
+        self._stop_request = None
+        self._sent = (0.0, 0.0)
+        if self.recorder is not None:
+            self.recorder.event(self.clock(), "re-armed")
+
+    # ----- the stop paths ------------------------------------------------------------------
+    def _stop(self, kind: str, reason: str, onset: float) -> FaultEvent:
+        self.drive.stop(reason)  # never raises; a gone port is the link's own latched fault
+        stopped = self.clock()
+        if kind == "drive" and self.drive.fault_time is not None:
+            stopped = min(stopped, self.drive.fault_time)  # the link sent its stop when it latched
+        self._sent = (0.0, 0.0)
+        ev = FaultEvent(kind, reason, onset, stopped)
+        if self._fault is None:
+            self._fault = ev
+        self.faults.append(ev)
+        if self.recorder is not None:
+            self.recorder.command(stopped, WheelCommand.stop(reason))
+            self.recorder.fault(stopped, reason, kind)
+        return ev
+
+    def _check_watchdogs(self, now: float) -> tuple[str, str, float] | None:
+        """(kind, reason, onset) of the first watchdog that fires, or None."""
+        req = self._stop_request
+        if req is not None:
+            return "signal", req[0], req[1]
+        fault = self.drive.fault
+        if fault is not None:
+            onset = self.drive.fault_time or now
+            st = self.drive.status()
+            if st.last_ack_age_s < 10.0 and "silent" in fault:
+                onset = now - st.last_ack_age_s  # the silence began at the last valid ack
+            return "drive", f"drive link fault: {fault}", onset
+        with self._lock:
+            err, last_valid, last_frame = self._sensor_error, self._last_valid_t, self._last_frame_t
+        if err is not None:
+            return "sensor", f"sensor failed: {err}", now
+        if last_valid is None or now - last_valid > self.sensor_timeout_s:
+            onset = last_valid if last_valid is not None else now
+            if self.source.ended:
+                return "sensor", "sensor ended: the source has no more frames", onset
+            if last_frame is not None and (last_valid is None or last_frame > last_valid):
+                return "sensor", (f"sensor stale: frames arrive but none valid for "
+                                  f"{1000 * (now - onset):.0f} ms"), onset
+            return "sensor", f"sensor stale: no frame for {1000 * (now - onset):.0f} ms", onset
+        return None
+
+    # ----- the loop ------------------------------------------------------------------------
+    def _wait_first_frame(self, deadline: float) -> bool:
+        while self.clock() < deadline:
+            if self._stop_request is not None:
+                return True  # let the tick handle it
+            with self._lock:
+                if self._last_valid_t is not None and self.clock() - self._last_valid_t <= self.sensor_timeout_s:
+                    return True
+                if self._sensor_error is not None:
+                    return False
+            if self.source.ended:
+                return False
+            time.sleep(0.005)
+        return False
+
+    def pose(self) -> Pose:
+        return compose(self.origin, self.drive.odometry())
+
+    def run(self, target: tuple[float, float], duration_s: float | None = None) -> LiveResult:
+        """Drive towards ``target`` until reached, the duration ends, a fault or a stop request."""
+        self.start()
+        t0 = self.clock()
+        ticks = 0
+        first_fault_index = len(self.faults)
+        if self.recorder is not None:
+            self.recorder.event(t0, f"run: target {target[0]:.3f},{target[1]:.3f}")
+        if self._fault is not None:
+            return self._result("fault", f"fault latched, re-arm first: {self._fault.reason}", t0, ticks,
+                                first_fault_index)
+        if not self._wait_first_frame(t0 + self.startup_timeout_s):
+            with self._lock:
+                err = self._sensor_error
+            reason = f"sensor failed: {err}" if err else (
+                "sensor ended: the source has no more frames" if self.source.ended
+                else f"sensor: no valid frame within {self.startup_timeout_s:g} s of the start")
+            self._stop("sensor", reason, t0)
+            return self._result("fault", reason, t0, ticks, first_fault_index)
+        blocked_since: float | None = None
+        w = self.params.wheelchair
+        next_tick = self.clock()
+        try:
+            while True:
+                now = self.clock()
+                t = now - t0
+                hit = self._check_watchdogs(now)
+                if hit is not None:
+                    kind, reason, onset = hit
+                    self._stop(kind, reason, onset)
+                    outcome = "interrupted" if kind == "signal" else "fault"
+                    return self._result(outcome, reason, t0, ticks, first_fault_index)
+                pose = self.pose()
+                if self.recorder is not None:
+                    self.recorder.pose(now, pose)
+                if math.hypot(target[0] - pose.x, target[1] - pose.y) <= self.tolerance_m:
+                    self._send_stop("target reached", now)
+                    return self._result("reached", "", t0, ticks, first_fault_index)
+                if duration_s is not None and t >= duration_s:
+                    self._send_stop("duration ended", now)
+                    return self._result("duration", "", t0, ticks, first_fault_index)
+                obs = self._observation(pose, now)
+                try:
+                    cmd = self.step_fn(obs, pose, target, t)
+                    if not isinstance(cmd, WheelCommand):
+                        raise TypeError(f"step_fn returned {type(cmd).__name__}, not a WheelCommand")
+                except Exception as e:
+                    reason = f"controller error: {type(e).__name__}: {e}"
+                    self._stop("controller", reason, now)
+                    return self._result("fault", reason, t0, ticks, first_fault_index)
+                if not cmd.is_finite():
+                    reason = f"controller error: non-finite command ({cmd.v_left}, {cmd.v_right})"
+                    self._stop("controller", reason, now)
+                    return self._result("fault", reason, t0, ticks, first_fault_index)
+                if cmd.mode == Mode.STOP or cmd.is_stop:
+                    self._send_stop(cmd.reason or "navigator stop", now, cmd)
+                    if "no route" in cmd.reason or "no_route" in cmd.reason:
+                        return self._result("no_route", cmd.reason, t0, ticks, first_fault_index)
+                    blocked_since = now if blocked_since is None else blocked_since
+                    if now - blocked_since > self.params.supervisor.blocked_timeout_s:
+                        reason = f"blocked for {now - blocked_since:.1f} s" + (f" ({cmd.reason})" if cmd.reason else "")
+                        return self._result("blocked", reason, t0, ticks, first_fault_index)
+                else:
+                    blocked_since = None
+                    vl, vr = limit_wheel_speeds(self._sent, (cmd.v_left, cmd.v_right), w.max_wheel_speed,
+                                                w.max_accel, w.max_decel, self.period)
+                    self._send(vl, vr, cmd, now)
+                ticks += 1
+                next_tick += self.period
+                delay = next_tick - self.clock()
+                if delay > 0:
+                    time.sleep(delay)
+                else:
+                    next_tick = self.clock()  # overran: do not try to catch up in a burst
+        except KeyboardInterrupt:
+            now = self.clock()
+            self._stop("signal", "interrupted (Ctrl-C)", now)
+            return self._result("interrupted", "interrupted (Ctrl-C)", t0, ticks, first_fault_index)
+        except BaseException:
+            self._stop("controller", "internal error", self.clock())
+            raise
+
+    def _observation(self, pose: Pose, now: float) -> Observation:
+        with self._lock:
+            frame, new = self._latest, self._latest_new
+            self._latest_new = False
+        if self.observe_fn is None or frame is None:
+            return self._obs if self._obs is not None else Observation.empty(now)
+        if new or self._obs is None:
+            self._obs = self.observe_fn(frame, pose) if self._observe_with_pose else self.observe_fn(frame)
+        return self._obs
+
+    def _send(self, vl: float, vr: float, cmd: WheelCommand, now: float) -> None:
+        self.drive.send(vl, vr)
+        self._sent = (vl, vr)
+        self.commands_sent += 1
+        self.max_abs_speed_sent = max(self.max_abs_speed_sent, abs(vl), abs(vr))
+        if self.recorder is not None:
+            self.recorder.command(now, WheelCommand(vl, vr, cmd.mode, cmd.reason))
+            self.recorder.state(now, cmd.mode.value, self._intrusion())
+
+    def _send_stop(self, reason: str, now: float, cmd: WheelCommand | None = None) -> None:
+        self.drive.stop(reason)
+        self._sent = (0.0, 0.0)
+        if self.recorder is not None:
+            self.recorder.command(now, WheelCommand.stop(reason))
+            self.recorder.state(now, Mode.STOP.value, self._intrusion())
+
+    def _intrusion(self) -> float:
+        owner = getattr(self.step_fn, "__self__", None)
+        value = getattr(owner, "last_intrusion", None) if owner is not None else None
+        return float(value) if isinstance(value, (int, float)) else 0.0
+
+    def _result(self, outcome: str, reason: str, t0: float, ticks: int, first_fault: int) -> LiveResult:
+        code = {"reached": EXIT_OK, "duration": EXIT_OK, "fault": EXIT_FAULT, "blocked": EXIT_STOPPED,
+                "no_route": EXIT_STOPPED}.get(outcome, EXIT_FAULT)
+        if outcome == "interrupted":
+            code = EXIT_SIGTERM if "SIGTERM" in reason else EXIT_SIGINT
+        now = self.clock()
+        if self.recorder is not None:
+            self.recorder.event(now, f"end: {outcome}" + (f" ({reason})" if reason else ""))
+        return LiveResult(outcome, reason, code, now - t0, self.pose(), ticks, self.faults[first_fault:])
+
+    def close(self) -> None:
+        """Stop the chair, the sensor thread and the source (the drive and recorder stay the caller's)."""
+        self.drive.stop("loop closed")
+        self._closing.set()
+        self.source.close()
+        if self._sensor_thread is not None:
+            self._sensor_thread.join(timeout=0.5)
+
+
+# ----- wcnav run -------------------------------------------------------------------------
+def _default_step_fn(params: Params) -> StepFn:
+    from .navigator import Navigator  # the lead's module; imported only for a real run
+
+    return Navigator(params).step
+
+
+def _default_observe_fn(params: Params) -> ObserveFn:
+    from .perception.pipeline import Perception
+
+    perception = Perception(params)
+    return lambda frame, pose: perception.fast(frame, pose)
+
+
+def run_main(*, sensor: str, drive: str, target: tuple[float, float], params: Params, duration: float | None = None,
+             record: str | None = None, bench_test: bool = False, stderr: TextIO | None = None,
+             step_fn: StepFn | None = None, observe_fn: ObserveFn | None = None,
+             install_signals: bool = True) -> int:
+    """``wcnav run``: exit 0 reached or duration ended, 2 bad usage, 3 fault (reason on stderr),
+    4 stopped without reaching, 130 Ctrl-C, 143 SIGTERM - always after a stop command was sent."""
+    err = stderr or sys.stderr
+
+    def usage(msg: str) -> int:
+        print(f"wcnav run: {msg}", file=err)
+        return EXIT_USAGE
+
+    def fault(msg: str) -> int:
+        print(f"wcnav run: {msg}", file=err)
+        return EXIT_FAULT
+
+    if not all(math.isfinite(v) for v in target):
+        return usage("--target: expected two finite numbers X,Y")
+    if duration is not None and not (math.isfinite(duration) and duration > 0):
+        return usage("--duration: must be a positive number of seconds")
+    drive_name = drive.partition(":")[0]
+    sensor_name = sensor.partition(":")[0]
+    if drive_name not in drive_names():
+        return usage(f"--drive {drive}: unknown drive (expected one of {', '.join(drive_names())})")
+    if sensor_name not in source_names():
+        return usage(f"--sensor {sensor}: unknown sensor (expected one of {', '.join(source_names())})")
+    if is_real_drive(drive) and not is_live_source(sensor) and not bench_test:
+        return usage(f"a real drive ({drive}) with a sensor that does not see the room ({sensor}) needs "
+                     "--bench-test (the chair on blocks)")
+
+    try:
+        link = open_drive(drive, params)
+    except DriveError as e:
+        msg = str(e)
+        return usage(msg) if "expected" in msg or "unknown drive" in msg else fault(msg)
+    source: FrameSource | None = None
+    recorder: Recorder | None = None
+    loop: LiveLoop | None = None
+    old_handlers: dict[int, Any] = {}
+    try:
+        holder: dict[str, LiveLoop] = {}
+
+        def pose_fn() -> Pose:
+            lp = holder.get("loop")
+            return lp.pose() if lp is not None else link.odometry()
+
+        try:
+            source = open_source(sensor, params, SourceContext(pose_fn=pose_fn))
+            source.start()
+        except NoDeviceError as e:
+            return fault(str(e))
+        except SensorError as e:
+            return fault(str(e)) if is_live_source(sensor) else usage(str(e))
+        try:
+            step = step_fn or _default_step_fn(params)
+            observe = observe_fn or _default_observe_fn(params)
+        except ImportError as e:
+            return fault(f"the navigator is not available ({e})")
+        if record:
+            try:
+                recorder = Recorder(record, disparity_a=params.sensor.disparity_a,
+                                    disparity_b=params.sensor.disparity_b,
+                                    metadata={"sensor": sensor, "drive": drive, "target": f"{target[0]},{target[1]}"})
+            except RecordingError as e:
+                return usage(str(e))
+        origin = getattr(source, "start_pose", None)
+        loop = LiveLoop(source, link, step, params, recorder, observe_fn=observe,
+                        origin=origin if isinstance(origin, Pose) else None)
+        holder["loop"] = loop
+        if install_signals and threading.current_thread() is threading.main_thread():
+            def on_signal(signum: int, frame: object) -> None:
+                loop_ = holder["loop"]
+                loop_.request_stop("interrupted (SIGTERM)" if signum == signal.SIGTERM else "interrupted (Ctrl-C)")
+
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                old_handlers[sig] = signal.signal(sig, on_signal)
+        result = loop.run(target, duration)
+        if result.exit_code == EXIT_FAULT:
+            print(f"wcnav run: stopped: {result.reason}", file=err)
+        elif result.exit_code == EXIT_STOPPED:
+            print(f"wcnav run: stopped without reaching the target: {result.reason}", file=err)
+        elif result.exit_code in (EXIT_SIGINT, EXIT_SIGTERM):
+            print(f"wcnav run: {result.reason}; the chair was stopped", file=err)
+        return result.exit_code
+    finally:
+        # every path: stop first, then release
+        link.stop("run ended")
+        for sig, h in old_handlers.items():
+            signal.signal(sig, h)
+        if loop is not None:
+            loop.close()
+        elif source is not None:
+            source.close()
+        link.close()
+        if recorder is not None:
+            recorder.close()
