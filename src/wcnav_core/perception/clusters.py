@@ -1,10 +1,16 @@
-"""Euclidean clustering of obstacle points on an occupancy grid (``scipy.ndimage.label``).
+"""Euclidean clustering of obstacle points by connected-component labelling (``scipy.ndimage.label``).
 
-The paper clusters with PCL's Euclidean extraction (a k-d tree search per point). On a grid the same
-"points closer than the cell size belong together" rule is one connected-component labelling of the
-occupied cells, which is 10-100x faster than a tree search or DBSCAN on a Kinect frame. Points are
-projected on the floor (x, y): obstacles stacked above one another (a table and a box under it) form
-one obstacle, which is what a chair moving on the floor has to avoid anyway.
+The paper clusters with PCL's Euclidean extraction (a k-d tree search per point). Two faster forms of
+the same "points closer than a tolerance belong together" rule, 10-100x faster than a tree search or
+DBSCAN on a Kinect frame:
+
+* :func:`cluster_points` (any cloud): on an occupancy grid of the floor plane (x, y), one labelling of
+  the occupied cells. Obstacles stacked above one another (a table and a box under it) form one
+  obstacle, which is what a chair moving on the floor has to avoid anyway.
+* :func:`cluster_organized` (the organized depth image, as PCL's organized connected-component
+  segmentation): neighbouring pixels belong together when their depths differ by less than a
+  tolerance. It separates people walking side by side whose outlines touch in the image but who stand
+  15 cm apart in depth, which a floor grid coarse enough to bridge the Kinect's sampling cannot.
 """
 
 from __future__ import annotations
@@ -60,12 +66,23 @@ def cluster_points(points: np.ndarray, settings: ClusterSettings) -> tuple[np.nd
     grid_labels, count = ndimage.label(occupied, structure=_EIGHT)
     if count == 0:  # pragma: no cover - an occupied cell always yields a label
         return labels, []
-    raw = grid_labels[ia, ib] - 1  # 0..count-1 per point
-    sizes = np.bincount(raw, minlength=count)
-    keep = sizes >= settings.min_points
-    remap = np.full(count, -1, dtype=np.int32)
-    remap[keep] = np.arange(int(np.count_nonzero(keep)), dtype=np.int32)
-    labels = remap[raw]
+    return clusters_from_labels(points, grid_labels[ia, ib] - 1, count, settings.min_points)
+
+
+def clusters_from_labels(
+    points: np.ndarray, raw: np.ndarray, count: int, min_points: int
+) -> tuple[np.ndarray, list[Cluster]]:
+    """Bounds and centroids of labelled points (raw labels 0..count-1, -1 = none); groups smaller
+    than ``min_points`` become noise (-1) and the rest are renumbered 0..m-1."""
+    labels = np.full(points.shape[0], -1, dtype=np.int32)
+    if count == 0 or points.shape[0] == 0:
+        return labels, []
+    has = raw >= 0
+    sizes = np.bincount(raw[has], minlength=count)
+    keep = sizes >= min_points
+    remap = np.full(count + 1, -1, dtype=np.int32)
+    remap[:count][keep] = np.arange(int(np.count_nonzero(keep)), dtype=np.int32)
+    labels = remap[raw]  # raw -1 reads remap[-1] = -1
     m = int(np.count_nonzero(keep))
     if m == 0:
         return labels, []
@@ -82,3 +99,55 @@ def cluster_points(points: np.ndarray, settings: ClusterSettings) -> tuple[np.nd
         Cluster(tuple(cent[i].tolist()), tuple(mins[i].tolist()), tuple(maxs[i].tolist()), int(cnt[i])) for i in range(m)
     ]
     return labels, clusters
+
+
+@dataclass(frozen=True)
+class OrganizedSettings:
+    tolerance_m: float = 0.04  # neighbouring pixels closer in depth than tolerance_m + tolerance_per_m * z ...
+    tolerance_per_m: float = 0.02  # ... belong together (the Kinect's depth step grows with z)
+
+
+def cluster_organized(depth: np.ndarray, mask: np.ndarray, settings: OrganizedSettings) -> tuple[np.ndarray, int]:
+    """Connected components of the obstacle pixels ``mask`` (H, W) of a depth image [m] (H, W).
+
+    Returns (labels (H, W) int32, 0..count-1 and -1 outside, count). Pixels at a depth discontinuity
+    (a 4-neighbour in the mask farther than the tolerance) are first left out so that labelling plain
+    pixels cannot jump the gap; each is then given the label of its nearest-in-depth neighbour within
+    the tolerance, and any still left (a thin pole is all edge) are labelled among themselves.
+    """
+    dd = np.where(mask, depth, np.float32(np.nan))
+    tol = np.float32(settings.tolerance_m) + np.float32(settings.tolerance_per_m) * np.nan_to_num(dd)
+    edge = np.zeros(mask.shape, dtype=bool)
+    with np.errstate(invalid="ignore"):
+        gap = np.abs(dd[:, 1:] - dd[:, :-1]) > np.minimum(tol[:, 1:], tol[:, :-1])  # NaN compares False
+        edge[:, 1:] |= gap
+        edge[:, :-1] |= gap
+        gap = np.abs(dd[1:] - dd[:-1]) > np.minimum(tol[1:], tol[:-1])
+        edge[1:] |= gap
+        edge[:-1] |= gap
+    plain = mask & ~edge
+    lab, count = ndimage.label(plain)
+    lab = lab.astype(np.int32) - 1
+    left = mask & edge
+    if np.any(left):
+        best = np.full(mask.shape, np.inf, dtype=np.float32)
+        take = np.full(mask.shape, -1, dtype=np.int32)
+        # one pass over the four neighbours: adopt the closest-in-depth labelled one within tolerance
+        for dy, dx in ((0, 1), (0, -1), (1, 0), (-1, 0)):
+            nl = np.full(mask.shape, -1, dtype=np.int32)
+            nd = np.full(mask.shape, np.nan, dtype=np.float32)
+            src = (slice(max(dy, 0), mask.shape[0] + min(dy, 0)), slice(max(dx, 0), mask.shape[1] + min(dx, 0)))
+            dst = (slice(max(-dy, 0), mask.shape[0] + min(-dy, 0)), slice(max(-dx, 0), mask.shape[1] + min(-dx, 0)))
+            nl[dst], nd[dst] = lab[src], dd[src]
+            with np.errstate(invalid="ignore"):
+                diff = np.abs(nd - dd)
+                better = left & (nl >= 0) & (diff < tol) & (diff < best)
+            best[better] = diff[better]
+            take[better] = nl[better]
+        lab[left] = take[left]
+        rest = left & (take < 0)
+        if np.any(rest):
+            extra, n_extra = ndimage.label(rest, structure=_EIGHT)
+            lab[rest] = extra[rest] - 1 + count
+            count += n_extra
+    return lab, count

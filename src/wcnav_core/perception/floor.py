@@ -1,8 +1,10 @@
 """The floor plane by RANSAC, vectorized in numpy (the paper's "RANSAC plane removal", §3.2).
 
-The floor is not simply the largest plane: a wall or a desk top can hold more points. It is the large
-plane whose normal is near the expected "up" and, among such planes, the one nearest the expected floor
-(the lowest one when the mount is unknown): a table top is above the floor, never below it.
+The floor is not simply the largest plane: a wall or a desk top can hold more points. It is a large
+plane whose normal is near the expected "up" and that supports the scene: almost nothing lies below it
+(a desk top has the floor below it). Among such planes the choice is the one nearest the configured
+floor when the mount is known, and otherwise the one most nearly facing the camera's up (a wall seen
+by a steeply pitched camera can also face "up" within the tolerance, but less so than the floor).
 """
 
 from __future__ import annotations
@@ -11,6 +13,12 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
+
+def dot3(points: np.ndarray, v: np.ndarray | tuple[float, float, float]) -> np.ndarray:
+    """points (N, 3) . v, by columns. Per-frame products avoid BLAS on purpose: OpenBLAS's threads
+    spin against the other processes of a 2-core machine and turn 0.1 ms into 50 ms (measured)."""
+    return points[:, 0] * v[0] + points[:, 1] * v[1] + points[:, 2] * v[2]
 
 
 @dataclass(frozen=True)
@@ -23,8 +31,8 @@ class FloorPlane:
 
     def height(self, points: np.ndarray) -> np.ndarray:
         """Signed height [m] of points (N, 3) above the plane."""
-        n = np.asarray(self.normal, dtype=np.float32)
-        return points @ n + np.float32(self.offset)
+        n = np.asarray(self.normal, dtype=points.dtype)
+        return dot3(points, n) + n.dtype.type(self.offset)
 
 
 @dataclass(frozen=True)
@@ -34,15 +42,39 @@ class FloorSettings:
     inlier_band_m: float = 0.03  # a floor point lies within this of the plane (Kinect noise at 3 m ~ 2 cm)
     max_tilt_deg: float = 20.0  # the floor's normal lies within this of the expected up (mount known)
     max_tilt_unknown_deg: float = 60.0  # ... when the mount is unknown (a camera looking down at a desk)
-    hypotheses: int = 256
-    sample_points: int = 3000  # points scored per hypothesis
+    hypotheses: int = 160
+    triplet_step_px: int = 6  # pixel spacing of local triplets (in the pooled image)
+    sample_points: int = 1500  # points scored per hypothesis
     min_inlier_fraction: float = 0.05  # of the scored points
-    near_best_fraction: float = 0.5  # planes with at least this share of the best count compete on height
+    near_best_fraction: float = 0.3  # supporting planes with this share of the best count compete
+    max_below_fraction: float = 0.03  # a supporting plane has at most this share of the points below it
 
 
-def _plane_hypotheses(pts: np.ndarray, rng: np.random.Generator, count: int) -> tuple[np.ndarray, np.ndarray]:
-    idx = rng.integers(0, pts.shape[0], size=(count, 3))
-    a, b, c = pts[idx[:, 0]], pts[idx[:, 1]], pts[idx[:, 2]]
+def local_triplets(grid: np.ndarray, rng: np.random.Generator, count: int, step_px: int) -> np.ndarray:
+    """Point triplets (K, 3, 3) from an organized cloud (H, W, 3), NaN = none: a random pixel and the
+    pixels ``step_px`` below and to the right of it.
+
+    A triplet of nearby pixels lies on one surface with the probability of a single pixel doing so,
+    not its cube: a floor that fills 5 % of the image gets a hypothesis from 1 in 20 triplets, instead
+    of 1 in 8000 from three random points.
+    """
+    h, w = grid.shape[:2]
+    if h <= step_px or w <= step_px:
+        return np.zeros((0, 3, 3), dtype=grid.dtype)
+    r = rng.integers(0, h - step_px, count)
+    c = rng.integers(0, w - step_px, count)
+    tri = np.stack([grid[r, c], grid[r + step_px, c], grid[r, c + step_px]], axis=1)
+    return tri[np.isfinite(tri).all(axis=(1, 2))]
+
+
+def _plane_hypotheses(
+    pts: np.ndarray, rng: np.random.Generator, count: int, triplets: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray]:
+    if triplets is not None and len(triplets):
+        a, b, c = (triplets[:, i].astype(np.float64) for i in range(3))
+    else:
+        idx = rng.integers(0, pts.shape[0], size=(count, 3))
+        a, b, c = pts[idx[:, 0]], pts[idx[:, 1]], pts[idx[:, 2]]
     n = np.cross(b - a, c - a)
     norm = np.linalg.norm(n, axis=1)
     ok = norm > 1e-9
@@ -53,9 +85,11 @@ def _plane_hypotheses(pts: np.ndarray, rng: np.random.Generator, count: int) -> 
 
 def fit_plane_lsq(points: np.ndarray, up: np.ndarray) -> tuple[np.ndarray, float]:
     """Least-squares plane through points (N, 3): (unit normal oriented along ``up``, offset)."""
-    c = points.mean(axis=0)
-    _, _, vt = np.linalg.svd(points - c, full_matrices=False)
-    n = vt[2]
+    c = np.array([points[:, i].mean() for i in range(3)])  # per column: faster than axis=0
+    x = [points[:, i] - c[i] for i in range(3)]
+    cov = np.array([[float(x[i] @ x[j]) for j in range(3)] for i in range(3)])
+    _, vecs = np.linalg.eigh(cov)  # 3x3: no threaded BLAS
+    n = vecs[:, 0]  # the direction of least spread
     if n @ up < 0:
         n = -n
     return n, float(-n @ c)
@@ -68,20 +102,22 @@ def find_floor(
     settings: FloorSettings,
     mount_known: bool,
     expected_offset: float = 0.0,
+    triplets: np.ndarray | None = None,
 ) -> FloorPlane | None:
     """The floor plane of a cloud (N, 3) [m], or None when no large plane faces ``up``.
 
     ``up`` is the expected up direction in the cloud's frame (wheelchair z, or the camera's -y when the
     mount is unknown); ``expected_offset`` is the expected plane offset when the mount is known (0 in the
-    wheelchair frame). All hypotheses are scored at once on a random subset of the points.
+    wheelchair frame). ``triplets`` (K, 3, 3) seeds the hypotheses (see :func:`local_triplets`; random
+    point triplets otherwise). All hypotheses are scored at once on a random subset of the points.
     """
     n_pts = points.shape[0]
     if n_pts < 50:
         return None
     pts = points.astype(np.float64, copy=False)
     up = np.asarray(up, dtype=np.float64)
-    sample = pts if n_pts <= settings.sample_points else pts[rng.choice(n_pts, settings.sample_points, replace=False)]
-    normals, offsets = _plane_hypotheses(sample, rng, settings.hypotheses)
+    sample = pts if n_pts <= settings.sample_points else pts[rng.integers(0, n_pts, settings.sample_points)]
+    normals, offsets = _plane_hypotheses(sample, rng, settings.hypotheses, triplets)
     flip = normals @ up < 0
     normals[flip] *= -1.0
     offsets[flip] *= -1.0
@@ -90,25 +126,30 @@ def find_floor(
     if not np.any(facing):
         return None
     normals, offsets = normals[facing], offsets[facing]
-    dist = np.abs(sample @ normals.T + offsets[None, :])  # (S, K)
-    counts = np.count_nonzero(dist < settings.inlier_band_m, axis=0)
-    best = int(counts.max())
+    # (S, K) heights of the sample over each plane, by columns in float32 (see dot3)
+    s32, n32 = sample.astype(np.float32), normals.astype(np.float32)
+    signed = s32[:, 0:1] * n32[:, 0] + s32[:, 1:2] * n32[:, 1] + s32[:, 2:3] * n32[:, 2] + offsets.astype(np.float32)
+    counts = np.count_nonzero(np.abs(signed) < settings.inlier_band_m, axis=0)
+    below = np.count_nonzero(signed < -3.0 * settings.inlier_band_m, axis=0)
+    supporting = below <= settings.max_below_fraction * sample.shape[0]
+    if not np.any(supporting):
+        return None
+    best = int(counts[supporting].max())
     if best < settings.min_inlier_fraction * sample.shape[0] or best < 30:
         return None
-    large = counts >= settings.near_best_fraction * best
+    large = supporting & (counts >= settings.near_best_fraction * best)
     if mount_known:
         # nearest the configured floor: a table top or a step below cannot pass for it
         key = np.abs(offsets - expected_offset)
-        pick = np.flatnonzero(large)[np.argmin(key[large])]
     else:
-        # the lowest large plane: the camera is above the floor, offset = the camera's height over it
-        pick = np.flatnonzero(large)[np.argmax(offsets[large])]
+        key = -(normals @ up)  # the most nearly level
+    pick = np.flatnonzero(large)[np.argmin(key[large])]
     n0, d0 = normals[pick], offsets[pick]
     # refine on all the points near the chosen plane (twice: the first fit may have tilted)
     for _ in range(2):
-        near = np.abs(pts @ n0 + d0) < settings.inlier_band_m
+        near = np.abs(dot3(pts, n0) + d0) < settings.inlier_band_m
         if np.count_nonzero(near) < 3:
             return None
         n0, d0 = fit_plane_lsq(pts[near], up)
-    inliers = int(np.count_nonzero(np.abs(pts @ n0 + d0) < settings.inlier_band_m))
+    inliers = int(np.count_nonzero(np.abs(dot3(pts, n0) + d0) < settings.inlier_band_m))
     return FloorPlane(normal=(float(n0[0]), float(n0[1]), float(n0[2])), offset=float(d0), inliers=inliers)

@@ -27,8 +27,15 @@ from ..config import Params
 from ..geometry import camera_to_wheelchair, pixel_rays
 from ..types import DepthFrame, Intrinsics, Observation, Pose, Track
 from .calibration import MountCheck, MountEstimate, check_mount, estimate_mount, transform_plane
-from .clusters import Cluster, ClusterSettings, cluster_points
-from .floor import FloorPlane, FloorSettings, find_floor
+from .clusters import (
+    Cluster,
+    ClusterSettings,
+    OrganizedSettings,
+    cluster_organized,
+    cluster_points,
+    clusters_from_labels,
+)
+from .floor import FloorPlane, FloorSettings, dot3, find_floor, local_triplets
 from .tracking import Tracker, TrackerSettings
 
 _CAMERA_UP = np.array([0.0, -1.0, 0.0])  # the optical frame's up (y points down)
@@ -64,12 +71,14 @@ class PerceptionSettings:
     dropoff_half_width_m: float = 1.0  # ... and this far left and right of the centre line
     dropoff_step_m: float = 0.06  # a return this far below the floor (plus the guard) is a step down
     dropoff_min_px: int = 3  # holes narrower than this many pooled pixels are speckle, not a hazard
+    dead_band_fraction: float = 0.9  # an image column / row this empty is the sensor's dead border
     mount_tolerance_m: float = 0.05  # warn when the measured floor is this far from the mount ...
     mount_tolerance_deg: float = 3.0  # ... or tilted this much
     recalibrate_every: int = 30  # fast path with an unknown mount: refit the floor every n frames
     seed: int = 0
     floor: FloorSettings = field(default_factory=FloorSettings)
     clusters: ClusterSettings = field(default_factory=ClusterSettings)
+    organized: OrganizedSettings = field(default_factory=OrganizedSettings)
     tracker: TrackerSettings = field(default_factory=TrackerSettings)
 
 
@@ -100,7 +109,7 @@ class PerceptionResult:
         floor = None
         if self.floor is not None:
             floor = {
-                "normal": [round(v, 5) for v in self.floor.normal],
+                "normal": [round(v, 5) + 0.0 for v in self.floor.normal],
                 "offset_m": round(self.floor.offset, 4),
                 "inliers": int(self.floor.inliers),
                 "camera_height_m": None if self.camera_height_m is None else round(self.camera_height_m, 4),
@@ -148,12 +157,18 @@ class _Geometry:
     watch_rz: np.ndarray  # (M,) the rays' vertical components
 
 
+def _rotation_only(transform: np.ndarray) -> np.ndarray:
+    t = np.eye(4)
+    t[:3, :3] = transform[:3, :3]
+    return t
+
+
 def _make_geometry(
     intr: Intrinsics, k: int, transform: np.ndarray, params: Params, s: PerceptionSettings, body_front: float
 ) -> _Geometry:
     h, w = intr.height // k, intr.width // k
     pooled = intr.scaled(w, h) if k > 1 else intr
-    rays = pixel_rays(pooled).reshape(-1, 3) @ transform[:3, :3].T
+    rays = apply_transform(pixel_rays(pooled).reshape(-1, 3).astype(np.float32), _rotation_only(transform))
     origin = transform[:3, 3].astype(np.float64)
     rz = rays[:, 2]
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -181,6 +196,15 @@ def _make_geometry(
     )
 
 
+def apply_transform(points: np.ndarray, transform: np.ndarray) -> np.ndarray:
+    """points (N, 3) float32 through a 4x4 transform, by columns (no threaded BLAS, see floor.dot3)."""
+    r, t = transform[:3, :3], transform[:3, 3]
+    out = np.empty_like(points)
+    for i in range(3):
+        out[:, i] = dot3(points, r[i].astype(points.dtype)) + points.dtype.type(t[i])
+    return out
+
+
 def voxel_indices(points: np.ndarray, voxel_m: float) -> np.ndarray:
     """Indices of one point per occupied voxel (the last one written), in input order, without a sort.
 
@@ -189,9 +213,13 @@ def voxel_indices(points: np.ndarray, voxel_m: float) -> np.ndarray:
     """
     if points.shape[0] == 0:
         return np.zeros(0, dtype=np.int64)
-    lo = points.min(axis=0)
-    q = ((points - lo) * np.float32(1.0 / voxel_m)).astype(np.int64)
-    dims = q.max(axis=0) + 1
+    # per-column reductions: numpy's axis-0 reduction of an (N, 3) array is ~10x slower
+    q = np.empty(points.shape, dtype=np.int64)
+    dims = []
+    for i in range(3):
+        col = points[:, i]
+        q[:, i] = ((col - col.min()) * np.float32(1.0 / voxel_m)).astype(np.int64)
+        dims.append(int(q[:, i].max()) + 1)
     keys = (q[:, 0] * dims[1] + q[:, 1]) * dims[2] + q[:, 2]
     size = int(dims[0] * dims[1] * dims[2])
     if size > 50_000_000:  # absurd bounds (outliers): fall back to the sort
@@ -249,6 +277,12 @@ class Perception:
             pts[:, i] += np.float32(g.origin[i])
         return d, valid, pts, g
 
+    def _triplets(self, pts: np.ndarray, valid: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+        grid = np.full((valid.size, 3), np.nan, dtype=np.float32)
+        grid[valid] = pts
+        fs = self.settings.floor
+        return local_triplets(grid.reshape(*shape, 3), self._rng, fs.hypotheses, fs.triplet_step_px)
+
     def _valid_fraction(self, frame: DepthFrame) -> float:
         return float(np.count_nonzero(frame.depth > 0)) / max(frame.depth.size, 1)
 
@@ -281,6 +315,15 @@ class Perception:
         hole = ~(dw > 0) | (dw > self.params.sensor.max_range) | below
         if not np.any(hole):
             return np.zeros((0, 3), dtype=np.float32)
+        # A column or row with (almost) no return at all is the sensor's border (Kinect v1 images and
+        # registered depth have dead bands at the edges), not the scene: a real hole in the floor leaves
+        # the wall or objects above it visible in the same column.
+        none = ~(d > 0).reshape(g.shape)
+        dead_cols = np.count_nonzero(none, axis=0) >= s.dead_band_fraction * g.shape[0]
+        dead_rows = np.count_nonzero(none, axis=1) >= s.dead_band_fraction * g.shape[1]
+        if np.any(dead_cols) or np.any(dead_rows):
+            rows, cols = np.divmod(g.watch, g.shape[1])
+            hole &= ~(dead_cols[cols] | dead_rows[rows])
         if s.dropoff_min_px > 1:
             from scipy import ndimage
 
@@ -298,8 +341,9 @@ class Perception:
         s = self.settings
         if self._mount is None or self._frames_since_calibration >= s.recalibrate_every:
             self._frames_since_calibration = 0
-            _, _, pts, _ = self._cloud(frame, s.decimation, np.eye(4))
-            plane = find_floor(pts, _CAMERA_UP, self._rng, s.floor, mount_known=False)
+            _, valid, pts, g = self._cloud(frame, s.decimation, np.eye(4))
+            triplets = self._triplets(pts, valid, g.shape)
+            plane = find_floor(pts, _CAMERA_UP, self._rng, s.floor, mount_known=False, triplets=triplets)
             self._mount = estimate_mount(plane) if plane is not None else self._mount
         self._frames_since_calibration += 1
         return None if self._mount is None else self._mount.camera_to_floor
@@ -373,10 +417,14 @@ class Perception:
         lap("cloud")
         # the range crop is the valid mask (min_range..max_range) applied in _cloud; the body cut below
         order = voxel_indices(pts, s.voxel_m)
-        vox, vdepth = pts[order], depth_valid[order]
+        vox = pts[order]
         lap("voxel")
         up = _CHAIR_UP if self.mount_known else _CAMERA_UP
-        plane = find_floor(vox, up, self._rng, s.floor, mount_known=self.mount_known) if not blind else None
+        plane = None
+        if not blind:
+            plane = find_floor(
+                vox, up, self._rng, s.floor, self.mount_known, triplets=self._triplets(pts, valid, g.shape)
+            )
         frame_name = "wheelchair" if self.mount_known else ("floor" if plane is not None else "camera")
         warnings: list[str] = []
         mount_check = None
@@ -384,31 +432,37 @@ class Perception:
         if plane is not None and not self.mount_known:
             est = estimate_mount(plane)
             self._mount = est
-            vox = vox @ est.camera_to_floor[:3, :3].T.astype(np.float32) + est.camera_to_floor[:3, 3].astype(np.float32)
+            pts = apply_transform(pts, est.camera_to_floor)
+            vox = pts[order]
             plane = transform_plane(plane, est.camera_to_floor)
             cam_h, pitch, roll = est.camera_height_m, est.pitch_deg, est.roll_deg
-            g = self._geometry(frame.intrinsics, s.full_decimation, est.camera_to_floor, self._body_front())
         elif plane is not None:
             mount_check = check_mount(plane, self.params.sensor, s.mount_tolerance_m, s.mount_tolerance_deg)
             warnings.extend(mount_check.warnings)
             cam_h = self.params.sensor.mount_z + mount_check.height_error_m
             pitch = self.params.sensor.pitch_deg + mount_check.pitch_error_deg
-            roll = None
         elif self.mount_known:
             warnings.append("no floor plane found: the floor is cut by the configured mount")
         lap("floor")
-        if frame_name == "camera":
-            obstacles_pts = vox
+        if frame_name == "camera":  # no floor, no mount: everything seen is reported, nothing is cut
+            keep = np.ones(len(pts), dtype=bool)
             markers = np.zeros((0, 3), dtype=np.float32)
-            axes = (0, 2)
         else:
-            heights = plane.height(vox) if plane is not None else vox[:, 2]
-            obstacles_pts = vox[self._obstacle_mask(vox, vdepth, heights, body=self.mount_known)]
-            markers = self._dropoffs(d, g)
-            axes = (0, 1)
+            heights = plane.height(pts) if plane is not None else pts[:, 2]
+            keep = self._obstacle_mask(pts, depth_valid, heights, body=self.mount_known)
+            final = self._chair_transform if self.mount_known else est.camera_to_floor
+            gd = self._geometry(frame.intrinsics, s.decimation, final, self._body_front())
+            markers = self._dropoffs(pool_min(frame.depth, s.decimation).ravel(), gd)
         lap("obstacles")
-        csettings = s.clusters if axes == s.clusters.axes else ClusterSettings(s.clusters.cell_m, s.clusters.min_points, axes)
-        labels, clusters = cluster_points(obstacles_pts, csettings)
+        # cluster on the organized image (all obstacle pixels), count and bound on the voxel points
+        valid_idx = np.flatnonzero(valid)
+        mask = np.zeros(d.size, dtype=bool)
+        mask[valid_idx[keep]] = True
+        pixel_labels, count = cluster_organized(d.reshape(g.shape), mask.reshape(g.shape), s.organized)
+        keep_vox = keep[order]
+        obstacles_pts = vox[keep_vox]
+        raw = pixel_labels.ravel()[valid_idx[order[keep_vox]]]
+        labels, clusters = clusters_from_labels(obstacles_pts, raw, count, s.clusters.min_points)
         lap("clusters")
         if frame_name != "camera":
             point_labels, tracks = self._track_clusters(labels, clusters, pose or Pose(0.0, 0.0, 0.0), frame.stamp)
