@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from PySide6.QtCore import QEvent, QObject, QSize, Qt, QTimer
+from PySide6.QtCore import QCoreApplication, QEvent, QObject, QSize, Qt, QTimer
 from PySide6.QtGui import QAction, QCloseEvent, QIcon, QKeyEvent, QKeySequence
 from PySide6.QtWidgets import (
     QAbstractSpinBox,
@@ -48,6 +48,12 @@ log = logging.getLogger(__name__)
 DEFAULT_SCENARIO = "paper-static"
 RESOURCES = Path(__file__).resolve().parent / "resources"
 GUI_HZ = 30.0  # how often the views take the latest execution frame
+
+
+def prepare_application() -> None:
+    """What must be set before the QApplication exists: pyqtgraph's GL items cache their shader programs,
+    so every 3D view must share one OpenGL context group (else a second view's draw fails)."""
+    QCoreApplication.setAttribute(Qt.ApplicationAttribute.AA_ShareOpenGLContexts)
 
 
 def app_icon() -> QIcon:
@@ -88,16 +94,25 @@ class StopKeyFilter(QObject):
         self.window = window
 
     def eventFilter(self, obj: QObject, event: QEvent) -> bool:
-        if event.type() == QEvent.Type.KeyPress and isinstance(event, QKeyEvent):
+        # Key events reach a QWindow first and then the focused widget: act on the widget delivery only,
+        # where we know whether the user is typing into a field.
+        if event.type() == QEvent.Type.KeyPress and isinstance(event, QKeyEvent) and isinstance(obj, QWidget):
             key = event.key()
             if key in (Qt.Key.Key_Space, Qt.Key.Key_Escape):
                 running = self.window.model.state == RUNNING
-                typing = isinstance(QApplication.focusWidget(), (QLineEdit, QAbstractSpinBox, QComboBox))
-                if running or key == Qt.Key.Key_Escape or not typing:
+                if running or key == Qt.Key.Key_Escape or not _is_text_entry(obj):
                     if not event.isAutoRepeat():
                         self.window.stop("Stop pressed (key)")
                     return True
         return False
+
+
+def _is_text_entry(w: QObject | None) -> bool:
+    while w is not None:
+        if isinstance(w, (QLineEdit, QAbstractSpinBox)) or (isinstance(w, QComboBox) and w.isEditable()):
+            return True
+        w = w.parent()
+    return False
 
 
 class MainWindow(QMainWindow):
@@ -526,6 +541,8 @@ def gui_main(scenario: str | None, preview: bool, screenshot: str | None, params
     if screenshot and not screenshot.lower().endswith(".png"):
         print(f"wcnav gui: --screenshot {screenshot}: expected a .png file name", file=sys.stderr)
         return 2
+    if QApplication.instance() is None:
+        prepare_application()
     app = QApplication.instance() or QApplication(sys.argv[:1])
     app.setApplicationName("wcnav")
     app.setOrganizationName("wcnav")

@@ -132,32 +132,31 @@ class Ellipsoid:
     yaw: float
 
 
-def dvz_semi_axes(params: Params, speed: float) -> tuple[tuple[float, float, float], float, float, float]:
-    """The zone at speed V [m/s]: (semi-axes (c_x, c_y, c_z), centre offset ahead of the axle along x,
-    height of the centre, origin offset). Uses the core's zone geometry (DVZ.md):
-    c_x(V) = lambda V² + c_xmin, c_y = c_z = (√5/3) c_x, centre 2/3 c_x ahead of the origin O."""
-    from wcnav_core import dvz  # the controllers' helper, so the drawing follows the controller exactly
+def dvz_zone(params: Params, x: float, y: float, heading: float, speed: float) -> tuple[Ellipsoid, float]:
+    """The security zone at speed V [m/s] for a chair at (x, y, heading) and the zone's top [m].
 
-    g = dvz.zone_geometry(params)
-    return _zone_from_geometry(g, speed)
+    Uses the core's resolved zone (``wcnav_core.dvz.zone_geometry``), so the drawing is the controller's:
+    c_x(V) = lambda V² + c_xmin, c_y = ratio_y c_x, c_z = ratio_z c_x, centred centre_ratio c_x ahead of
+    the origin O, which sits origin_back behind the axle at origin_height (DVZ.md).
+    """
+    from wcnav_core.dvz import zone_geometry
 
-
-def _zone_from_geometry(g: Any, speed: float) -> tuple[tuple[float, float, float], float, float, float]:
-    cx = float(g.c_x(speed)) if callable(getattr(g, "c_x", None)) else float(g.lambda_cx * speed**2 + g.c_xmin)
-    cy = math.sqrt(5.0) / 3.0 * cx
-    ox = -float(getattr(g, "origin_back", 0.0) or 0.0)
-    oz = float(getattr(g, "origin_height", 0.5) or 0.0)
-    return (cx, cy, cy), ox + 2.0 / 3.0 * cx, oz, ox
+    g = zone_geometry(params)
+    cx = float(g.c_x(abs(speed)))
+    ahead = -float(g.origin_back) + float(g.centre_ratio) * cx
+    c, s = math.cos(heading), math.sin(heading)
+    e = Ellipsoid((x + ahead * c, y + ahead * s, float(g.origin_height)),
+                  (cx, float(g.ratio_y) * cx, float(g.ratio_z) * cx), heading)
+    return e, float(g.zone_height)
 
 
 def dvz_ellipsoid(params: Params, x: float, y: float, heading: float, speed: float) -> Ellipsoid:
-    (cx, cy, cz), ahead, oz, _ = dvz_semi_axes(params, speed)
-    c, s = math.cos(heading), math.sin(heading)
-    return Ellipsoid((x + ahead * c, y + ahead * s, oz), (cx, cy, cz), heading)
+    return dvz_zone(params, x, y, heading, speed)[0]
 
 
-def ellipsoid_mesh(e: Ellipsoid, rows: int = 12, cols: int = 24) -> tuple[np.ndarray, np.ndarray]:
-    """Vertices (V, 3) and triangle faces (F, 3) of an ellipsoid."""
+def ellipsoid_mesh(e: Ellipsoid, rows: int = 12, cols: int = 24, z_clip: tuple[float, float] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (V, 3) and triangle faces (F, 3) of an ellipsoid, optionally flattened onto z_clip
+    (the DVZ is truncated by the floor and by the zone's top)."""
     th = np.linspace(0.0, math.pi, rows + 1)
     ph = np.linspace(0.0, 2 * math.pi, cols, endpoint=False)
     st, ct = np.sin(th)[:, None], np.cos(th)[:, None]
@@ -169,6 +168,8 @@ def ellipsoid_mesh(e: Ellipsoid, rows: int = 12, cols: int = 24) -> tuple[np.nda
     cy, sy = math.cos(e.yaw), math.sin(e.yaw)
     r = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
     v = v @ r.T + np.asarray(e.center)
+    if z_clip is not None:
+        v[:, 2] = np.clip(v[:, 2], z_clip[0], z_clip[1])
     faces = []
     for i in range(rows):
         for j in range(cols):

@@ -25,7 +25,7 @@ from .scene import (
     blind_floor_polygon,
     chair_mesh,
     decimate,
-    dvz_ellipsoid,
+    dvz_zone,
     ellipsoid_mesh,
     frustum_lines,
     grid_extent,
@@ -92,12 +92,13 @@ class QtView3D(QWidget):
         self.grid = gl.GLGridItem(color=(120, 120, 120, 120))
         self.view.addItem(self.grid)
         self.obstacle_items: list[gl.GLMeshItem] = []
-        self.chair = gl.GLMeshItem(color=(0.15, 0.35, 0.85, 0.9), smooth=False, shader="shaded", drawEdges=True,
-                                   edgeColor=(0.05, 0.1, 0.3, 1.0))
+        # flat colours with dark edges: software GL has no nice lighting, and flat reads better at a glance
+        self.chair = gl.GLMeshItem(color=(0.25, 0.45, 0.9, 0.85), smooth=False, shader=None, drawEdges=True,
+                                   edgeColor=(0.05, 0.1, 0.35, 1.0), glOptions="translucent")
         self.zone = gl.GLMeshItem(color=(1.0, 0.6, 0.1, 0.18), smooth=True, shader=None, glOptions="translucent")
         self.path = gl.GLLinePlotItem(width=3, antialias=True, mode="line_strip")
         self.cloud = gl.GLScatterPlotItem(size=2.0, pxMode=True)
-        self.fov = gl.GLLinePlotItem(width=1, mode="lines", color=(0.2, 0.2, 0.2, 0.7))
+        self.fov = gl.GLLinePlotItem(width=1.5, mode="lines", color=(0.45, 0.1, 0.6, 0.9))
         self.blind = gl.GLMeshItem(color=(0.9, 0.1, 0.1, 0.25), glOptions="translucent", shader=None)
         for item in (self.chair, self.zone, self.path, self.cloud, self.fov, self.blind):
             self.view.addItem(item)
@@ -122,7 +123,7 @@ class QtView3D(QWidget):
     def perspective_view(self) -> None:
         x0, y0, x1, y1 = grid_extent(self.model.scenario)
         self.view.setCameraPosition(pos=QVector3D((x0 + x1) / 2, (y0 + y1) / 2, 0.0),
-                                    distance=1.2 * max(x1 - x0, y1 - y0), elevation=35, azimuth=-60)
+                                    distance=1.05 * max(x1 - x0, y1 - y0), elevation=38, azimuth=-115)
 
     def _follow(self) -> None:
         if self.follow_box.isChecked():
@@ -144,9 +145,9 @@ class QtView3D(QWidget):
         for ob in list(getattr(scenario, "obstacles", []) or []):
             v, f = obstacle_mesh(ob, 0.0)
             above = obstacle_z_range(ob)[0] >= body_top
-            color = (0.55, 0.55, 0.6, 0.55) if above else (0.55, 0.55, 0.6, 1.0)
-            item = gl.GLMeshItem(vertexes=v, faces=f, color=color, shader="shaded", smooth=False,
-                                 drawEdges=True, edgeColor=(0.25, 0.25, 0.3, 1.0))
+            color = (0.62, 0.62, 0.66, 0.5) if above else (0.55, 0.55, 0.6, 1.0)
+            item = gl.GLMeshItem(vertexes=v, faces=f, color=color, shader=None, smooth=False, drawEdges=True,
+                                 edgeColor=(0.2, 0.2, 0.25, 1.0), glOptions="translucent" if above else "opaque")
             self.view.addItem(item)
             self.obstacle_items.append(item)
         room = getattr(scenario, "room", None) if scenario is not None else None
@@ -205,11 +206,11 @@ class QtView3D(QWidget):
         v, f = chair_mesh(params, x, y, h)
         self.chair.setMeshData(vertexes=v, faces=f)
         try:
-            e = dvz_ellipsoid(params, x, y, h, abs(self.speed))
-            ev, ef = ellipsoid_mesh(e)
+            e, top = dvz_zone(params, x, y, h, abs(self.speed))
+            ev, ef = ellipsoid_mesh(e, z_clip=(0.0, top))
             self.zone.setMeshData(vertexes=ev, faces=ef)
             self.zone.setVisible(True)
-        except (ImportError, AttributeError):  # the zone helper is not available: draw no zone
+        except Exception:  # the zone cannot be resolved for these parameters: draw none (the controller says why)
             self.zone.setVisible(False)
         self.fov.setData(pos=frustum_lines(params, x, y, h))
         bv = blind_floor_polygon(params, x, y, h)

@@ -23,38 +23,14 @@ def isolated_settings(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     return d
 
 
-SMALL_WORLD = """
-version = 1
-name = "gui-test-corridor"
-description = "a short run past one box, for fast GUI tests"
-duration_s = 30
-[start]
-x = 0.0
-y = 0.0
-heading_deg = 0
-[target]
-x = 2.0
-y = 0.0
-tolerance_m = 0.2
-[room]
-bounds = [-1.5, -2.0, 3.5, 2.0]
-height = 2.5
-[[obstacles]]
-kind = "box"
-center = [1.2, 1.4, 0.4]
-size = [0.4, 0.4, 0.8]
-[[obstacles]]
-kind = "cylinder"
-center = [1.0, -1.5, 0.5]
-radius = 0.2
-height = 1.0
-"""
+#: a short run past two obstacles, for fast tests (also used by tests/gui3d)
+SMALL_WORLD = Path(__file__).parent / "data" / "corridor.toml"
 
 
 @pytest.fixture
 def world_file(tmp_path: Path) -> Path:
-    p = tmp_path / "corridor.toml"
-    p.write_text(SMALL_WORLD, encoding="utf-8")
+    p = tmp_path / "corridor.toml"  # a copy: a test may edit its world
+    p.write_text(SMALL_WORLD.read_text(encoding="utf-8"), encoding="utf-8")
     return p
 
 

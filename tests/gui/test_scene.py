@@ -87,3 +87,22 @@ def test_ellipsoid_mesh_has_the_semi_axes() -> None:
     assert v[:, 0].max() == pytest.approx(1.9, abs=0.01)
     assert v[:, 2].max() == pytest.approx(1.1, abs=1e-6)
     assert f.max() < len(v)
+
+
+def test_the_drawn_zone_is_the_controllers_zone() -> None:
+    from wcnav_app.scene import dvz_zone
+
+    from wcnav_core.dvz import zone_geometry
+
+    p = Params()
+    g = zone_geometry(p)
+    slow, top = dvz_zone(p, 0.0, 0.0, 0.0, 0.0)
+    fast, _ = dvz_zone(p, 0.0, 0.0, 0.0, 1.0)
+    assert slow.semi_axes[0] == pytest.approx(g.c_xmin)
+    assert fast.semi_axes[0] == pytest.approx(g.lambda_cx + g.c_xmin)  # c_x = lambda V² + c_xmin
+    assert fast.semi_axes[1] == pytest.approx(g.ratio_y * fast.semi_axes[0])
+    assert top == pytest.approx(g.zone_height)
+    # heading pi/2 turns the centre onto +y
+    turned, _ = dvz_zone(p, 0.0, 0.0, math.pi / 2, 0.0)
+    assert turned.center[0] == pytest.approx(0.0, abs=1e-9)
+    assert turned.center[1] == pytest.approx(slow.center[0])
