@@ -177,6 +177,8 @@ def wheels_to_joystick(v_left: float, v_right: float, profile: JoystickProfile) 
     """Wheel speeds [m/s] -> (front, side) in -100..100 (see the module doc); NaN -> (0, 0)."""
     if not (math.isfinite(v_left) and math.isfinite(v_right)):
         return 0, 0
+    # bound the inputs first so that huge values cannot overflow to inf/inf = NaN below
+    v_left, v_right = max(-100.0, min(100.0, v_left)), max(-100.0, min(100.0, v_right))
     v = 0.5 * (v_left + v_right)
     u = 0.5 * (v_left - v_right)
     front = 100.0 * v / (profile.forward_mps if v >= 0 else profile.reverse_mps)
