@@ -22,7 +22,8 @@ Methods:
 - DWA: Fox, Burgard, Thrun, "The dynamic window approach to collision avoidance", IEEE RAM 1997.
   Circular arcs (v, w) sampled in the window reachable within ``window_s``; admissible when the chair can
   brake before the first contact on the arc (v ≤ sqrt(2 · dist · decel)); the best of
-  α·heading + β·clearance + γ·velocity, each term normalised over the admissible set.
+  α·heading + β·clearance + γ·velocity, each term on a fixed [0, 1] scale, plus a progress term
+  (the arc's gain in distance to the target, as ROS's dwa_local_planner scores goal distance).
 - APF: Khatib, "Real-time obstacle avoidance for manipulators and mobile robots", IJRR 1986. Attractive
   force to the target (conic far, quadratic near), repulsion ``k (1/d − 1/d0) / d²`` from every point
   within d0 of the body; the chair steers along the resulting force, its speed set by the force's
@@ -39,7 +40,6 @@ simulation ends the run as blocked, as it does for wcnav.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -160,26 +160,29 @@ class BaselineInfo:
 def _memory_factory(params: Params) -> Any:
     from ..memory import ObstacleMemory
 
-    return ObstacleMemory(params)
+    return ObstacleMemory(params.dvz, params.wheelchair)
 
 
 class BaselineController:
     """The shell every peer shares: obstacle memory, clearance map, limits, NaN stop, blocked timer.
 
     Subclasses implement :meth:`plan` (wanted wheel speeds from the clearance map) and may leave the
-    guard on. ``memory_factory`` is for tests that feed points straight in; by default the same
-    ObstacleMemory as wcnav's.
+    guard on. The memory is wcnav's ObstacleMemory, fed once per new frame with the sensor's view.
     """
 
     name = "baseline"
     guard = True
 
-    def __init__(self, params: Params, memory_factory: Callable[[Params], Any] | None = None) -> None:
+    def __init__(self, params: Params) -> None:
         self.params = params
         self.wc = params.wheelchair
         self.dt = 1.0 / params.supervisor.control_hz
         self.footprint = Footprint.of(self.wc)
-        self.memory = (memory_factory or _memory_factory)(params)
+        self.memory = _memory_factory(params)
+        from ..memory import sensor_view
+
+        self._visible = sensor_view(params.sensor)
+        self._seen_stamp = -math.inf
         self.wheels = (0.0, 0.0)  # the last command sent (the drive applies exactly this: same limits)
         self.last = BaselineInfo()
         self._still_since: float | None = None
@@ -191,8 +194,11 @@ class BaselineController:
     # -- obstacle points
     def _obstacle_points(self, observation: Observation, pose: Pose, t: float) -> np.ndarray:
         """Remembered obstacle points below the body's top, world frame (N, 2) [m]."""
-        self.memory.update(observation, pose, t)
-        pts = np.asarray(self.memory.points_body(pose, t), dtype=float).reshape(-1, 3)
+        if observation.stamp != self._seen_stamp and math.isfinite(observation.stamp):
+            # a new frame: merge it (what the view sees now replaces what memory held inside it)
+            self._seen_stamp = observation.stamp
+            self.memory.update(observation.points, pose, t, self._visible)
+        pts = np.asarray(self.memory.points_in_body_frame(pose, t), dtype=float).reshape(-1, 3)
         pts = pts[np.isfinite(pts).all(axis=1)]
         pts = pts[pts[:, 2] < self.wc.height]
         return to_world(pts, pose)
@@ -288,9 +294,10 @@ class DwaParams:
     window_s: float = 0.5  # [s] the window holds the speeds reachable in this time
     horizon_s: float = 2.5  # [s] arcs are simulated this far
     sim_dt: float = 0.1  # [s] step along the arcs
-    heading_gain: float = 1.0  # α
+    heading_gain: float = 0.6  # α
     clearance_gain: float = 0.5  # β
-    velocity_gain: float = 0.4  # γ
+    velocity_gain: float = 0.3  # γ
+    progress_gain: float = 1.0  # the goal-distance term of ROS's dwa_local_planner (not in Fox et al.)
     clearance_cap_m: float = 1.0  # [m] clearance beyond this scores the same
     margin_m: float = 0.03  # [m] an arc closer than this to an obstacle is a contact
     w_max: float = 1.0  # [rad/s]
@@ -303,8 +310,8 @@ class DwaController(BaselineController):
     name = "dwa"
     guard = False  # every scored arc is already checked for contact
 
-    def __init__(self, params: Params, dwa: DwaParams | None = None, memory_factory: Callable[[Params], Any] | None = None) -> None:
-        super().__init__(params, memory_factory)
+    def __init__(self, params: Params, dwa: DwaParams | None = None) -> None:
+        super().__init__(params)
         self.cfg = dwa or DwaParams()
         self.margin = self.cfg.margin_m
 
@@ -339,25 +346,33 @@ class DwaController(BaselineController):
         # Admissible: the chair can brake before the first contact (Fox et al., Eq. 13), and no contact
         # at all while turning on the spot (there is no braking distance for the rear's swing).
         decel = wc.max_decel * c.decel_fraction
-        dist = np.where(np.isinf(first_hit), np.inf, np.abs(vs) * np.maximum(first_hit, 0.0))
+        dist = np.abs(vs) * np.where(np.isinf(first_hit), c.horizon_s * 1e3, np.maximum(first_hit, 0.0))
         admissible = vs**2 <= 2.0 * decel * dist
         admissible &= ~(hit.any(axis=1) & (np.abs(vs) < 1e-6))
         admissible &= ~hit[:, 0]
         if not admissible.any():
             return (0.0, 0.0)
-        # heading: the angle between the chair's heading at the arc's end and the direction to the target
-        bearing = np.arctan2(target[1] - y[:, -1], target[0] - x[:, -1])
-        err = np.abs(np.angle(np.exp(1j * (bearing - th[:, -1]))))
-        heading = 1.0 - err / math.pi
+        # The run ends on the target, so each arc is scored where it comes closest to it (its end when
+        # it does not pass the target): heading there, and the progress made up to there.
+        d_arc = np.hypot(target[0] - x, target[1] - y)
+        k_end = np.argmin(d_arc, axis=1)
+        rows = np.arange(len(vs))
+        x_e, y_e, th_e, d_end = x[rows, k_end], y[rows, k_end], th[rows, k_end], d_arc[rows, k_end]
+        # heading: the angle between the chair's heading there and the direction to the target
+        bearing = np.arctan2(target[1] - y_e, target[0] - x_e)
+        err = np.abs(np.angle(np.exp(1j * (bearing - th_e))))
+        heading = np.where(d_end < 0.05, 1.0, 1.0 - err / math.pi)
         clearance = np.minimum(clear.min(axis=1), c.clearance_cap_m)
         velocity = vs / max(wc.max_wheel_speed, 1e-9)
-
-        def norm(a: np.ndarray) -> np.ndarray:
-            sel = a[admissible]
-            lo, hi = sel.min(), sel.max()
-            return (a - lo) / (hi - lo) if hi - lo > 1e-9 else np.zeros_like(a)
-
-        score = c.heading_gain * norm(heading) + c.clearance_gain * norm(clearance) + c.velocity_gain * norm(velocity)
+        # progress: how much nearer the target the arc comes, per the most any arc of the horizon could gain
+        d0 = math.hypot(target[0] - pose.x, target[1] - pose.y)
+        progress = (d0 - d_end) / max(wc.max_wheel_speed * c.horizon_s, 1e-9)
+        score = (
+            c.heading_gain * heading
+            + c.clearance_gain * clearance / c.clearance_cap_m
+            + c.velocity_gain * velocity
+            + c.progress_gain * progress
+        )
         score = np.where(admissible, score, -np.inf)
         k = int(np.argmax(score))
         v_best, w_best = float(vs[k]), float(ws[k])
@@ -388,8 +403,8 @@ class ApfController(BaselineController):
 
     name = "apf"
 
-    def __init__(self, params: Params, apf: ApfParams | None = None, memory_factory: Callable[[Params], Any] | None = None) -> None:
-        super().__init__(params, memory_factory)
+    def __init__(self, params: Params, apf: ApfParams | None = None) -> None:
+        super().__init__(params)
         self.cfg = apf or ApfParams()
         self.margin = self.cfg.margin_m
         self._points = np.zeros((0, 2))
@@ -486,8 +501,8 @@ class VfhController(BaselineController):
 
     name = "vfh"
 
-    def __init__(self, params: Params, vfh: VfhParams | None = None, memory_factory: Callable[[Params], Any] | None = None) -> None:
-        super().__init__(params, memory_factory)
+    def __init__(self, params: Params, vfh: VfhParams | None = None) -> None:
+        super().__init__(params)
         self.cfg = vfh or VfhParams()
         self.margin = self.cfg.margin_m
         self.n_sectors = round(360.0 / self.cfg.sector_deg)

@@ -1,0 +1,259 @@
+"""Navigation suites: every controller through every world of a suite, in the same simulator.
+
+Suites (issue 8):
+
+- ``paper``: the five built-in paper scenarios;
+- ``random``: ``runs`` (default 100) worlds of :func:`wcnav_core.sim.worldgen.random_world`, seeds
+  ``RANDOM_SEED0``, ``RANDOM_SEED0 + 1``, ...;
+- ``barn``: the BARN worlds (:mod:`wcnav_core.bench.barn`), the 50 test worlds or all 300.
+
+A run succeeds when the target is reached in time with no collision. Per controller the suite reports
+``runs``, ``success`` (a rate in [0, 1]), ``collisions`` and ``timeouts`` (counts), ``stopped`` (runs
+that ended blocked or without a route), ``mean_time_s`` and ``mean_path_ratio`` (means over the
+successful runs; ``null`` when there are none) and ``score``, the mean over all runs of the BARN score
+(:func:`wcnav_core.bench.barn.barn_score`). The reference of the score: for ``barn`` the official one
+(the world's ``path_files`` length at 2 m/s); for the other suites the shortest collision-free grid
+path (:func:`wcnav_core.sim.worldgen.shortest_path_length`, 5 cm cells, the body's half width, no
+extra margin) at the chair's top speed (``wheelchair.max_wheel_speed`` of the world's parameters).
+The path ratio is a run's path length over that same shortest grid path, on every suite.
+
+Worlds run in a process pool (one task per world, all controllers in it), progress on stderr.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from typing import Any, TextIO
+
+from ..config import ConfigError, Params
+from ..scenario import Scenario, builtin_scenarios, load_scenario
+from .barn import barn_scenario, barn_score, barn_worlds, official_path_length
+from .baselines import BASELINES, BaselineFactory
+
+SUITES = ("paper", "random", "barn")
+CONTROLLERS = ("wcnav", *BASELINES)
+RANDOM_SEED0 = 1000  # first seed of the random suite
+RANDOM_RUNS = 100
+SIM_SEED = 0  # the simulated Kinect's noise seed of every run
+
+
+class BenchError(ConfigError):
+    """A benchmark request that cannot run (unknown controller or suite); one line for the user."""
+
+
+@dataclass(frozen=True)
+class WorldSpec:
+    """One world of a suite, cheap to send to a worker: the worker builds the scenario itself."""
+
+    suite: str
+    key: str  # paper: the scenario name; random: the seed; barn: the world index
+
+    def scenario(self, params: Params) -> Scenario:
+        if self.suite == "paper":
+            return load_scenario(self.key)
+        if self.suite == "random":
+            from ..sim.worldgen import random_world
+
+            return random_world(int(self.key), params)
+        if self.suite == "barn":
+            return barn_scenario(int(self.key))
+        raise BenchError(f"unknown suite {self.suite!r}")
+
+
+def suite_worlds(suite: str, *, runs: int | None = None, all_worlds: bool = False) -> list[WorldSpec]:
+    """The worlds of a suite, in a fixed order."""
+    if suite == "paper":
+        return [WorldSpec("paper", name) for name in sorted(n for n in builtin_scenarios() if n.startswith("paper"))]
+    if suite == "random":
+        n = RANDOM_RUNS if runs is None else runs
+        return [WorldSpec("random", str(RANDOM_SEED0 + i)) for i in range(n)]
+    if suite == "barn":
+        worlds = barn_worlds(all_worlds)
+        if runs is not None:
+            worlds = worlds[:runs]
+        return [WorldSpec("barn", str(i)) for i in worlds]
+    raise BenchError(f"unknown suite {suite!r} (known: {', '.join(SUITES)})")
+
+
+def check_controllers(names: Sequence[str] | None) -> tuple[str, ...]:
+    """The controllers to run (default: all); an unknown name is a one-line error."""
+    if not names:
+        return CONTROLLERS
+    out = tuple(n.strip() for n in names if n.strip())
+    for n in out:
+        if n not in CONTROLLERS:
+            raise BenchError(f"--controllers: unknown controller {n!r} (known: {', '.join(CONTROLLERS)})")
+    if not out:
+        raise BenchError("--controllers: no controller named")
+    return out
+
+
+def _factory(name: str) -> Callable[[Params], Any] | None:
+    return None if name == "wcnav" else BaselineFactory(name)
+
+
+def _reference(spec: WorldSpec, scenario: Scenario, params: Params) -> tuple[float, float, float]:
+    """(shortest grid path [m], score reference path [m], score reference speed [m/s]) of a world."""
+    from ..sim.worldgen import shortest_path_length
+
+    shortest = shortest_path_length(scenario, params, cell=0.05, margin=0.0)
+    if spec.suite == "barn":
+        from .barn import OFFICIAL_SPEED_MS
+
+        return shortest, official_path_length(int(spec.key)), OFFICIAL_SPEED_MS
+    return shortest, shortest, params.wheelchair.max_wheel_speed
+
+
+def run_world(spec: WorldSpec, controllers: Sequence[str], base: Params, seed: int = SIM_SEED) -> list[dict[str, Any]]:
+    """Every controller through one world; one record per run (JSON-ready)."""
+    from ..sim.loop import simulate
+
+    scenario = spec.scenario(base)
+    params = scenario.params(base)
+    shortest, ref_path, ref_speed = _reference(spec, scenario, params)
+    out = []
+    for name in controllers:
+        t0 = time.perf_counter()
+        try:
+            res = simulate(scenario, params, seed=seed, controller_factory=_factory(name))
+            outcome, time_s, path_m = res.outcome, res.time_s, res.path_length_m
+            clearance = res.min_clearance_m if math.isfinite(res.min_clearance_m) else None
+            reason = res.reason
+        except Exception as e:  # a controller that raises fails its run; the suite goes on and says why
+            outcome, time_s, path_m, clearance, reason = "error", math.nan, math.nan, None, f"{type(e).__name__}: {e}"
+        success = outcome == "reached"
+        out.append(
+            {
+                "world": scenario.name,
+                "controller": name,
+                "outcome": outcome,
+                "reason": reason,
+                "success": success,
+                "time_s": time_s if math.isfinite(time_s) else None,
+                "path_length_m": path_m if math.isfinite(path_m) else None,
+                "shortest_m": shortest if math.isfinite(shortest) else None,
+                "path_ratio": path_m / shortest if success and math.isfinite(shortest) and shortest > 0 else None,
+                "min_clearance_m": clearance,
+                "score": barn_score(success, time_s, ref_path, ref_speed),
+                "wall_s": time.perf_counter() - t0,
+            }
+        )
+    return out
+
+
+def _mean(values: list[float]) -> float | None:
+    return sum(values) / len(values) if values else None
+
+
+def summarize(records: list[dict[str, Any]], controllers: Sequence[str]) -> dict[str, dict[str, Any]]:
+    """Per-controller figures of a suite (the issue's JSON keys, plus ``stopped`` and ``errors``)."""
+    out: dict[str, dict[str, Any]] = {}
+    for name in controllers:
+        rs = [r for r in records if r["controller"] == name]
+        ok = [r for r in rs if r["success"]]
+        out[name] = {
+            "runs": len(rs),
+            "success": len(ok) / len(rs) if rs else 0.0,
+            "collisions": sum(r["outcome"] == "collision" for r in rs),
+            "timeouts": sum(r["outcome"] == "timeout" for r in rs),
+            "stopped": sum(r["outcome"] in ("stopped", "no_route") for r in rs),
+            "errors": sum(r["outcome"] == "error" for r in rs),
+            "mean_time_s": _mean([r["time_s"] for r in ok]),
+            "mean_path_ratio": _mean([r["path_ratio"] for r in ok if r["path_ratio"] is not None]),
+            "score": _mean([r["score"] for r in rs]) or 0.0,
+        }
+    return out
+
+
+def _fmt(v: Any, spec: str) -> str:
+    width = int(spec.split(".")[0])
+    return f"{'-':>{width}}" if v is None else format(v, spec)
+
+
+def format_table(suite: str, summary: dict[str, dict[str, Any]]) -> str:
+    """The suite's figures as a plain-text table."""
+    head = f"{'controller':<10} {'runs':>5} {'success':>8} {'collisions':>10} {'timeouts':>8} {'stopped':>7} {'mean_time_s':>11} {'path_ratio':>10} {'score':>6}"
+    lines = [f"suite {suite}", head, "-" * len(head)]
+    for name, s in summary.items():
+        lines.append(
+            f"{name:<10} {s['runs']:>5d} {s['success']:>8.2f} {s['collisions']:>10d} {s['timeouts']:>8d} "
+            f"{s['stopped'] + s['errors']:>7d} {_fmt(s['mean_time_s'], '11.1f')} {_fmt(s['mean_path_ratio'], '10.2f')} "
+            f"{s['score']:>6.3f}"
+        )
+    return "\n".join(lines)
+
+
+def default_jobs() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def run_suite(
+    suite: str,
+    params: Params,
+    *,
+    controllers: Sequence[str] | None = None,
+    runs: int | None = None,
+    all_worlds: bool = False,
+    jobs: int | None = None,
+    stream: TextIO | None = None,
+    worlds: Sequence[WorldSpec] | None = None,
+) -> dict[str, Any]:
+    """Run a suite; print progress and the table on ``stream`` (stderr / stdout); return its JSON object.
+
+    The object is ``{"suite", "controllers": {name: figures}, "worlds", "runs": [records], "wall_s"}``.
+    """
+    names = check_controllers(controllers)
+    specs = list(worlds) if worlds is not None else suite_worlds(suite, runs=runs, all_worlds=all_worlds)
+    err = sys.stderr if stream is None else stream
+    n_jobs = min(jobs or default_jobs(), max(1, len(specs)))
+    t0 = time.perf_counter()
+    records: list[dict[str, Any]] = []
+    done = 0
+
+    def report(recs: list[dict[str, Any]]) -> None:
+        nonlocal done
+        done += 1
+        brief = ", ".join(f"{r['controller']} {r['outcome']}" for r in recs)
+        world = recs[0]["world"] if recs else "?"
+        err.write(f"[{suite} {done}/{len(specs)} {time.perf_counter() - t0:6.1f} s] {world}: {brief}\n")
+        err.flush()
+
+    if n_jobs <= 1:
+        for spec in specs:
+            recs = run_world(spec, names, params)
+            records += recs
+            report(recs)
+    else:
+        with ProcessPoolExecutor(max_workers=n_jobs) as pool:
+            futures = {pool.submit(run_world, spec, names, params): spec for spec in specs}
+            for fut in as_completed(futures):
+                recs = fut.result()
+                records += recs
+                report(recs)
+    order = {s.key: i for i, s in enumerate(specs)}
+    records.sort(key=lambda r: (order.get(_key_of(r["world"]), 0), names.index(r["controller"])))
+    summary = summarize(records, names)
+    return {
+        "suite": suite,
+        "controllers": summary,
+        "worlds": len(specs),
+        "wall_s": time.perf_counter() - t0,
+        "runs": records,
+    }
+
+
+def _key_of(world_name: str) -> str:
+    """The WorldSpec key of a record's world name (for ordering): 'barn-12' -> '12', 'random-1003' -> '1003'."""
+    for prefix in ("barn-", "random-"):
+        if world_name.startswith(prefix):
+            return world_name[len(prefix) :]
+    return world_name
