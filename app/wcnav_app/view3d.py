@@ -39,8 +39,13 @@ MAX_CLOUD_POINTS = 30_000
 
 
 def gl_available() -> bool:
-    """True when this platform can make a current OpenGL context (not so on Qt's offscreen platform)."""
+    """True when this platform can show OpenGL widgets: not Qt's offscreen or minimal platforms (they may make
+    a context, but QOpenGLWidget does not render there), and only where a context can be made current."""
     import shiboken6
+    from PySide6.QtGui import QGuiApplication
+
+    if QGuiApplication.platformName() in ("offscreen", "minimal", "vnc", "linuxfb"):
+        return False
 
     ctx = QOpenGLContext()
     surf = QOffscreenSurface()
