@@ -281,7 +281,7 @@ class Perception:
         grid = np.full((valid.size, 3), np.nan, dtype=np.float32)
         grid[valid] = pts
         fs = self.settings.floor
-        return local_triplets(grid.reshape(*shape, 3), self._rng, fs.hypotheses, fs.triplet_step_px)
+        return local_triplets(grid.reshape(*shape, 3), self._rng, fs.hypotheses, fs.triplet_steps_px)
 
     def _valid_fraction(self, frame: DepthFrame) -> float:
         return float(np.count_nonzero(frame.depth > 0)) / max(frame.depth.size, 1)
