@@ -389,6 +389,9 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         data = tomllib.loads(builtin.read_text(encoding="utf-8"))
         return parse_scenario(data, f"builtin:{text}", default_name=text)
     path = Path(name_or_path)
+    looks_like_path = "/" in text or "\\" in text or text.endswith(".toml")
+    if not path.exists() and looks_like_path:
+        raise ScenarioError(f"{text}: no such file")
     if not path.exists():
         names = ", ".join(sorted(builtin_scenarios()))
         raise ScenarioError(f"{text}: no such built-in scenario or file (built-ins: {names})")
@@ -435,6 +438,18 @@ def _vec(v: tuple[float, ...] | list[float]) -> str:
     return "[" + ", ".join(repr(float(x)) for x in v) + "]"
 
 
+def _degrees_exact(rad: float) -> float:
+    """A value in degrees that reads back (``math.radians``) as exactly ``rad``, when one is near."""
+    d = math.degrees(rad)
+    for direction in (math.inf, -math.inf):
+        c = d
+        for _ in range(4):
+            if math.radians(c) == rad:
+                return c
+            c = math.nextafter(c, direction)
+    return d
+
+
 def scenario_to_toml(s: Scenario) -> str:
     """The scenario as a version-1 TOML file; :func:`loads_scenario` reads it back to an equal scenario."""
     lines = [
@@ -446,7 +461,7 @@ def scenario_to_toml(s: Scenario) -> str:
         "[start]",
         f"x = {float(s.start.x)!r}",
         f"y = {float(s.start.y)!r}",
-        f"heading_deg = {math.degrees(s.start.heading)!r}",
+        f"heading_deg = {_degrees_exact(s.start.heading)!r}",
         "",
         "[target]",
         f"x = {float(s.target.x)!r}",

@@ -24,10 +24,10 @@ from ..geometry import camera_to_wheelchair, pixel_rays, sensor_intrinsics
 from ..types import DepthFrame, Intrinsics, Pose
 from .world import World, _inside_room, ray_room_interior, ray_solid
 
-# Edge dropouts: a pixel whose 4-neighbour differs in depth by more than this (relative to its depth,
-# with a floor) is near a depth edge; each such pixel is invalid with this probability.
-EDGE_REL_THRESHOLD = 0.04
-EDGE_MIN_THRESHOLD_M = 0.05
+# Edge dropouts: a pixel whose 4-neighbour is nearer by more than this jump in inverse depth [1/m]
+# (1.5 m in front of 1.7 m trips it, 3.5 m in front of 3.8 m does not) is behind a depth edge; each
+# such pixel is invalid with this probability.
+EDGE_INV_DEPTH_JUMP = 0.03
 EDGE_DROPOUT_P = 0.5
 
 
@@ -155,17 +155,24 @@ class SimulatedKinect:
 
 
 def _near_depth_edges(depth: np.ndarray) -> np.ndarray:
-    """Pixels next to a jump in depth (including a hit next to no hit): both sides of each jump."""
-    z = np.where(np.isfinite(depth), depth, 1e6).astype(np.float32)
+    """Pixels on the far side of a jump in depth (a hit next to no hit included).
+
+    The jump is measured in inverse depth, which is affine in the pixel coordinates on any plane:
+    a floor or a wall seen at a slant never trips it, whatever the resolution, while an object's
+    outline does. The Kinect loses the background side of an outline (the projector's shadow and
+    mixed pixels), so that side is the one marked; the object keeps its silhouette.
+    """
+    with np.errstate(divide="ignore"):
+        w = np.where(np.isfinite(depth), 1.0 / np.maximum(depth, 1e-6), 0.0).astype(np.float32)
     edges = np.zeros(depth.shape, dtype=bool)
     for axis in (0, 1):
-        a = z[:-1, :] if axis == 0 else z[:, :-1]
-        b = z[1:, :] if axis == 0 else z[:, 1:]
-        jump = np.abs(a - b) > np.maximum(EDGE_REL_THRESHOLD * np.minimum(a, b), EDGE_MIN_THRESHOLD_M)
+        a = w[:-1, :] if axis == 0 else w[:, :-1]
+        b = w[1:, :] if axis == 0 else w[:, 1:]
+        jump = np.abs(a - b) > EDGE_INV_DEPTH_JUMP
         if axis == 0:
-            edges[:-1, :] |= jump
-            edges[1:, :] |= jump
+            edges[:-1, :] |= jump & (a < b)  # the farther of the two: the smaller inverse depth
+            edges[1:, :] |= jump & (b < a)
         else:
-            edges[:, :-1] |= jump
-            edges[:, 1:] |= jump
+            edges[:, :-1] |= jump & (a < b)
+            edges[:, 1:] |= jump & (b < a)
     return edges

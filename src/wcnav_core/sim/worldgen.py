@@ -67,17 +67,23 @@ def occupancy_grid(
     cell: float,
     z_max: float,
 ) -> np.ndarray:
-    """Cells (rows along y, columns along x) whose centre lies in the footprint of a solid's part
-    below ``z_max`` [m] (a solid entirely above, e.g. a table top over the body, leaves no mark)."""
+    """Cells (rows along y, columns along x) that may hold part of the footprint of a solid's part
+    below ``z_max`` [m] (a solid entirely above, e.g. a table top over the body, leaves no mark).
+
+    Conservative: a cell is marked when its centre lies within half a cell diagonal of a footprint,
+    so every cell the footprint touches is marked and a leg thinner than a cell is never lost.
+    """
     ss = solids if isinstance(solids, SolidSet) else SolidSet.from_obstacles(tuple(solids))
     ny, nx = grid_shape(bounds, cell)
     xs = bounds[0] + (np.arange(nx) + 0.5) * cell
     ys = bounds[1] + (np.arange(ny) + 0.5) * cell
     grid = np.zeros((ny, nx), dtype=bool)
+    pad = cell * math.sqrt(0.5)
     for j in range(len(ss)):
         r = footprint_radius_below(ss, j, z_max)
         if r is None:
             continue
+        r += pad
         cx, cy = ss.center[j, 0], ss.center[j, 1]
         # only the cells of the solid's bounding square
         c0, c1 = np.searchsorted(xs, [cx - r, cx + r])
@@ -87,7 +93,9 @@ def occupancy_grid(
         gx, gy = np.meshgrid(xs[c0:c1] - cx, ys[r0:r1] - cy)
         if ss.kind[j] == BOX:
             c, s = math.cos(ss.yaw[j]), math.sin(ss.yaw[j])
-            inside = (np.abs(c * gx + s * gy) <= ss.half[j, 0]) & (np.abs(-s * gx + c * gy) <= ss.half[j, 1])
+            inside = (np.abs(c * gx + s * gy) <= ss.half[j, 0] + pad) & (
+                np.abs(-s * gx + c * gy) <= ss.half[j, 1] + pad
+            )
         else:
             inside = gx * gx + gy * gy <= r * r
         grid[r0:r1, c0:c1] |= inside
@@ -101,7 +109,7 @@ def inflate(grid: np.ndarray, radius: float, cell: float, border_occupied: bool 
     if not occupied.any():
         return np.zeros_like(grid)
     dist = ndimage.distance_transform_edt(~occupied) * cell
-    out = dist <= radius
+    out = dist <= radius + 1e-9  # a centre exactly at the radius counts (6 cells x 0.05 m is 0.30000000000000004)
     return out[1:-1, 1:-1] if border_occupied else out
 
 
@@ -169,7 +177,8 @@ def route(
     scenario: Scenario, params: Params | None = None, cell: float = 0.05, margin: float | None = None
 ) -> tuple[float, list[tuple[float, float]]]:
     """Shortest route of the axle midpoint between the static solids reaching below the body's top,
-    for the body's width inflated by ``margin`` [m] a side (default ``supervisor.safety_margin``).
+    for the body's width inflated by ``margin`` [m] a side (default ``supervisor.safety_margin``):
+    every point of the route is at least ``width / 2 + margin`` from every such footprint and wall.
 
     Returns (length [m], floor points from start to target), or (inf, []) when there is none. A start
     or target whose own cell is blocked in the inflated grid (the body fits there, but not with the
@@ -181,7 +190,10 @@ def route(
     bounds = _plan_bounds(scenario)
     static = tuple(o for o in scenario.obstacles if not o.is_moving)
     grid = occupancy_grid(static, bounds, cell, wc.height)
-    free = ~inflate(grid, wc.width / 2.0 + margin, cell, border_occupied=scenario.room is not None)
+    # Every footprint point lies within half a cell diagonal of a marked centre: inflating by that much
+    # more guarantees each free centre is at least width/2 + margin from every footprint.
+    radius = wc.width / 2.0 + margin + cell * math.sqrt(0.5)
+    free = ~inflate(grid, radius, cell, border_occupied=scenario.room is not None)
     ends = []
     for xy in ((scenario.start.x, scenario.start.y), (scenario.target.x, scenario.target.y)):
         found = _nearest_free(free, world_to_cell(xy, bounds, cell), max(1, round(0.5 / cell)))
