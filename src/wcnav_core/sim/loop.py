@@ -1,0 +1,199 @@
+"""The closed loop in simulation: simulated Kinect -> the chair's perception -> the navigator ->
+the simulated drive (wheel-speed and acceleration limits) -> dead reckoning (Eq. 2), with the
+collision and clearance check of DESIGN.md at every control tick.
+
+The same ``Perception.fast`` and ``Navigator.step`` as the live chair run here; only the frame
+source and the drive are simulated. Same seed -> same trajectory.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any, Protocol
+
+import numpy as np
+
+from ..config import Params
+from ..kinematics import dead_reckon, limit_wheel_speeds
+from ..scenario import Scenario
+from ..types import Observation, Pose, WheelCommand
+from .collision import clearance, swept_collision
+from .kinect import SimulatedKinect
+from .result import Sample, SimResult
+from .world import World
+
+
+class Controller(Protocol):
+    """What the loop drives: the Navigator, a planning navigator or a benchmark baseline."""
+
+    def step(self, observation: Observation, pose: Pose, target: tuple[float, float] | None, t: float) -> WheelCommand: ...
+
+
+ControllerFactory = Callable[[Params], Controller]
+
+
+def _default_controller(params: Params) -> Controller:
+    from ..navigator import Navigator
+
+    return Navigator(params)
+
+
+class SimSession:
+    """One simulated run, advanced one control tick at a time.
+
+    ``simulate`` runs it to the end; the GUI steps it itself to execute in a simulated world.
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        params: Params,
+        *,
+        seed: int = 0,
+        resolution: tuple[int, int] | None = (160, 120),
+        sensor_hz: float = 10.0,
+        target: tuple[float, float] | None = None,
+        controller_factory: ControllerFactory | None = None,
+    ) -> None:
+        from ..perception.pipeline import Perception
+
+        self.scenario = scenario
+        self.params = params
+        self.world = World(scenario)
+        width, height = resolution or (params.sensor.width_px, params.sensor.height_px)
+        self.kinect = SimulatedKinect(self.world, params.sensor, width, height, np.random.default_rng(seed))
+        self.perception = Perception(params)
+        self.controller: Any = (controller_factory or _default_controller)(params)
+        self.target = target if target is not None else (scenario.target.x, scenario.target.y)
+        self.tolerance = scenario.target.tolerance_m
+        self.dt = 1.0 / params.supervisor.control_hz
+        self.frame_period = 1.0 / sensor_hz
+        self.pose = scenario.start
+        self.t = 0.0
+        self.tick = 0
+        self.wheels = (0.0, 0.0)
+        self.observation: Observation = Observation.empty(stamp=-math.inf)
+        self.last_points_world: np.ndarray | None = None
+        self._next_frame_t = 0.0
+        self._last_mode: str | None = None
+        self.result = SimResult(scenario.name)
+        self.finished = False
+
+    @property
+    def duration_s(self) -> float:
+        return self.scenario.duration_s
+
+    def _sense(self) -> None:
+        frame = self.kinect.render(self.pose, self.t)
+        self.observation = self.perception.fast(frame)
+        pts = self.observation.points
+        if len(pts):
+            c, s = math.cos(self.pose.heading), math.sin(self.pose.heading)
+            world = np.empty_like(pts, dtype=np.float64)
+            world[:, 0] = self.pose.x + c * pts[:, 0] - s * pts[:, 1]
+            world[:, 1] = self.pose.y + s * pts[:, 0] + c * pts[:, 1]
+            world[:, 2] = pts[:, 2]
+            self.last_points_world = world
+        else:
+            self.last_points_world = np.zeros((0, 3))
+
+    def _finish(self, outcome: str, reason: str = "") -> None:
+        self.result.outcome = outcome
+        self.result.reason = reason
+        self.result.time_s = self.t
+        # the final pose, reached by the last applied speeds; the chair stands still from here
+        last_i = self.result.samples[-1].intrusion if self.result.samples else 0.0
+        self.result.samples.append(Sample(self.t, self.pose.x, self.pose.y, self.pose.heading, 0.0, 0.0, "STOP", last_i))
+        route = getattr(self.controller, "route", None)
+        if route:
+            self.result.route = [(float(x), float(y)) for x, y in route]
+        self.finished = True
+
+    def step(self) -> Sample:
+        """Advance one control tick and return its sample (pose at t, wheel speeds applied from t)."""
+        if self.finished:
+            raise RuntimeError("the run has ended")
+        wc = self.params.wheelchair
+        if self.t + 1e-9 >= self._next_frame_t:
+            self._sense()
+            self._next_frame_t += self.frame_period
+        cmd = self.controller.step(self.observation, self.pose, self.target, self.t)
+        # The chair cannot follow a command faster than its drive allows: it brakes at max_decel.
+        applied = limit_wheel_speeds(
+            self.wheels, (cmd.v_left, cmd.v_right), wc.max_wheel_speed, wc.max_accel, wc.max_decel, self.dt
+        )
+        info = getattr(self.controller, "last", None)
+        intrusion = float(getattr(info, "intrusion", 0.0) or 0.0)
+        mode = cmd.mode.value if hasattr(cmd.mode, "value") else str(cmd.mode)
+        sample = Sample(self.t, self.pose.x, self.pose.y, self.pose.heading, applied[0], applied[1], mode, intrusion)
+        self.result.samples.append(sample)
+        if self._last_mode is not None and mode != self._last_mode and "STOP" not in (mode, self._last_mode):
+            self.result.mode_switches += 1
+        self._last_mode = mode
+        self.result.max_intrusion = max(self.result.max_intrusion, intrusion)
+
+        new_pose = dead_reckon(self.pose, applied[0], applied[1], wc.wheelbase, self.dt)
+        self.result.path_length_m += math.hypot(new_pose.x - self.pose.x, new_pose.y - self.pose.y)
+        hit_t = swept_collision(self.pose, new_pose, self.world, self.t, self.t + self.dt, wc)
+        self.wheels = applied
+        self.tick += 1
+        if hit_t is not None:
+            self.pose = new_pose
+            self.t = self.tick * self.dt
+            self.result.min_clearance_m = 0.0
+            self.result.collision_t = float(hit_t)
+            self._finish("collision", f"the body touched an obstacle at t = {hit_t:.2f} s")
+            return sample
+        self.pose = new_pose
+        self.t = self.tick * self.dt
+        self.result.min_clearance_m = min(
+            self.result.min_clearance_m, clearance(self.pose, self.world, self.t, wc)
+        )
+        if math.hypot(self.pose.x - self.target[0], self.pose.y - self.target[1]) <= self.tolerance:
+            self._finish("reached")
+        elif getattr(self.controller, "no_route", False):
+            self._finish("no_route", "no route to the target")
+        elif info is not None and getattr(info, "fault", ""):
+            self._finish("stopped", str(info.fault))
+        elif info is not None and getattr(info, "blocked_s", 0.0) >= self.params.supervisor.blocked_timeout_s:
+            self._finish("stopped", f"blocked by obstacles for {info.blocked_s:.0f} s")
+        elif self.t >= self.duration_s - 1e-9:
+            self._finish("timeout", f"time limit {self.duration_s:.0f} s")
+        return sample
+
+
+def simulate(
+    scenario: Scenario,
+    params: Params,
+    *,
+    seed: int = 0,
+    resolution: tuple[int, int] | None = (160, 120),
+    sensor_hz: float = 10.0,
+    progress: Callable[[float], None] | None = None,
+    cancel: Callable[[], bool] | None = None,
+    target: tuple[float, float] | None = None,
+    controller_factory: ControllerFactory | None = None,
+) -> SimResult:
+    """Run a scenario to its end (reached, collision, timeout, no route, stopped or cancelled)."""
+    session = SimSession(
+        scenario,
+        params,
+        seed=seed,
+        resolution=resolution,
+        sensor_hz=sensor_hz,
+        target=target,
+        controller_factory=controller_factory,
+    )
+    every = max(1, round(0.5 / session.dt))
+    while not session.finished:
+        session.step()
+        if session.tick % every == 0:
+            if cancel is not None and cancel():
+                session._finish("stopped", "cancelled")
+                break
+            if progress is not None:
+                progress(min(1.0, session.t / session.duration_s))
+    if session.result.samples and not math.isfinite(session.result.min_clearance_m):
+        session.result.min_clearance_m = float("inf")
+    return session.result
