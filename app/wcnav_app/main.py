@@ -427,17 +427,21 @@ class MainWindow(QMainWindow):
         self.model.rearm()
 
     def _pull_frame(self) -> None:
+        """One GUI tick of an execution: the newest state to the views, every tick to the plots."""
         w = self.exec_worker
         if w is None:
             return
-        frame = w.mailbox.take()
-        if frame is None:
-            return
-        self.model.set_telemetry(frame.telemetry)
-        self.plots.add_live(frame.telemetry)
-        self.plots.redraw_live()
-        if self.view3d is not None and frame.cloud is not None:
-            self.view3d.set_cloud(frame.cloud)
+        rows = w.drain_history()
+        for tel in rows:
+            self.plots.add_live(tel)
+        if rows:
+            self.plots.redraw_live()
+        tel = w.mailbox.take()
+        if tel is not None:
+            self.model.set_telemetry(tel)
+        cloud = w.clouds.take()
+        if cloud is not None and self.view3d is not None:
+            self.view3d.set_cloud(cloud)
 
     def _on_exec_ended(self, outcome: str, reason: str, fault: bool) -> None:
         self._pull_frame()
@@ -567,8 +571,12 @@ def gui_main(scenario: str | None, preview: bool, screenshot: str | None, params
         w = window.start_preview()
         if w is not None:
             _wait_for(app, lambda: window.preview_worker is None, 300.0)
-    if execute_s and window.execute() is not None:
+    if execute_s and (worker := window.execute()) is not None:
+        if window.view3d is not None:
+            window.view3d.follow_box.setChecked(True)
         _wait_for(app, lambda: window.model.telemetry.t >= execute_s or window.exec_worker is None, 300.0)
+        worker.hold_simulation()
+        _wait_for(app, lambda: False, 0.1)
         window._pull_frame()
     if screenshot:
         _wait_for(app, lambda: False, 0.3)  # let layouts and GL settle

@@ -61,6 +61,9 @@ class QtPlots(QWidget):
         self.int_plot.setLabel("bottom", "t", units="s")
         self.int_plot.showGrid(x=True, y=True, alpha=0.25)
         self.int_plot.setXLink(self.speed_plot)
+        for plot in (self.speed_plot, self.int_plot):  # keep m/s and plain I: no mm/s or x0.001 rescaling
+            for side in ("left", "bottom"):
+                plot.getAxis(side).enableAutoSIPrefix(False)
         self.intrusion = self.int_plot.plot(pen=pg.mkPen(120, 0, 160, width=2))
         self.th_up = pg.InfiniteLine(angle=0, pen=pg.mkPen(230, 120, 0, width=1, style=Qt.PenStyle.DashLine),
                                      label="I_FLC→DVZ", labelOpts={"position": 0.92, "color": (200, 100, 0)})

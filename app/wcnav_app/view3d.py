@@ -102,7 +102,7 @@ class QtView3D(QWidget):
                                    edgeColor=(0.05, 0.1, 0.35, 1.0), glOptions="translucent")
         self.zone = gl.GLMeshItem(color=(1.0, 0.6, 0.1, 0.18), smooth=True, shader=None, glOptions="translucent")
         self.path = gl.GLLinePlotItem(width=3, antialias=True, mode="line_strip")
-        self.cloud = gl.GLScatterPlotItem(size=2.0, pxMode=True)
+        self.cloud = gl.GLScatterPlotItem(size=3.0, pxMode=True, glOptions="opaque")  # additive blending washes out on a light background
         self.fov = gl.GLLinePlotItem(width=1.5, mode="lines", color=(0.45, 0.1, 0.6, 0.9))
         self.blind = gl.GLMeshItem(color=(0.9, 0.1, 0.1, 0.25), glOptions="translucent", shader=None)
         for item in (self.chair, self.zone, self.path, self.cloud, self.fov, self.blind):
@@ -128,12 +128,12 @@ class QtView3D(QWidget):
     def perspective_view(self) -> None:
         x0, y0, x1, y1 = grid_extent(self.model.scenario)
         self.view.setCameraPosition(pos=QVector3D((x0 + x1) / 2, (y0 + y1) / 2, 0.0),
-                                    distance=1.05 * max(x1 - x0, y1 - y0), elevation=38, azimuth=-115)
+                                    distance=1.3 * max(x1 - x0, y1 - y0), elevation=40, azimuth=-110)
 
     def _follow(self) -> None:
         if self.follow_box.isChecked():
             x, y, h = self.pose
-            self.view.setCameraPosition(pos=QVector3D(x, y, 0.6), distance=5.0, elevation=25,
+            self.view.setCameraPosition(pos=QVector3D(x, y, 0.6), distance=6.0, elevation=30,
                                         azimuth=math.degrees(h) + 180.0)
 
     # --- scene ------------------------------------------------------------------------------
@@ -156,10 +156,8 @@ class QtView3D(QWidget):
             self.view.addItem(item)
             self.obstacle_items.append(item)
         room = getattr(scenario, "room", None) if scenario is not None else None
-        if room is not None:
-            v, f = _walls_mesh(room)
-            item = gl.GLMeshItem(vertexes=v, faces=f, color=(0.7, 0.7, 0.75, 0.25), glOptions="translucent",
-                                 shader=None)
+        if room is not None:  # walls as outlines: solid walls would hide the room from most viewpoints
+            item = gl.GLLinePlotItem(pos=_walls_outline(room), mode="lines", width=2, color=(0.3, 0.3, 0.35, 1.0))
             self.view.addItem(item)
             self.obstacle_items.append(item)
         if scenario is not None:
@@ -237,17 +235,16 @@ class QtView3D(QWidget):
         return "  ".join(f"{m}" for m in MODE_COLORS)
 
 
-def _walls_mesh(room: Any) -> tuple[np.ndarray, np.ndarray]:
+def _walls_outline(room: Any) -> np.ndarray:
+    """Line segments (2K, 3) of the room's walls: floor and top rectangles and the four corners."""
     x0, y0, x1, y1 = (float(v) for v in room.bounds)
     h = float(getattr(room, "height", 2.5) or 2.5)
     corners = [(x0, y0), (x1, y0), (x1, y1), (x0, y1)]
-    verts, faces = [], []
+    segs: list[tuple[float, float, float]] = []
     for k in range(4):
         (ax, ay), (bx, by) = corners[k], corners[(k + 1) % 4]
-        i = len(verts)
-        verts += [(ax, ay, 0.0), (bx, by, 0.0), (bx, by, h), (ax, ay, h)]
-        faces += [(i, i + 1, i + 2), (i, i + 2, i + 3)]
-    return np.asarray(verts, dtype=float), np.asarray(faces, dtype=np.int32)
+        segs += [(ax, ay, 0.0), (bx, by, 0.0), (ax, ay, h), (bx, by, h), (ax, ay, 0.0), (ax, ay, h)]
+    return np.asarray(segs, dtype=np.float32)
 
 
 def placeholder(text: str = "The 3D view needs OpenGL (run under a display or Xvfb).") -> QWidget:

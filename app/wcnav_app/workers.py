@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import threading
 import time
-from dataclasses import dataclass
+from collections import deque
 from typing import Any
 
 import numpy as np
@@ -87,14 +87,6 @@ class PreviewWorker(QThread):
         self.done.emit(Preview(result, self.fingerprint))
 
 
-@dataclass
-class Frame:
-    """One execution tick for the GUI: telemetry plus (maybe) a world-frame cloud (N, 3) [m]."""
-
-    telemetry: Telemetry
-    cloud: np.ndarray | None
-
-
 class ExecutionWorker(QThread):
     """Steps the chosen loop at the control rate until the target is reached, a Stop, or a fault.
 
@@ -114,8 +106,12 @@ class ExecutionWorker(QThread):
         self.seed, self.realtime = seed, realtime
         self.resolution, self.sensor_hz = resolution, sensor_hz
         self.max_duration_s = max_duration_s
-        self.mailbox = Mailbox()
+        self.mailbox = Mailbox()  # the latest telemetry (the views show only the newest state)
+        self.clouds = Mailbox()  # the latest sensor cloud, world frame (N, 3): stale clouds are dropped
+        # every tick for the plots; bounded, so a GUI that falls behind loses old rows, never memory
+        self.history: deque[Telemetry] = deque(maxlen=4096)
         self._stop = threading.Event()
+        self._hold = threading.Event()  # freezes a simulated world (for --screenshot); never used on hardware
         self.stop_reason = ""
         self.ticks = 0
         self.stop_sent_tick: int | None = None
@@ -127,9 +123,28 @@ class ExecutionWorker(QThread):
             self.stop_reason = reason
             self._stop.set()
 
+    def hold_simulation(self) -> None:
+        """Freeze the simulated world where it is (the screenshot of an execution); Stop still works."""
+        self._hold.set()
+
     @property
     def stop_requested(self) -> bool:
         return self._stop.is_set()
+
+    def _publish(self, tel: Telemetry, cloud: np.ndarray | None) -> None:
+        self.history.append(tel)  # deque.append is atomic: no lock needed
+        self.mailbox.put(tel)
+        if cloud is not None:
+            self.clouds.put(cloud)
+
+    def drain_history(self) -> list[Telemetry]:
+        """The ticks since the last call (GUI thread)."""
+        out: list[Telemetry] = []
+        while True:
+            try:
+                out.append(self.history.popleft())
+            except IndexError:
+                return out
 
     def run(self) -> None:
         kind = self.sensor_spec.partition(":")[0]
@@ -148,14 +163,16 @@ class ExecutionWorker(QThread):
         except Exception as e:
             self.ended.emit("stopped", f"cannot start the simulated world: {_one_line(e)}", True)
             return
+        tap = SensorTap(session)
         self.started_run.emit()
         dt = 1.0 / self.params.supervisor.control_hz
         wall0 = time.monotonic()
         frame_times: list[float] = []
-        last_cloud: Any = None
         limit = self.max_duration_s
         try:
             while True:
+                while self._hold.is_set() and not self._stop.is_set():
+                    self._stop.wait(0.01)
                 if self._stop.is_set():
                     # the simulated chair gets no further command: it stands still from this tick
                     self.stop_sent_tick = self.ticks
@@ -165,16 +182,15 @@ class ExecutionWorker(QThread):
                 sample = session.step()
                 latency_ms = 1e3 * (time.perf_counter() - t_start)
                 self.ticks += 1
-                cloud = session.last_points_world
-                fresh = cloud is not None and cloud is not last_cloud
+                cloud = tap.take_cloud()
+                fresh = cloud is not None
                 if fresh:
-                    last_cloud = cloud
                     frame_times.append(sample.t)
                 frame_times = [t for t in frame_times if t > sample.t - 1.0]
                 pose = session.pose
                 tel = Telemetry(session.t, pose.x, pose.y, pose.heading, sample.v_left, sample.v_right,
                                 sample.mode, sample.intrusion, float(len(frame_times)), "simulated: ok", latency_ms)
-                self.mailbox.put(Frame(tel, cloud if fresh else None))
+                self._publish(tel, cloud if fresh else None)
                 if session.finished:
                     r = session.result
                     self.result = r
@@ -196,9 +212,8 @@ class ExecutionWorker(QThread):
     # --- hardware (or replayed) sources ---------------------------------------------------------
     def _run_live(self) -> None:
         try:
-            from wcnav_core.live import LiveLoop
-
             from wcnav_core.drive import open_drive
+            from wcnav_core.live import LiveLoop
             from wcnav_core.sensors import open_source
         except ImportError as e:
             self.ended.emit("stopped", f"live execution is not available: {_one_line(e)}", True)
@@ -228,7 +243,7 @@ class ExecutionWorker(QThread):
                 tel = Telemetry(sample.t, sample.x, sample.y, sample.heading_rad, sample.v_left, sample.v_right,
                                 sample.mode, sample.intrusion, float(getattr(status, "sensor_hz", 0.0) or 0.0),
                                 str(getattr(status, "link", "ok")), 1e3 * (time.perf_counter() - t_start))
-                self.mailbox.put(Frame(tel, cloud))
+                self._publish(tel, cloud)
                 outcome, reason = _outcome(info)
                 if outcome:
                     _send_stop(loop)
@@ -237,6 +252,43 @@ class ExecutionWorker(QThread):
         except Exception as e:  # port vanished, sensor stale...: stop, latch, say why
             _send_stop(loop)
             self.ended.emit("stopped", f"fault: {_one_line(e)}", True)
+
+
+class SensorTap:
+    """Keeps the simulated Kinect's latest depth frame and turns it into the live cloud the operator sees.
+
+    The loop hands perception only what it needs (the obstacle points); the 3D view shows the whole
+    cloud, floor included, as the Kinect delivers it. The tap wraps the session's ``kinect.render`` so
+    nothing is rendered twice; it runs on the worker thread.
+    """
+
+    def __init__(self, session: Any) -> None:
+        self.kinect = session.kinect
+        self._render = self.kinect.render
+        self._latest: tuple[Any, Any] | None = None
+        self._rays: np.ndarray | None = None
+        self.kinect.render = self._tapped_render
+
+    def _tapped_render(self, pose: Any, t: float) -> Any:
+        frame = self._render(pose, t)
+        self._latest = (frame, pose)
+        return frame
+
+    def take_cloud(self) -> np.ndarray | None:
+        """The newest frame as world points (N, 3) [m], or None when no new frame came."""
+        if self._latest is None:
+            return None
+        frame, pose = self._latest
+        self._latest = None
+        if self._rays is None or self._rays.shape[:2] != frame.depth.shape:
+            from wcnav_core.geometry import pixel_rays
+
+            self._rays = pixel_rays(frame.intrinsics).reshape(-1, 3).astype(np.float32)
+        depth = frame.depth.reshape(-1)
+        ok = np.isfinite(depth)
+        cam = self._rays[ok] * depth[ok, None]
+        origin, rot = self.kinect.camera_pose(pose)
+        return (cam @ rot.T.astype(np.float32) + origin.astype(np.float32)).astype(np.float32)
 
 
 def _send_stop(obj: Any) -> None:
