@@ -193,6 +193,9 @@ class LiveLoop:
     def rearm(self) -> None:
         """The operator's Re-arm: clear the latched fault (raises DriveError if the link cannot work)."""
         self.drive.rearm()
+        rearm_controller = getattr(self._controller(), "rearm", None)
+        if callable(rearm_controller):
+            rearm_controller()
         self._fault = None
         self._stop_request = None
         self._sent = (0.0, 0.0)
@@ -309,6 +312,11 @@ class LiveLoop:
                     reason = f"controller error: {type(e).__name__}: {e}"
                     self._stop("controller", reason, now)
                     return self._result("fault", reason, t0, ticks, first_fault_index)
+                nav_fault = self._navigator_fault()
+                if nav_fault:
+                    reason = f"controller fault: {nav_fault}"
+                    self._stop("controller", reason, now)
+                    return self._result("fault", reason, t0, ticks, first_fault_index)
                 if not cmd.is_finite():
                     reason = f"controller error: non-finite command ({cmd.v_left}, {cmd.v_right})"
                     self._stop("controller", reason, now)
@@ -367,10 +375,21 @@ class LiveLoop:
             self.recorder.command(now, WheelCommand.stop(reason))
             self.recorder.state(now, Mode.STOP.value, self._intrusion())
 
+    def _controller(self) -> object | None:
+        return getattr(self.step_fn, "__self__", None)
+
     def _intrusion(self) -> float:
-        owner = getattr(self.step_fn, "__self__", None)
-        value = getattr(owner, "last_intrusion", None) if owner is not None else None
-        return float(value) if isinstance(value, (int, float)) else 0.0
+        """The navigator's last intrusion I (``Navigator.last.intrusion``), 0 for a plain function."""
+        owner = self._controller()
+        info = getattr(owner, "last", None)
+        value = getattr(info, "intrusion", None) if info is not None else getattr(owner, "last_intrusion", None)
+        return float(value) if isinstance(value, (int, float)) and math.isfinite(value) else 0.0
+
+    def _navigator_fault(self) -> str:
+        """A fault the navigator latched itself (it catches its own exceptions and stops)."""
+        info = getattr(self._controller(), "last", None)
+        fault = getattr(info, "fault", "")
+        return fault if isinstance(fault, str) else ""
 
     def _result(self, outcome: str, reason: str, t0: float, ticks: int, first_fault: int) -> LiveResult:
         code = {"reached": EXIT_OK, "duration": EXIT_OK, "fault": EXIT_FAULT, "blocked": EXIT_STOPPED,
