@@ -60,10 +60,11 @@ def test_points_above_the_zone_top_are_cut() -> None:
     obs = Perception(p).fast(frame_for(p, solids=(shelf, low)))
     assert len(obs.points) > 50  # the low box
     assert obs.points[:, 2].max() <= top
-    # with a lower zone set by the profile, the low box's top is cut too
-    p2 = p.with_value("dvz.zone_height", 0.45)
-    obs2 = Perception(p2).fast(frame_for(p2, solids=(shelf, low)))
-    assert obs2.points[:, 2].max() <= 0.45
+    # the paper's 1 m chair and zone: the shelf at 1.5-1.8 m no longer counts; a box at 1.2 m is cut
+    p2 = p.with_value("wheelchair.height", 1.0).with_value("dvz.zone_height", 1.0)
+    mid = Box((2.0, -0.3, 0.8), (2.3, 0.3, 1.2))
+    obs2 = Perception(p2).fast(frame_for(p2, solids=(mid,)))
+    assert len(obs2.points) > 20 and obs2.points[:, 2].max() <= 1.0
 
 
 def test_the_chairs_own_body_is_removed() -> None:

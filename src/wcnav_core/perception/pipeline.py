@@ -43,13 +43,14 @@ _CHAIR_UP = np.array([0.0, 0.0, 1.0])
 
 
 def zone_height(params: Params) -> float:
-    """Top of the security zone [m]: ``dvz.zone_height``, or the body height + 0.05 when unset.
-
-    Stand-in for the controllers' ``dvz.zone_geometry`` (same default as config.py documents).
-    """
-    if params.dvz.zone_height is not None:
-        return float(params.dvz.zone_height)
-    return float(params.wheelchair.height) + 0.05
+    """Top of the security zone [m], as the DVZ resolves it (``dvz.zone_geometry``): ``dvz.zone_height``
+    or the body height + 0.05 when unset, never below the body height (the head stays covered)."""
+    try:
+        from ..dvz import zone_geometry
+    except ImportError:  # pragma: no cover - the controllers' module is part of the package
+        zone = params.dvz.zone_height if params.dvz.zone_height is not None else params.wheelchair.height + 0.05
+        return float(max(zone, params.wheelchair.height))
+    return float(zone_geometry(params).zone_height)
 
 
 def depth_sigma(z: np.ndarray) -> np.ndarray:
