@@ -137,19 +137,25 @@ class SimulatedKinect:
 
     def render(self, pose: Pose, t: float) -> DepthFrame:
         """One depth frame [m] (H, W) float32, NaN where invalid, for the chair at ``pose`` at time t [s]."""
-        depth = self.true_depth(pose, t)
+        depth = self.true_depth(pose, t)  # a fresh array: modified in place below
         sensor = self.sensor
         if sensor.noise:
-            finite = np.isfinite(depth)
-            z = np.where(finite, depth, 0.0).astype(np.float32)
-            noise = self.rng.standard_normal(z.shape, dtype=np.float32)
-            sigma = (0.0012 + 0.0019 * (z - 0.4) ** 2).astype(np.float32)
             edges = _near_depth_edges(depth)
-            drop = edges & (self.rng.random(z.shape, dtype=np.float32) < self.edge_dropout)
-            depth = np.where(finite, z + sigma * noise, np.inf).astype(np.float32)
-            depth[drop] = np.nan
-        out = np.where((depth >= sensor.min_range) & (depth <= sensor.max_range), depth, np.nan).astype(np.float32)
-        frame = DepthFrame(out, float(t), self.intrinsics, self._seq)
+            noise = self.rng.standard_normal(depth.shape, dtype=np.float32)
+            with np.errstate(invalid="ignore"):  # no-hit pixels (inf) end up inf or NaN: invalid either way
+                sigma = depth - np.float32(0.4)  # σ(z) = 0.0012 + 0.0019 (z - 0.4)², in place
+                sigma *= sigma
+                sigma *= np.float32(0.0019)
+                sigma += np.float32(0.0012)
+                sigma *= noise
+                depth += sigma
+            # a random draw only for the edge pixels (few): cheap, and still the same for the same seed
+            idx = np.flatnonzero(edges)
+            if idx.size:
+                depth.flat[idx[self.rng.random(idx.size, dtype=np.float32) < self.edge_dropout]] = np.nan
+        with np.errstate(invalid="ignore"):
+            depth[~((depth >= sensor.min_range) & (depth <= sensor.max_range))] = np.nan
+        frame = DepthFrame(depth, float(t), self.intrinsics, self._seq)
         self._seq += 1
         return frame
 
@@ -163,16 +169,12 @@ def _near_depth_edges(depth: np.ndarray) -> np.ndarray:
     mixed pixels), so that side is the one marked; the object keeps its silhouette.
     """
     with np.errstate(divide="ignore"):
-        w = np.where(np.isfinite(depth), 1.0 / np.maximum(depth, 1e-6), 0.0).astype(np.float32)
+        w = np.reciprocal(depth, dtype=np.float32)  # no hit (inf) -> 0
     edges = np.zeros(depth.shape, dtype=bool)
-    for axis in (0, 1):
-        a = w[:-1, :] if axis == 0 else w[:, :-1]
-        b = w[1:, :] if axis == 0 else w[:, 1:]
-        jump = np.abs(a - b) > EDGE_INV_DEPTH_JUMP
-        if axis == 0:
-            edges[:-1, :] |= jump & (a < b)  # the farther of the two: the smaller inverse depth
-            edges[1:, :] |= jump & (b < a)
-        else:
-            edges[:, :-1] |= jump & (a < b)
-            edges[:, 1:] |= jump & (b < a)
+    d = w[1:, :] - w[:-1, :]  # > 0: the lower pixel is nearer, so the upper one is behind the edge
+    edges[:-1, :] |= d > EDGE_INV_DEPTH_JUMP
+    edges[1:, :] |= d < -EDGE_INV_DEPTH_JUMP
+    d = w[:, 1:] - w[:, :-1]
+    edges[:, :-1] |= d > EDGE_INV_DEPTH_JUMP
+    edges[:, 1:] |= d < -EDGE_INV_DEPTH_JUMP
     return edges
