@@ -202,15 +202,21 @@ class LocalMap:
             self.version += 1
         return changed
 
-    def integrate(self, points: np.ndarray, pose: Pose, params: Params) -> bool:
+    def integrate(self, points: np.ndarray, pose: Pose, params: Params, remembered_xy: np.ndarray | None = None) -> bool:
         """Add one observation: obstacle points (N, 3) in the wheelchair frame [m], seen from ``pose`` (the
-        chair's pose when the frame was taken). Returns True when the map changed class somewhere."""
+        chair's pose when the frame was taken). ``remembered_xy`` (M, 2): world positions [m] of obstacle
+        points the DVZ's short memory still holds (below the zone top); they count as hits too, because the
+        camera cannot see what is nearer than its 0.5 m minimum range, and its floor beyond such a thing
+        would otherwise look clear. Returns True when the map changed class somewhere."""
         pts = np.asarray(points, dtype=float).reshape(-1, 3)
         pts = pts[np.isfinite(pts).all(axis=1) & (pts[:, 2] < zone_top(params))]
         mount = camera_to_wheelchair(params.sensor)
         sensor_xy = chair_to_world(mount[None, :2, 3], pose)[0]
         reach = min(self.planner.free_range_m, params.sensor.max_range)
         hits_xy = chair_to_world(pts[:, :2], pose)
+        if remembered_xy is not None and len(remembered_xy):
+            extra = np.asarray(remembered_xy, dtype=float).reshape(-1, 2)
+            hits_xy = np.vstack([hits_xy, extra[np.isfinite(extra).all(axis=1)]])
         box = np.vstack([hits_xy, sensor_xy - reach, sensor_xy + reach])
         self.ensure_covers(box[:, 0].min(), box[:, 1].min(), box[:, 0].max(), box[:, 1].max())
         hr, hc = self.cell_of(hits_xy)

@@ -29,6 +29,8 @@ _RANGES: dict[str, tuple[float, float]] = {
     "replan_period_s": (0.0, 60.0),
     "no_route_confirm_s": (0.0, 60.0),
     "goal_tolerance_m": (0.0, 5.0),
+    "stuck_s": (0.5, 600.0),
+    "recovery_turn_rate": (0.05, 2.0),
 }
 
 
@@ -59,6 +61,10 @@ class PlannerParams:
     unknown_cost: float = 1.0  # extra cost per metre through unknown cells (1 = twice the cost of free floor)
     replan_period_s: float = 1.0  # [s] replan at most this often while the current route stays clear
     no_route_confirm_s: float = 1.5  # [s] the search must fail for this long before the chair stops for good
+    # Rotate-to-route recovery: standing still this long with the route's next point more than 45° off
+    # the heading, the chair turns on the spot towards it (when the swept footprint check allows).
+    stuck_s: float = 3.0  # [s]
+    recovery_turn_rate: float = 0.4  # [rad/s]
     goal_tolerance_m: float = 0.15  # [m] the search may end in any cell this close to the target (DESIGN.md's default)
 
     def __post_init__(self) -> None:

@@ -24,13 +24,16 @@ import numpy as np
 from scipy import ndimage
 
 from ..config import Params
-from ..types import Observation, Pose, WheelCommand
+from ..kinematics import body_to_wheels, wrap_angle
+from ..supervisor import swept_footprint_blocked
+from ..types import Mode, Observation, Pose, WheelCommand
 from .floorplan import FloorPlan, load_floor_plan
 from .grid_search import cheapest_path, cost_grid, segment_cells, shorten_path
-from .local_map import LocalMap, circumscribed_radius
+from .local_map import LocalMap, chair_to_world, circumscribed_radius, zone_top
 from .params import PlannerParams
 
 NO_ROUTE_REASON = "no route to the target"
+RECOVERY_REASON = "turning towards the route"
 _ESCAPE_COST = 50.0  # per metre: leaving the inflation is allowed, never preferred
 _TARGET_MOVED_M = 1e-6
 
@@ -82,6 +85,8 @@ class PlanningNavigator:
         self._last_frame_stamp: float | None = None
         self._poses: deque[tuple[float, Pose]] = deque(maxlen=64)
         self.plans = 0  # how many searches ran (for benchmarks and tests)
+        self._anchor: tuple[float, Pose] = (-math.inf, Pose(math.inf, math.inf, 0.0))
+        self._recovering: float | None = None  # since when the rotate-to-route recovery runs [s]
 
     # --- the Navigator interface ---------------------------------------------------------------------------
     @property
@@ -104,6 +109,7 @@ class PlanningNavigator:
         self._no_route = False
         self._fail_since = None
         self._route = []
+        self._recovering = None
         self.inner.rearm()
 
     def fault(self, reason: str) -> None:
@@ -121,7 +127,8 @@ class PlanningNavigator:
         assert self.local_map is not None
         if observation is not None and not observation.blind and observation.stamp != self._last_frame_stamp:
             if math.isfinite(observation.stamp):
-                self.local_map.integrate(observation.points, self._pose_at(observation.stamp, pose), self.params)
+                self.local_map.integrate(observation.points, self._pose_at(observation.stamp, pose), self.params,
+                                         self._remembered_xy(pose, t))
                 self._last_frame_stamp = observation.stamp
         self.local_map.clear_footprint(pose, self.params.wheelchair)
         if target is None:
@@ -132,9 +139,91 @@ class PlanningNavigator:
             self._plan(pose, target, t)
             if self._no_route:
                 return WheelCommand.stop(NO_ROUTE_REASON)
-        return self.inner.step(observation, pose, target, t)
+        sup = getattr(self.inner, "supervisor", None)
+        prev_sent = getattr(sup, "prev", None)
+        cmd = self.inner.step(observation, pose, target, t)
+        turn = self._recovery_turn(observation, pose, target, t)
+        if turn is None or sup is None or prev_sent is None or getattr(self.last, "fault", ""):
+            return cmd
+        # the turn replaces the inner command: limit it from what was really sent last tick
+        sup.prev = prev_sent
+        wl, wr = body_to_wheels(0.0, turn, self.params.wheelchair.wheelbase)
+        out_l, out_r = sup.output((wl, wr), 1.0 / self.params.supervisor.control_hz)
+        return WheelCommand(out_l, out_r, Mode.FLC, RECOVERY_REASON)
 
     # --- internals -------------------------------------------------------------------------------------------
+    def _recovery_turn(self, observation: Observation | None, pose: Pose, target: tuple[float, float], t: float) -> float | None:
+        """Rotate-to-route recovery: when the chair has stood still for ``stuck_s`` with the route's next point
+        well off its heading, turn on the spot towards it [rad/s] — but only where the supervisor's own swept
+        footprint check (DESIGN.md, Safety rules) says the turn touches nothing. None: leave the inner
+        navigator's command alone. The reactive DVZ cannot know the way on lies behind the chair (a dead end,
+        a wrong guess about unknown floor); the planner does."""
+        p = self.planner
+        anchor_t, anchor = self._anchor
+        moved = math.hypot(pose.x - anchor.x, pose.y - anchor.y) > 0.15 or abs(wrap_angle(pose.heading - anchor.heading)) > math.radians(15)
+        if moved or not self._route:
+            self._anchor = (t, pose)
+            if moved and self._recovering is not None and t - self._recovering > 1.0:
+                self._recovering = None
+            if self._recovering is None:
+                return None
+        goal = self._route[1] if len(self._route) > 1 else target
+        remaining = getattr(self.inner, "route", None)
+        if remaining:
+            goal = remaining[0]
+        phi = wrap_angle(math.atan2(goal[1] - pose.y, goal[0] - pose.x) - pose.heading)
+        if self._recovering is None:
+            if t - anchor_t < p.stuck_s or abs(phi) < math.radians(45):
+                return None
+            self._recovering = t
+        if abs(phi) < math.radians(20) or t - self._recovering > 2 * math.pi / p.recovery_turn_rate + 2.0:
+            self._recovering = None
+            self._anchor = (t, pose)
+            return None
+        pts = self._obstacle_points(observation, pose, t)
+        side = 1.0 if phi > 0 else -1.0
+        for w in (side * p.recovery_turn_rate, -side * p.recovery_turn_rate):
+            if not swept_footprint_blocked(0.0, w, pts, self.params.wheelchair, self.params.supervisor.check_horizon_s,
+                                           self.params.supervisor.safety_margin):
+                return w
+        self._recovering = None  # boxed in both ways: leave it to the inner navigator (its blocked timeout)
+        self._anchor = (t, pose)
+        return None
+
+    def _obstacle_points(self, observation: Observation | None, pose: Pose, t: float) -> np.ndarray:
+        """What the swept-footprint check must see: this frame's points and the inner navigator's memory."""
+        parts = []
+        if observation is not None and not observation.blind:
+            parts.append(np.asarray(observation.points, dtype=float).reshape(-1, 3))
+        memory = getattr(self.inner, "memory", None)
+        if memory is not None and hasattr(memory, "points_in_body_frame"):
+            parts.append(np.asarray(memory.points_in_body_frame(pose, t), dtype=float).reshape(-1, 3))
+        parts.append(self._map_points_near(pose))
+        return np.concatenate(parts)
+
+    def _map_points_near(self, pose: Pose) -> np.ndarray:
+        """The local map's occupied cells around the chair as body-frame points (their corners and centres):
+        the map remembers beyond the DVZ memory's few seconds, which matters most while standing still."""
+        lm = self.local_map
+        if lm is None:
+            return np.zeros((0, 3))
+        reach = circumscribed_radius(self.params.wheelchair) + 0.5
+        rows, cols = lm.cell_of(np.array([[pose.x - reach, pose.y - reach], [pose.x + reach, pose.y + reach]]))
+        r0, r1 = max(rows[0], 0), min(rows[1] + 1, lm.shape[0])
+        c0, c1 = max(cols[0], 0), min(cols[1] + 1, lm.shape[1])
+        if r0 >= r1 or c0 >= c1:
+            return np.zeros((0, 3))
+        orr, occ_c = np.nonzero(lm.occupied[r0:r1, c0:c1])
+        if not len(orr):
+            return np.zeros((0, 3))
+        centers = lm.cell_center(orr + r0, occ_c + c0)
+        h = lm.resolution / 2
+        xy = np.concatenate([centers + np.array(o) for o in ((0, 0), (-h, -h), (-h, h), (h, -h), (h, h))])
+        c, s = math.cos(pose.heading), math.sin(pose.heading)
+        dx, dy = xy[:, 0] - pose.x, xy[:, 1] - pose.y
+        z = np.full(len(xy), 0.5 * min(zone_top(self.params), self.params.wheelchair.height))
+        return np.stack([c * dx + s * dy, -s * dx + c * dy, z], -1)
+
     def _set_target(self, target: tuple[float, float], pose: Pose) -> None:
         self._target = target
         self._no_route = False
@@ -155,6 +244,16 @@ class PlanningNavigator:
         self.local_map = LocalMap(self.planner, (min(xs) - m, min(ys) - m, max(xs) + m, max(ys) + m))
         if self.floor_plan is not None:
             self.floor_plan.apply_to(self.local_map)
+
+    def _remembered_xy(self, pose: Pose, t: float) -> np.ndarray | None:
+        """World (x, y) of the inner navigator's remembered obstacle points below the zone top, if it has a
+        memory (``ObstacleMemory.points_in_body_frame``)."""
+        memory = getattr(self.inner, "memory", None)
+        if memory is None or not hasattr(memory, "points_in_body_frame"):
+            return None
+        pts = np.asarray(memory.points_in_body_frame(pose, t), dtype=float).reshape(-1, 3)
+        pts = pts[(pts[:, 2] > 0.0) & (pts[:, 2] < zone_top(self.params))]
+        return chair_to_world(pts[:, :2], pose)
 
     def _pose_at(self, stamp: float, fallback: Pose) -> Pose:
         """The chair's pose when the frame was taken (the nearest control tick), so the map is not smeared."""

@@ -1,0 +1,127 @@
+"""The planning navigator (issue 9): same interface as Navigator, a route on the local map, "no route"."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from wcnav_core.config import Params
+from wcnav_core.navigator import Navigator
+from wcnav_core.planner import NO_ROUTE_REASON, FloorPlanError, PlanningNavigator
+from wcnav_core.planner.planning_navigator import hard_radius
+from wcnav_core.types import Mode, Observation, Pose
+
+PARAMS = Params().with_sections({"wheelchair": {"height": 1.0}, "dvz": {"zone_height": 1.0}})
+DT = 1.0 / PARAMS.supervisor.control_hz
+
+
+def wall(x: float, y0: float, y1: float) -> np.ndarray:
+    ys = np.arange(y0, y1 + 1e-9, 0.03)
+    zs = np.arange(0.1, 0.9, 0.1)
+    yy, zz = np.meshgrid(ys, zs)
+    return np.stack([np.full(yy.size, x), yy.ravel(), zz.ravel()], -1)
+
+
+def pen_plan(tmp: Path) -> Path:
+    """A 10 x 10 m floor plan (0.1 m cells, origin (-5, -5)) with a closed pen around (3, 0)."""
+    img = np.full((100, 100), 254, np.uint8)
+    # pen walls: x in [2, 4], y in [-1, 1]; image row 0 is y = +5
+    def cells(x0: float, x1: float, y0: float, y1: float) -> tuple[slice, slice]:
+        return slice(int((5 - y1) * 10), int((5 - y0) * 10)), slice(int((x0 + 5) * 10), int((x1 + 5) * 10))
+    for box in ((2.0, 2.1, -1.0, 1.0), (3.9, 4.0, -1.0, 1.0), (2.0, 4.0, 0.9, 1.0), (2.0, 4.0, -1.0, -0.9)):
+        img[cells(*box)] = 0
+    (tmp / "pen.pgm").write_bytes(b"P5\n100 100\n255\n" + img.tobytes())
+    (tmp / "pen.yaml").write_text("image: pen.pgm\nresolution: 0.1\norigin: [-5.0, -5.0, 0.0]\nnegate: 0\n"
+                                  "occupied_thresh: 0.65\nfree_thresh: 0.196\n")
+    return tmp / "pen.yaml"
+
+
+def test_plans_around_a_seen_wall_and_feeds_the_inner_navigator() -> None:
+    nav = PlanningNavigator(PARAMS)
+    obs = Observation(points=wall(2.0, -1.0, 1.0), stamp=0.0)
+    cmd = nav.step(obs, Pose(0.0, 0.0, 0.0), (4.0, 0.0), 0.0)
+    assert cmd.is_finite() and not nav.no_route
+    route = nav.route
+    assert route[0] == (0.0, 0.0) and route[-1] == (4.0, 0.0) and len(route) >= 3
+    # the route keeps the axle at least half the body width from the wall (x = 2, |y| <= 1)
+    r = hard_radius(PARAMS, nav.planner)
+    for (ax, ay), (bx, by) in zip(route, route[1:]):
+        for s in np.linspace(0.0, 1.0, 50):
+            x, y = ax + s * (bx - ax), ay + s * (by - ay)
+            d = math.hypot(max(abs(x - 2.0) - 0.0, 0.0), max(abs(y) - 1.0, 0.0))
+            assert d >= r - nav.planner.resolution_m
+    assert isinstance(nav.inner, Navigator)
+    assert nav.inner.route == [(float(x), float(y)) for x, y in route[1:]]
+    assert nav.last is nav.inner.last
+
+
+def test_goes_straight_when_nothing_is_in_the_way() -> None:
+    nav = PlanningNavigator(PARAMS)
+    nav.step(Observation.empty(0.0), Pose(0.0, 0.0, 0.0), (3.0, 0.0), 0.0)
+    assert nav.route == [(0.0, 0.0), (3.0, 0.0)]
+
+
+def test_walled_in_target_from_a_floor_plan_stops_with_no_route(tmp_path: Path) -> None:
+    nav = PlanningNavigator(PARAMS, floor_plan=pen_plan(tmp_path))
+    pose, target = Pose(-2.0, 0.0, 0.0), (3.0, 0.0)
+    t, cmd = 0.0, None
+    while t < nav.planner.no_route_confirm_s + 1.0:
+        cmd = nav.step(Observation.empty(t), pose, target, t)
+        t += DT
+        if nav.no_route:
+            break
+    assert nav.no_route and cmd is not None
+    assert t >= nav.planner.no_route_confirm_s  # it waited for the map to agree with itself
+    assert cmd.is_stop and cmd.mode == Mode.STOP and cmd.reason == NO_ROUTE_REASON
+    again = nav.step(Observation.empty(t), pose, target, t)  # latched
+    assert again.is_stop and again.reason == NO_ROUTE_REASON
+    # a reachable target clears it at once
+    nav.step(Observation.empty(t + DT), pose, (-2.0, 3.0), t + DT)
+    assert not nav.no_route and nav.route[-1] == (-2.0, 3.0)
+
+
+def test_rearm_clears_no_route_and_the_search_runs_again(tmp_path: Path) -> None:
+    nav = PlanningNavigator(PARAMS, floor_plan=str(pen_plan(tmp_path)))
+    pose, target, t = Pose(-2.0, 0.0, 0.0), (3.0, 0.0), 0.0
+    while not nav.no_route and t < 5.0:
+        nav.step(Observation.empty(t), pose, target, t)
+        t += DT
+    assert nav.no_route
+    nav.rearm()
+    assert not nav.no_route
+    cmd = nav.step(Observation.empty(t), pose, target, t)
+    assert not nav.no_route and cmd.reason != NO_ROUTE_REASON  # confirmation starts afresh
+
+
+def test_a_blockage_shorter_than_the_confirmation_does_not_end_the_run() -> None:
+    """A person standing in the only passage for a moment: the search fails, then the floor is seen again."""
+    nav = PlanningNavigator(PARAMS)
+    pose, target = Pose(0.0, 0.0, 0.0), (4.0, 0.0)
+    # a wall across the view with a 1.4 m gap, then the gap filled for 0.5 s, then open again
+    walls = np.vstack([wall(2.5, -3.0, -0.7), wall(2.5, 0.7, 3.0)])
+    person = wall(2.5, -0.7, 0.7)
+    t = 0.0
+    for k in range(60):
+        pts = np.vstack([walls, person]) if 10 <= k < 20 else walls
+        nav.step(Observation(points=pts, stamp=t), pose, target, t)
+        t += DT
+    assert not nav.no_route
+    assert nav.route[-1] == target
+
+
+def test_fault_latches_through_the_inner_navigator() -> None:
+    nav = PlanningNavigator(PARAMS)
+    nav.fault("drive link silent")
+    cmd = nav.step(Observation.empty(0.0), Pose(0.0, 0.0, 0.0), (2.0, 0.0), 0.0)
+    assert cmd.is_stop and nav.last.fault == "drive link silent"
+    nav.rearm()
+    cmd = nav.step(Observation.empty(DT), Pose(0.0, 0.0, 0.0), (2.0, 0.0), DT)
+    assert nav.last.fault == ""
+
+
+def test_bad_floor_plan_path_is_one_line_error(tmp_path: Path) -> None:
+    with pytest.raises(FloorPlanError, match="no such file"):
+        PlanningNavigator(PARAMS, floor_plan=tmp_path / "nope.yaml")
