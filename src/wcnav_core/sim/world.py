@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -63,18 +64,22 @@ class SolidSet:
     def z_max(self) -> np.ndarray:
         return self.center[:, 2] + self.half[:, 2]
 
-    @property
+    @cached_property
     def footprint_radius(self) -> np.ndarray:
         """Radius of the vertical cylinder about each centre that holds the solid [m]."""
         return np.where(self.kind == BOX, np.hypot(self.half[:, 0], self.half[:, 1]), self.radius)
 
-    @property
+    @cached_property
     def bounding_radius(self) -> np.ndarray:
         """Radius of the sphere about each centre that holds the solid [m]."""
         return np.linalg.norm(self.half, axis=1)
 
     def moved(self, center: np.ndarray) -> SolidSet:
-        return SolidSet(self.kind, center, self.half, self.yaw, self.radius, self.is_wall, self.names)
+        """The same solids at other centres (the radii, which do not depend on them, carried over)."""
+        out = SolidSet(self.kind, center, self.half, self.yaw, self.radius, self.is_wall, self.names)
+        out.__dict__["footprint_radius"] = self.footprint_radius
+        out.__dict__["bounding_radius"] = self.bounding_radius
+        return out
 
 
 class World:
@@ -105,7 +110,7 @@ class World:
     def has_moving(self) -> bool:
         return bool(self._moving)
 
-    @property
+    @cached_property
     def max_obstacle_speed(self) -> float:
         """The fastest obstacle's speed [m/s] (0 for a static world)."""
         speeds = [float(np.linalg.norm(v)) for v in self._vel.values()]
