@@ -141,6 +141,7 @@ class LiveLoop:
         self.frames_seen = 0
         self.frames_valid = 0
         self.commands_sent = 0
+        self.stops_sent = 0  # stop commands the loop sent (each also recorded on /cmd)
         self.max_abs_speed_sent = 0.0
 
     # ----- sensor thread -----------------------------------------------------------------
@@ -213,6 +214,7 @@ class LiveLoop:
         if self._fault is None:
             self._fault = ev
         self.faults.append(ev)
+        self.stops_sent += 1
         if self.recorder is not None:
             self.recorder.command(stopped, WheelCommand.stop(reason))
             self.recorder.fault(stopped, reason, kind)
@@ -371,6 +373,7 @@ class LiveLoop:
     def _send_stop(self, reason: str, now: float, cmd: WheelCommand | None = None) -> None:
         self.drive.stop(reason)
         self._sent = (0.0, 0.0)
+        self.stops_sent += 1
         if self.recorder is not None:
             self.recorder.command(now, WheelCommand.stop(reason))
             self.recorder.state(now, Mode.STOP.value, self._intrusion())

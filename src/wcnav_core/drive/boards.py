@@ -41,6 +41,8 @@ class BoardLog:
     stops: list[tuple[float, int]] = field(default_factory=list)  # (t, seq)
     bad_lines: int = 0
     watchdog_stops: int = 0  # the board's own 300 ms heartbeat watchdog fired
+    watchdog_times: list[float] = field(default_factory=list)  # when it fired
+    resets: list[float] = field(default_factory=list)  # the board (re)started on a new pty: motors off
 
 
 class _PtyBoard:
@@ -200,7 +202,11 @@ class BridgeBoard(_PtyBoard):
         self.inject(f"${body}*00\r\n".encode())
 
     def _on_pty(self) -> None:
+        # a device that comes back has been re-enumerated, i.e. reset: its motors start stopped
         self._splitter = LineSplitter()
+        self.motors = (0, 0)
+        self.last_valid = time.monotonic()
+        self.log.resets.append(self.last_valid)
 
     def _on_bytes(self, data: bytes, now: float) -> None:
         for line in self._splitter.feed(data):
@@ -237,6 +243,7 @@ class BridgeBoard(_PtyBoard):
         if self.motors != (0, 0) and now - self.last_valid > self.WATCHDOG_S:
             self.motors = (0, 0)
             self.log.watchdog_stops += 1
+            self.log.watchdog_times.append(now)
 
 
 def _corrupt_checksum(line: bytes) -> bytes:
