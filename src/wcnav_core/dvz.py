@@ -125,10 +125,10 @@ def zone_geometry(params: Params) -> ZoneGeometry:
       deforms the zone (and turning in place, which swings the rear, is seen). Since d_h scales
       with c_x, the smallest such c_x is max over the 8 corners of |q| / rho(q/|q|). It is
       minimised over O's offset behind the axle (scanned in 1 cm steps from the axle to the rear
-      edge); for the default body (1.10 x 0.65 m, axle 0.35 m from the rear) O lands at the rear
-      edge and c_xmin = 0.78 m (DVZ.md §5: 1.28 m with O at the axle, 0.75 m in 2D at the rear
+      edge); for the default body (1.10 x 0.65 x 1.40 m, axle 0.35 m from the rear) O lands at the
+      rear edge and c_xmin = 0.84 m (DVZ.md §5: 1.28 m with O at the axle, 0.75 m in 2D at the rear
       edge). The price is the door width: the zone is 2 r_y c_x = 1.49 c_x wide, so at standstill
-      ~1.16 m: doors narrower than that stop the chair (§5 asks c_xmin < 0.67 W_d); set a smaller
+      ~1.25 m: doors narrower than that stop the chair (§5 asks c_xmin < 0.67 W_d); set a smaller
       ``c_xmin`` for a door run (the supervisor's swept-footprint check still guards the body).
     * ``lambda_cx`` = 3 / (10 a_brake) with a_brake = max_decel / 2 (§5: the law then brakes at
       a_brake with the obstacle on the zone's tip; half of max_decel keeps the braking comfortable
@@ -166,8 +166,6 @@ def zone_geometry(params: Params) -> ZoneGeometry:
         back = float(min(candidates, key=lambda b: need(float(b))[0]))
     c_needed, rz = need(back)
     c_xmin = dv.c_xmin if dv.c_xmin is not None else math.ceil(c_needed * 100.0) / 100.0
-    if dv.c_xmin is None:
-        rz = rz_for(c_xmin)
     return ZoneGeometry(c_xmin=c_xmin, lambda_cx=lam, zone_height=zone_height, origin_height=z0,
                         origin_back=back, ratio_y=ry, ratio_z=rz)
 

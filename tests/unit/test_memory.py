@@ -1,0 +1,57 @@
+"""Obstacle memory: points leaving the view are kept (ego-motion compensated), what the view sees
+gone is cleared, expiry does not forget what the chair is next to."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from wcnav_core.config import DvzParams, SensorParams, WheelchairParams
+from wcnav_core.memory import ObstacleMemory, sensor_view
+from wcnav_core.types import Pose
+
+DV = DvzParams()
+VIEW = sensor_view(SensorParams())
+
+
+def test_points_leaving_the_view_are_kept_in_the_world_frame():
+    m = ObstacleMemory(DV)
+    pole = np.array([[2.0, 0.0, 0.5]])
+    m.update(pole, Pose(0.0, 0.0, 0.0), 0.0, VIEW)
+    # the chair turned 90° left: the pole is now on its right, out of the 57° view
+    p = m.points_in_body_frame(Pose(0.0, 0.0, math.pi / 2), 1.0)
+    assert len(p) == 1
+    assert np.allclose(p[0, :2], [0.0, -2.0], atol=DV.memory_voxel)
+    m.update(np.zeros((0, 3)), Pose(0.0, 0.0, math.pi / 2), 1.0, VIEW)
+    assert len(m.points_in_body_frame(Pose(0.0, 0.0, math.pi / 2), 1.0)) == 1
+
+
+def test_seen_gone_inside_the_view_is_cleared_and_blind_zone_is_kept():
+    m = ObstacleMemory(DV)
+    m.update(np.array([[2.0, 0.0, 0.5], [0.6, 0.0, 0.4]]), Pose(0.0, 0.0, 0.0), 0.0, VIEW)
+    # the chair moved 0.3 m: the near point (now 0.3 m ahead) is in the blind zone, the far one in view
+    pose = Pose(0.3, 0.0, 0.0)
+    m.update(np.zeros((0, 3)), pose, 0.1, VIEW)
+    left = m.points_in_body_frame(pose, 0.1)
+    assert len(left) == 1 and left[0, 0] < 0.5
+
+
+def test_expiry_forgets_far_points_but_not_the_door_post_beside_a_stopped_chair():
+    m = ObstacleMemory(DV, WheelchairParams())
+    post = np.array([[0.2, 0.45, 0.5]])  # 0.125 m beside the body
+    far_side = np.array([[0.0, 2.0, 0.5]])  # beside, out of view, far from the body
+    pose = Pose(0.0, 0.0, 0.0)
+    m.update(np.concatenate([post, far_side]), pose, 0.0, VIEW)
+    for k in range(1, 200):  # 10 s stopped, nothing seen
+        m.update(np.zeros((0, 3)), pose, 0.05 * k, VIEW)
+    kept = m.points_in_body_frame(pose, 10.0)
+    assert len(kept) == 1 and abs(kept[0, 1] - 0.45) < DV.memory_voxel
+
+
+def test_voxels_deduplicate_and_refresh():
+    m = ObstacleMemory(DV)
+    pts = np.array([[1.0, 2.0, 0.5]]) + np.random.default_rng(0).uniform(0, 0.01, (50, 3))
+    m.update(pts, Pose(0.0, 0.0, 0.0), 0.0, None)
+    m.update(pts, Pose(0.0, 0.0, 0.0), 1.0, None)
+    assert len(m) <= 8 and m.stamps.min() == 1.0

@@ -1,0 +1,104 @@
+"""Navigator closed loop in a synthetic world of points (no simulator): around a pole and a box to the
+goal with clearance, passing under what is above the zone, faults and stops."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from wcnav_core.bench.controllers import Box, Cylinder, sensor_points
+from wcnav_core.config import Params
+from wcnav_core.kinematics import integrate_arc
+from wcnav_core.memory import box_distance, world_to_body
+from wcnav_core.navigator import Navigator
+from wcnav_core.types import Mode, Observation, Pose
+
+
+def _surface(solids):
+    out = []
+    for s in solids:
+        if isinstance(s, Cylinder):
+            a = np.linspace(0, 2 * np.pi, 90, endpoint=False)
+            out.append(np.stack([s.x + s.radius * np.cos(a), s.y + s.radius * np.sin(a), np.full(90, s.z_lo + 0.01)], 1))
+        else:
+            xs, ys = np.linspace(s.lo[0], s.hi[0], 40), np.linspace(s.lo[1], s.hi[1], 40)
+            gx, gy = np.meshgrid(xs, ys)
+            out.append(np.stack([gx.ravel(), gy.ravel(), np.full(gx.size, s.lo[2] + 0.01)], 1))
+    return np.concatenate(out)
+
+
+def _drive(solids, start, target, params=None, duration=60.0, hfov=57.0):
+    p = params or Params()
+    nav = Navigator(p)
+    pose, t, dt = start, 0.0, 0.05
+    surface = _surface(solids)
+    low = surface[surface[:, 2] < p.wheelchair.height]
+    clearance, modes = math.inf, set()
+    while t < duration:
+        pts = sensor_points(solids, pose, hfov_deg=hfov, n_h=64, n_v=48)
+        cmd = nav.step(Observation(points=pts, stamp=t), pose, target, t)
+        assert cmd.is_finite()
+        modes.add(cmd.mode)
+        pose = integrate_arc(pose, cmd.v_left, cmd.v_right, p.wheelchair.wheelbase, dt)
+        t += dt
+        if len(low):
+            clearance = min(clearance, float(box_distance(world_to_body(low, pose), p.wheelchair).min()))
+        if math.hypot(target[0] - pose.x, target[1] - pose.y) < 0.15:
+            return True, clearance, modes, nav
+    return False, clearance, modes, nav
+
+
+@pytest.mark.parametrize("solid", [Cylinder(2.2, 0.1, 0.15, 0.0, 1.2), Box((2.0, -0.3, 0.0), (2.5, 0.2, 0.8))])
+def test_goes_around_an_obstacle_to_the_goal_with_clearance(solid):
+    reached, clearance, modes, _ = _drive([solid], Pose(0.0, 0.0, 0.0), (4.5, 0.0))
+    assert reached
+    assert clearance > 0.15
+    assert Mode.DVZ in modes
+
+
+def test_passes_under_what_is_above_the_zone_and_avoids_what_reaches_into_it():
+    high = Box((2.0, -0.5, 1.6), (2.5, 0.5, 2.0))  # underside above the 1.45 m zone top
+    reached, _, modes, _ = _drive([high], Pose(0.0, 0.0, 0.0), (4.0, 0.0), duration=30)
+    assert reached and modes == {Mode.FLC}
+    # reaches down to 1.2 m (head height); an all-around sensor, since the default Kinect mount
+    # (0.9 m, pitched 15 deg down) cannot see 1.2 m closer than ~3 m
+    low = Box((2.0, -0.3, 1.2), (2.5, 0.3, 2.0))
+    reached, clearance, modes, _ = _drive([low], Pose(0.0, 0.0, 0.0), (4.0, 0.0), duration=40, hfov=360.0)
+    assert Mode.DVZ in modes
+    assert clearance > 0.05
+
+
+def test_no_target_stops_and_faults_latch_until_rearm():
+    nav = Navigator(Params())
+    obs = Observation.empty(0.0)
+    assert nav.step(obs, Pose(0, 0, 0), None, 0.0).is_stop
+    cmd = nav.step(obs, Pose(0, 0, 0), (3.0, 0.0), 0.05)
+    assert not cmd.is_stop
+    nav.fault("link silent")
+    for k in range(3):
+        c = nav.step(obs, Pose(0, 0, 0), (3.0, 0.0), 0.1 + 0.05 * k)
+        assert c.is_stop and c.mode == Mode.STOP
+    assert nav.last.fault == "link silent"
+    nav.rearm()
+    assert not nav.step(obs, Pose(0, 0, 0), (3.0, 0.0), 0.3).is_stop
+
+
+def test_blind_frames_for_longer_than_the_timeout_latch_a_fault():
+    p = Params()
+    nav = Navigator(p)
+    nav.step(Observation.empty(0.0), Pose(0, 0, 0), (3.0, 0.0), 0.0)
+    t = 0.0
+    while t < p.supervisor.sensor_timeout_s + 0.1:
+        t += 0.05
+        cmd = nav.step(Observation(points=np.zeros((0, 3)), stamp=t, blind=True), Pose(0, 0, 0), (3.0, 0.0), t)
+    assert cmd.is_stop and "sensor stale" in nav.last.fault
+    # a good frame does not clear a latched fault
+    assert nav.step(Observation.empty(t + 0.05), Pose(0, 0, 0), (3.0, 0.0), t + 0.05).is_stop
+
+
+def test_non_finite_pose_stops_and_latches():
+    nav = Navigator(Params())
+    cmd = nav.step(Observation.empty(0.0), Pose(float("nan"), 0, 0), (3.0, 0.0), 0.0)
+    assert cmd.is_stop and nav.last.fault
