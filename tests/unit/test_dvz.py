@@ -70,7 +70,7 @@ def test_zone_gradient_matches_finite_differences_for_any_ratios():
         fd_ph = (dvz._rho_and_gradient(th, ph + h, ry, rz, k)[0] - dvz._rho_and_gradient(th, ph - h, ry, rz, k)[0]) / (2 * h)
         assert np.allclose(r_th, fd_th, atol=1e-6) and np.allclose(r_ph, fd_ph, atol=1e-6)
     # the paper's dd_h/dth = -(10 c_x/3) sin th cos ph / (3 - 2u)^2
-    rho, r_th, _ = dvz._rho_and_gradient(th, ph, dvz.SQRT5_3, dvz.SQRT5_3, 2 / 3)
+    _, r_th, _ = dvz._rho_and_gradient(th, ph, dvz.SQRT5_3, dvz.SQRT5_3, 2 / 3)
     u = np.cos(th) * np.cos(ph)
     assert np.allclose(r_th, -(10 / 3) * np.sin(th) * np.cos(ph) / (3 - 2 * u) ** 2, atol=1e-12)
 
