@@ -64,7 +64,7 @@ def test_zone_gradient_matches_finite_differences_for_any_ratios():
     ph = np.linspace(-1.1, 1.1, 23)[:, None]
     th, ph = np.broadcast_arrays(th, ph)
     for ry, rz, k in ((dvz.SQRT5_3, dvz.SQRT5_3, 2 / 3), (0.7, 1.4, 2 / 3), (1.0, 2.0, 0.3)):
-        rho, r_th, r_ph = dvz._rho_and_gradient(th, ph, ry, rz, k)
+        _, r_th, r_ph = dvz._rho_and_gradient(th, ph, ry, rz, k)
         h = 1e-6
         fd_th = (dvz._rho_and_gradient(th + h, ph, ry, rz, k)[0] - dvz._rho_and_gradient(th - h, ph, ry, rz, k)[0]) / (2 * h)
         fd_ph = (dvz._rho_and_gradient(th, ph + h, ry, rz, k)[0] - dvz._rho_and_gradient(th, ph - h, ry, rz, k)[0]) / (2 * h)
