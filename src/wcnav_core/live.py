@@ -49,6 +49,7 @@ from .sensors.base import (
     source_names,
     valid_fraction,
 )
+from .sim.result import Sample
 from .types import DepthFrame, Mode, Observation, Pose, WheelCommand
 
 EXIT_OK, EXIT_USAGE, EXIT_FAULT, EXIT_STOPPED, EXIT_SIGINT, EXIT_SIGTERM = 0, 2, 3, 4, 130, 143
@@ -82,6 +83,22 @@ class LiveResult:
     faults: list[FaultEvent] = field(default_factory=list)
 
 
+@dataclass(frozen=True)
+class TickInfo:
+    outcome: str  # '' while running, else reached | duration | fault | blocked | no_route | interrupted
+    reason: str
+    done: bool
+    fault: FaultEvent | None
+
+
+@dataclass(frozen=True)
+class LiveStatus:
+    sensor_hz: float  # frames per second over the last second or so
+    link: str  # "ok" or the drive link's latched fault
+    fault: str  # the loop's latched fault, '' when armed
+    frames: int
+
+
 def compose(origin: Pose, local: Pose) -> Pose:
     """The pose ``local`` (odometry frame) expressed in the frame where ``origin`` is given."""
     c, s = math.cos(origin.heading), math.sin(origin.heading)
@@ -106,14 +123,24 @@ class LiveLoop:
     ``observe_fn`` the observation is empty (a test controller that ignores it).
     """
 
-    def __init__(self, source: FrameSource, drive: DriveLink, step_fn: StepFn, params: Params,
-                 recorder: Recorder | None = None, *, observe_fn: ObserveFn | None = None,
-                 origin: Pose | None = None, startup_timeout_s: float = 3.0, tolerance_m: float = 0.15,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(self, source: FrameSource, drive: DriveLink, step_fn: StepFn | None = None,
+                 params: Params | None = None, recorder: Recorder | None = None, *,
+                 observe_fn: ObserveFn | None = None, target: tuple[float, float] | None = None,
+                 duration_s: float | None = None, origin: Pose | None = None, startup_timeout_s: float = 3.0,
+                 tolerance_m: float = 0.15, clock: Callable[[], float] = time.monotonic) -> None:
+        params = params or Params()
+        if step_fn is None:
+            # the real thing: perception's command path and the navigator
+            step_fn = _default_step_fn(params)
+            observe_fn = observe_fn or _default_observe_fn(params)
+        if origin is None and isinstance(getattr(source, "start_pose", None), Pose):
+            origin = source.start_pose  # the simulated Kinect's world frame
         self.source = source
         self.drive = drive
         self.step_fn = step_fn
         self.observe_fn = observe_fn
+        self.target = target
+        self.duration_s = duration_s
         self._observe_with_pose = observe_fn is not None and _takes_pose(observe_fn)
         self.params = params
         self.recorder = recorder
@@ -143,6 +170,14 @@ class LiveLoop:
         self.commands_sent = 0
         self.stops_sent = 0  # stop commands the loop sent (each also recorded on /cmd)
         self.max_abs_speed_sent = 0.0
+        self._begun = False
+        self._waited = False
+        self._t0 = 0.0
+        self._ticks = 0
+        self._first_fault = 0
+        self._blocked_since: float | None = None
+        self._last_cmd = WheelCommand.stop()
+        self._frame_times: list[float] = []
 
     # ----- sensor thread -----------------------------------------------------------------
     def start(self) -> None:
@@ -176,6 +211,9 @@ class LiveLoop:
             with self._lock:
                 self.frames_seen += 1
                 self._last_frame_t = now
+                self._frame_times.append(now)
+                if len(self._frame_times) > 31:
+                    del self._frame_times[0]
                 if vf >= s.min_valid_fraction:
                     self.frames_valid += 1
                     self._latest, self._latest_new = frame, True
@@ -264,79 +302,60 @@ class LiveLoop:
     def pose(self) -> Pose:
         return compose(self.origin, self.drive.odometry())
 
-    def run(self, target: tuple[float, float], duration_s: float | None = None) -> LiveResult:
-        """Drive towards ``target`` until reached, the duration ends, a fault or a stop request."""
+    @property
+    def status(self) -> LiveStatus:
+        """Health at a glance (for the GUI's status line)."""
+        with self._lock:
+            times = list(self._frame_times)
+        hz = (len(times) - 1) / (times[-1] - times[0]) if len(times) > 2 and times[-1] > times[0] else 0.0
+        fault = self.drive.fault
+        return LiveStatus(sensor_hz=hz, link="ok" if fault is None else fault,
+                          fault=self._fault.reason if self._fault else "", frames=self.frames_seen)
+
+    def begin(self, target: tuple[float, float] | None = None, duration_s: float | None = None) -> None:
+        """Start a run towards ``target`` (else the constructor's); ``step()`` then does one tick."""
         self.start()
-        t0 = self.clock()
-        ticks = 0
-        first_fault_index = len(self.faults)
-        if self.recorder is not None:
-            self.recorder.event(t0, f"run: target {target[0]:.3f},{target[1]:.3f}")
-        if self._fault is not None:
-            return self._result("fault", f"fault latched, re-arm first: {self._fault.reason}", t0, ticks,
-                                first_fault_index)
-        if not self._wait_first_frame(t0 + self.startup_timeout_s):
-            with self._lock:
-                err = self._sensor_error
-            reason = f"sensor failed: {err}" if err else (
-                "sensor ended: the source has no more frames" if self.source.ended
-                else f"sensor: no valid frame within {self.startup_timeout_s:g} s of the start")
-            self._stop("sensor", reason, t0)
-            return self._result("fault", reason, t0, ticks, first_fault_index)
-        blocked_since: float | None = None
-        w = self.params.wheelchair
+        if target is not None:
+            self.target = target
+        if duration_s is not None:
+            self.duration_s = duration_s
+        self._t0 = self.clock()
+        self._ticks = 0
+        self._first_fault = len(self.faults)
+        self._blocked_since = None
+        self._begun, self._waited = True, False
+        if self.recorder is not None and self.target is not None:
+            self.recorder.event(self._t0, f"run: target {self.target[0]:.3f},{self.target[1]:.3f}")
+
+    def step(self) -> tuple[Sample, None, TickInfo]:
+        """One control tick (no pacing: the caller calls it at ``control_hz``).
+
+        Returns the tick's sample (pose and the wheel speeds sent), no cloud (the GUI renders its
+        own), and the tick's info: ``outcome`` is '' while the run goes on, else one of reached,
+        duration, fault, blocked, no_route, interrupted - the chair has been stopped by then.
+        """
+        if not self._begun:
+            self.begin()
+        outcome, reason = self._tick()
+        now = self.clock()
+        pose = self.pose()
+        sample = Sample(now - self._t0, pose.x, pose.y, pose.heading, self._sent[0], self._sent[1],
+                        self._last_cmd.mode.value, self._intrusion())
+        if outcome:
+            self._begun = False
+            if self.recorder is not None:
+                self.recorder.event(now, f"end: {outcome}" + (f" ({reason})" if reason else ""))
+        return sample, None, TickInfo(outcome, reason, bool(outcome), self._fault)
+
+    def run(self, target: tuple[float, float] | None = None, duration_s: float | None = None) -> LiveResult:
+        """Drive towards ``target`` until reached, the duration ends, a fault or a stop request."""
+        self.begin(target, duration_s)
         next_tick = self.clock()
         try:
             while True:
-                now = self.clock()
-                t = now - t0
-                hit = self._check_watchdogs(now)
-                if hit is not None:
-                    kind, reason, onset = hit
-                    self._stop(kind, reason, onset)
-                    outcome = "interrupted" if kind == "signal" else "fault"
-                    return self._result(outcome, reason, t0, ticks, first_fault_index)
-                pose = self.pose()
-                if self.recorder is not None:
-                    self.recorder.pose(now, pose)
-                if math.hypot(target[0] - pose.x, target[1] - pose.y) <= self.tolerance_m:
-                    self._send_stop("target reached", now)
-                    return self._result("reached", "", t0, ticks, first_fault_index)
-                if duration_s is not None and t >= duration_s:
-                    self._send_stop("duration ended", now)
-                    return self._result("duration", "", t0, ticks, first_fault_index)
-                obs = self._observation(pose, now)
-                try:
-                    cmd = self.step_fn(obs, pose, target, t)
-                    if not isinstance(cmd, WheelCommand):
-                        raise TypeError(f"step_fn returned {type(cmd).__name__}, not a WheelCommand")
-                except Exception as e:
-                    reason = f"controller error: {type(e).__name__}: {e}"
-                    self._stop("controller", reason, now)
-                    return self._result("fault", reason, t0, ticks, first_fault_index)
-                nav_fault = self._navigator_fault()
-                if nav_fault:
-                    reason = f"controller fault: {nav_fault}"
-                    self._stop("controller", reason, now)
-                    return self._result("fault", reason, t0, ticks, first_fault_index)
-                if not cmd.is_finite():
-                    reason = f"controller error: non-finite command ({cmd.v_left}, {cmd.v_right})"
-                    self._stop("controller", reason, now)
-                    return self._result("fault", reason, t0, ticks, first_fault_index)
-                if cmd.mode == Mode.STOP or cmd.is_stop:
-                    self._send_stop(cmd.reason or "navigator stop", now, cmd)
-                    if "no route" in cmd.reason or "no_route" in cmd.reason:
-                        return self._result("no_route", cmd.reason, t0, ticks, first_fault_index)
-                    blocked_since = now if blocked_since is None else blocked_since
-                    if now - blocked_since > self.params.supervisor.blocked_timeout_s:
-                        reason = f"blocked for {now - blocked_since:.1f} s" + (f" ({cmd.reason})" if cmd.reason else "")
-                        return self._result("blocked", reason, t0, ticks, first_fault_index)
-                else:
-                    blocked_since = None
-                    vl, vr = limit_wheel_speeds(self._sent, (cmd.v_left, cmd.v_right), w.max_wheel_speed,
-                                                w.max_accel, w.max_decel, self.period)
-                    self._send(vl, vr, cmd, now)
-                ticks += 1
+                _, _, info = self.step()
+                if info.outcome:
+                    return self._result(info.outcome, info.reason)
                 next_tick += self.period
                 delay = next_tick - self.clock()
                 if delay > 0:
@@ -344,12 +363,88 @@ class LiveLoop:
                 else:
                     next_tick = self.clock()  # overran: do not try to catch up in a burst
         except KeyboardInterrupt:
-            now = self.clock()
-            self._stop("signal", "interrupted (Ctrl-C)", now)
-            return self._result("interrupted", "interrupted (Ctrl-C)", t0, ticks, first_fault_index)
+            self._stop("signal", "interrupted (Ctrl-C)", self.clock())
+            self._begun = False
+            return self._result("interrupted", "interrupted (Ctrl-C)")
         except BaseException:
             self._stop("controller", "internal error", self.clock())
+            self._begun = False
             raise
+
+    def _tick(self) -> tuple[str, str]:
+        """The body of one tick: (outcome, reason), outcome '' while running."""
+        t0 = self._t0
+        if self.target is None:
+            self._stop("controller", "no target", self.clock())
+            return "fault", "no target given"
+        target = self.target
+        if not self._waited:
+            self._waited = True
+            if self._fault is not None:
+                self._send_stop("fault latched", self.clock())
+                return "fault", f"fault latched, re-arm first: {self._fault.reason}"
+            if not self._wait_first_frame(t0 + self.startup_timeout_s):
+                with self._lock:
+                    err = self._sensor_error
+                reason = f"sensor failed: {err}" if err else (
+                    "sensor ended: the source has no more frames" if self.source.ended
+                    else f"sensor: no valid frame within {self.startup_timeout_s:g} s of the start")
+                self._stop("sensor", reason, t0)
+                return "fault", reason
+        now = self.clock()
+        t = now - t0
+        if self._fault is not None:  # latched mid-run (the operator's stop()): stay stopped
+            self._send_stop("fault latched", now)
+            return ("interrupted" if self._fault.kind == "signal" else "fault"), self._fault.reason
+        hit = self._check_watchdogs(now)
+        if hit is not None:
+            kind, reason, onset = hit
+            self._stop(kind, reason, onset)
+            return ("interrupted" if kind == "signal" else "fault"), reason
+        pose = self.pose()
+        if self.recorder is not None:
+            self.recorder.pose(now, pose)
+        if math.hypot(target[0] - pose.x, target[1] - pose.y) <= self.tolerance_m:
+            self._send_stop("target reached", now)
+            return "reached", ""
+        if self.duration_s is not None and t >= self.duration_s:
+            self._send_stop("duration ended", now)
+            return "duration", ""
+        obs = self._observation(pose, now)
+        try:
+            cmd = self.step_fn(obs, pose, target, t)
+            if not isinstance(cmd, WheelCommand):
+                raise TypeError(f"step_fn returned {type(cmd).__name__}, not a WheelCommand")
+        except Exception as e:
+            reason = f"controller error: {type(e).__name__}: {e}"
+            self._stop("controller", reason, now)
+            return "fault", reason
+        nav_fault = self._navigator_fault()
+        if nav_fault:
+            reason = f"controller fault: {nav_fault}"
+            self._stop("controller", reason, now)
+            return "fault", reason
+        if not cmd.is_finite():
+            reason = f"controller error: non-finite command ({cmd.v_left}, {cmd.v_right})"
+            self._stop("controller", reason, now)
+            return "fault", reason
+        self._last_cmd = cmd
+        self._ticks += 1
+        if cmd.mode == Mode.STOP or cmd.is_stop:
+            self._send_stop(cmd.reason or "navigator stop", now, cmd)
+            if "no route" in cmd.reason or "no_route" in cmd.reason:
+                return "no_route", cmd.reason
+            self._blocked_since = now if self._blocked_since is None else self._blocked_since
+            if now - self._blocked_since > self.params.supervisor.blocked_timeout_s:
+                return "blocked", f"blocked for {now - self._blocked_since:.1f} s" + (
+                    f" ({cmd.reason})" if cmd.reason else "")
+            return "", ""
+        self._blocked_since = None
+        w = self.params.wheelchair
+        vl, vr = limit_wheel_speeds(self._sent, (cmd.v_left, cmd.v_right), w.max_wheel_speed,
+                                    w.max_accel, w.max_decel, self.period)
+        self._send(vl, vr, cmd, now)
+        return "", ""
 
     def _observation(self, pose: Pose, now: float) -> Observation:
         with self._lock:
@@ -394,15 +489,17 @@ class LiveLoop:
         fault = getattr(info, "fault", "")
         return fault if isinstance(fault, str) else ""
 
-    def _result(self, outcome: str, reason: str, t0: float, ticks: int, first_fault: int) -> LiveResult:
+    def _result(self, outcome: str, reason: str) -> LiveResult:
         code = {"reached": EXIT_OK, "duration": EXIT_OK, "fault": EXIT_FAULT, "blocked": EXIT_STOPPED,
                 "no_route": EXIT_STOPPED}.get(outcome, EXIT_FAULT)
         if outcome == "interrupted":
             code = EXIT_SIGTERM if "SIGTERM" in reason else EXIT_SIGINT
         now = self.clock()
-        if self.recorder is not None:
-            self.recorder.event(now, f"end: {outcome}" + (f" ({reason})" if reason else ""))
-        return LiveResult(outcome, reason, code, now - t0, self.pose(), ticks, self.faults[first_fault:])
+        return LiveResult(outcome, reason, code, now - self._t0, self.pose(), self._ticks, self.faults[self._first_fault:])
+
+    def stop(self) -> None:
+        """The GUI's Stop: zero speed at once and latch (``rearm`` to move again)."""
+        self._stop("signal", "stopped by the operator", self.clock())
 
     def close(self) -> None:
         """Stop the chair, the sensor thread and the source (the drive and recorder stay the caller's)."""
@@ -492,9 +589,7 @@ def run_main(*, sensor: str, drive: str, target: tuple[float, float], params: Pa
                                     metadata={"sensor": sensor, "drive": drive, "target": f"{target[0]},{target[1]}"})
             except RecordingError as e:
                 return usage(str(e))
-        origin = getattr(source, "start_pose", None)
-        loop = LiveLoop(source, link, step, params, recorder, observe_fn=observe,
-                        origin=origin if isinstance(origin, Pose) else None)
+        loop = LiveLoop(source, link, step, params, recorder, observe_fn=observe)
         holder["loop"] = loop
         if install_signals and threading.current_thread() is threading.main_thread():
             def on_signal(signum: int, frame: object) -> None:

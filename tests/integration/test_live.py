@@ -25,7 +25,7 @@ from wcnav_core.drive import open_drive
 from wcnav_core.drive.boards import BridgeBoard
 from wcnav_core.drive.sim import SimDrive
 from wcnav_core.live import LiveLoop, run_main
-from wcnav_core.sensors import SyntheticSource
+from wcnav_core.sensors import SourceContext, SyntheticSource
 from wcnav_core.types import FILE_INTRINSICS, WheelCommand
 
 PARAMS = Params()
@@ -373,3 +373,33 @@ def test_real_perception_and_navigator_drive_to_a_target_in_an_empty_room():
         loop.close()
     assert res.outcome == "reached", res.reason
     assert loop.max_abs_speed_sent <= params.wheelchair.max_wheel_speed
+
+
+def test_tick_api_with_the_simulated_kinect_source_as_the_gui_uses_it():
+    from wcnav_core.sensors import open_source
+
+    drive = SimDrive(PARAMS)
+    holder = {}
+    source = open_source("sim:paper-static", PARAMS, SourceContext(pose_fn=lambda: holder["loop"].pose()))
+    loop = LiveLoop(source, drive, params=PARAMS, target=(2.5, -2.5))  # the real perception and navigator
+    holder["loop"] = loop
+    try:
+        assert loop.pose() == source.start_pose  # poses and the target in the scenario's world frame
+        samples = []
+        for _ in range(10):
+            sample, cloud, info = loop.step()
+            assert info.outcome == "" and cloud is None
+            samples.append(sample)
+            time.sleep(loop.period)
+        assert samples[-1].t > samples[0].t
+        assert loop.status.link == "ok" and loop.status.frames > 0
+        loop.stop()  # the Stop button: latched
+        sample, _, info = loop.step()
+        assert info.outcome == "interrupted" and info.done
+        assert (sample.v_left, sample.v_right) == (0.0, 0.0)
+        assert drive.status().commanded == (0.0, 0.0)
+        loop.begin()
+        _, _, info = loop.step()
+        assert info.outcome == "fault" and "re-arm" in info.reason
+    finally:
+        loop.close()
