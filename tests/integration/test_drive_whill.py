@@ -158,6 +158,14 @@ def test_chair_error_code_faults(chair, link):
     assert wait_until(lambda: chair.joystick == (0, 0))
 
 
+def test_chair_powered_off_faults(chair, link):
+    link.send(0.3, 0.3)
+    assert wait_until(lambda: chair.joystick == (30, 0))
+    chair.power_on = False
+    assert wait_until(lambda: link.fault is not None)
+    assert "powered off" in link.fault
+
+
 def test_vanish_and_reconnect(tmp_path):
     path = tmp_path / "ttyWHILL"
     chair = WhillBoard(link_path=path, profile=PROFILE)

@@ -236,6 +236,13 @@ def drive_needs_port(name: str) -> bool:
     return _DRIVES[name][1]
 
 
+def serial_ports() -> list[str]:
+    """Serial ports present now (``serial.tools.list_ports``), for the GUI's port chooser."""
+    from serial.tools import list_ports
+
+    return sorted(p.device for p in list_ports.comports())
+
+
 def is_real_drive(spec: str) -> bool:
     """True for a drive that moves a physical chair (everything but ``sim``)."""
     return spec.partition(":")[0] != "sim"

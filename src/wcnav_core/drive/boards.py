@@ -264,6 +264,7 @@ class WhillBoard(_PtyBoard):
         self.profile = profile or JoystickProfile()
         self.hold_timeout_s = hold_timeout_s
         self.error_code = 0
+        self.power_on = True
         self.joystick: tuple[int, int] = (0, 0)
         self.user_control = 1
         self.interval_s: float | None = None
@@ -317,7 +318,7 @@ class WhillBoard(_PtyBoard):
             return
         self._next_data = now + self.interval_s
         vl, vr = self.wheel_speeds
-        out = frame(encode_dataset1(vl, vr, self.error_code, self.speed_mode))
+        out = frame(encode_dataset1(vl, vr, self.error_code, self.speed_mode, self.power_on))
         if self._bad_checksum_pending > 0:
             self._bad_checksum_pending -= 1
             out = out[:-1] + bytes((out[-1] ^ 0x5A,))

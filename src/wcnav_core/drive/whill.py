@@ -295,7 +295,10 @@ class WhillLink(SerialDriveLink):
                 continue
             self.counters["lines_in"] += 1
             self._valid_message(now, measured=(ds.left_mps, ds.right_mps))
-            if ds.error_code != 0:
+            if not ds.power_on:
+                self._board_status = 1
+                self._declare_fault(f"{self.name}: the chair is powered off")
+            elif ds.error_code != 0:
                 self._board_status = 2
                 self._declare_fault(f"{self.name}: the chair reports error code {ds.error_code} (motor fault)")
 
