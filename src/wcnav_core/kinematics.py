@@ -97,8 +97,13 @@ def limit_wheel_speeds(
         dv = w - p
         if dv == 0.0:
             continue
-        speeding_up = abs(w) > abs(p) and (p * w >= 0.0)
-        bound = (max_accel if speeding_up else max_decel) * dt
+        if p * w < 0.0:
+            # Crossing zero: brake to zero at max_decel, then speed up the other way at max_accel.
+            t_zero = abs(p) / max_decel
+            bound = max_decel * dt if t_zero >= dt else abs(p) + max_accel * (dt - t_zero)
+        else:
+            speeding_up = abs(w) > abs(p)
+            bound = (max_accel if speeding_up else max_decel) * dt
         if abs(dv) > bound:
             s = min(s, bound / abs(dv))
     out_l, out_r = pl + s * (wl - pl), pr + s * (wr - pr)

@@ -85,6 +85,21 @@ def test_limits_hold_and_nan_never_passes(prev, wanted, vmax, amax, dmax, dt):
         assert all(abs(o - p) <= bound for o, p in zip(out, safe_prev))
 
 
+@given(st.floats(-1.0, 1.0), st.floats(-1.0, 1.0), st.floats(0.1, 3.0), st.floats(0.1, 5.0), st.floats(0.01, 0.3))
+def test_each_phase_of_a_change_respects_its_own_limit(p, w, amax, dmax, dt):
+    out, _ = limit_wheel_speeds((p, p), (w, w), 1.0, amax, dmax, dt)
+    if p * w >= 0 and abs(w) >= abs(p):  # speeding up in one direction
+        assert abs(out - p) <= amax * dt + 1e-9
+    elif p * w >= 0:  # slowing down
+        assert abs(out - p) <= dmax * dt + 1e-9
+    else:  # through zero: braking first, then speeding up the other way
+        t_zero = abs(p) / dmax
+        if t_zero >= dt:
+            assert abs(out - p) <= dmax * dt + 1e-9 and out * p >= 0
+        else:
+            assert abs(out) <= amax * (dt - t_zero) + 1e-9
+
+
 @given(st.tuples(speed, speed), st.floats(0.1, 3.0), st.floats(0.1, 5.0))
 def test_limits_keep_curvature(wanted, amax, dmax):
     out = limit_wheel_speeds((0.0, 0.0), wanted, 1.0, amax, dmax, 0.05)
