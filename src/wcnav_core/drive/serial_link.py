@@ -131,6 +131,7 @@ class SerialDriveLink(DriveLink):
         now = time.monotonic()
         # the chair gets link_timeout_s from the opening to answer for the first time
         self._last_valid = now
+        self._measured = None  # until this connection reports speeds, odometry follows the commands
         self._last_write = 0.0
         self._on_open()
 
