@@ -134,14 +134,17 @@ def test_five_people_floor_and_people() -> None:
 
 @pytest.mark.parametrize("name", [CARPET, CARPET_TIFF])
 def test_carpet_floor_laptop_and_box(name: str) -> None:
-    """Looking down ~45 deg from 0.7 m at a carpet: an open laptop 0.5-0.7 m ahead, a box on the
-    right behind it (1.0-1.4 m)."""
+    """Looking down ~45 deg from 0.7 m at a carpet: an open laptop 0.5-0.7 m ahead with a small box
+    touching its right side (one obstacle: they touch), a wooden cabinet in the top right corner of
+    the view (1-1.5 m ahead, right), a chair's base at the top edge."""
     r = perceive(name)
     assert 0.6 < r.camera_height_m < 0.8 and 40.0 < r.pitch_deg < 50.0
-    laptop = [c for c in r.obstacles if 0.4 < c.centroid[0] < 0.8 and c.size[2] > 0.12 and 0.25 < c.size[1] < 0.5]
-    box = [c for c in r.obstacles if 0.9 < c.centroid[0] < 1.4 and c.centroid[1] < -0.2 and c.size[2] > 0.2]
-    assert len(laptop) == 1 and len(box) == 1
-    assert box[0].max[2] < 0.4  # a small box, not a wall
+    front = [c for c in r.obstacles if 0.45 < c.centroid[0] < 0.8]
+    assert len(front) == 1
+    laptop_and_box = front[0]
+    assert 0.12 < laptop_and_box.size[2] < 0.3  # the open screen
+    assert laptop_and_box.min[1] < -0.15 and laptop_and_box.max[1] > 0.15  # box right, laptop left
+    assert any(c.centroid[0] > 0.9 and c.centroid[1] < -0.2 and c.size[2] > 0.2 for c in r.obstacles)
 
 
 def test_bottles_on_the_carpet() -> None:

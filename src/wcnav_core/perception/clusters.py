@@ -104,7 +104,8 @@ def clusters_from_labels(
 @dataclass(frozen=True)
 class OrganizedSettings:
     tolerance_m: float = 0.04  # neighbouring pixels closer in depth than tolerance_m + tolerance_per_m * z ...
-    tolerance_per_m: float = 0.02  # ... belong together (the Kinect's depth step grows with z)
+    tolerance_per_m: float = 0.05  # ... belong together (the Kinect's depth step grows with z)
+    touch_m: float = 0.04  # groups with points in one voxel this size touch in 3D: merged
 
 
 def cluster_organized(depth: np.ndarray, mask: np.ndarray, settings: OrganizedSettings) -> tuple[np.ndarray, int]:
@@ -151,3 +152,45 @@ def cluster_organized(depth: np.ndarray, mask: np.ndarray, settings: OrganizedSe
             lab[rest] = extra[rest] - 1 + count
             count += n_extra
     return lab, count
+
+
+def merge_touching(points: np.ndarray, raw: np.ndarray, count: int, cell_m: float) -> tuple[np.ndarray, int]:
+    """Merge labelled groups whose points share a ``cell_m`` voxel (they touch in 3D).
+
+    The organized labelling splits one object where the image steps along a surface seen at a
+    grazing angle (a box's top face from its front face); in 3D the two faces meet at the edge. Each
+    point's label is joined to the label last written into its voxel, so every label present in a
+    voxel ends up in one component; a second grid shifted by half a cell catches pairs that straddle
+    a cell face. Returns (labels 0..m-1, -1 kept, m).
+    """
+    has = raw >= 0
+    if count <= 1 or not np.any(has):
+        return raw, count
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    p, lab = points[has], raw[has]
+    rows, cols = [], []
+    for shift in (0.0, 0.5):  # a second grid shifted by half a cell: pairs across a cell face
+        dims, q = [], []
+        for i in range(3):
+            col = p[:, i]
+            qi = ((col - col.min()) * np.float32(1.0 / cell_m) + np.float32(shift)).astype(np.int64)
+            q.append(qi)
+            dims.append(int(qi.max()) + 1)
+        keys = (q[0] * dims[1] + q[1]) * dims[2] + q[2]
+        size = dims[0] * dims[1] * dims[2]
+        if size > 50_000_000:  # absurd bounds: leave the labels as they are
+            return raw, count
+        grid = np.empty(size, dtype=np.int32)  # never cleared: only cells written now are read
+        grid[keys] = lab
+        rep = grid[keys]
+        edge = rep != lab
+        rows.append(lab[edge])
+        cols.append(rep[edge])
+    r, c = np.concatenate(rows), np.concatenate(cols)
+    graph = coo_matrix((np.ones(r.size), (r, c)), shape=(count, count))
+    m, comp = connected_components(graph, directed=False)
+    out = raw.copy()
+    out[has] = comp[lab]
+    return out.astype(np.int32), int(m)

@@ -34,6 +34,7 @@ from .clusters import (
     cluster_organized,
     cluster_points,
     clusters_from_labels,
+    merge_touching,
 )
 from .floor import FloorPlane, FloorSettings, dot3, find_floor, local_triplets
 from .tracking import Tracker, TrackerSettings
@@ -63,7 +64,7 @@ class PerceptionSettings:
     """Perception's own tuning (distances in metres). Defaults explained where they are set."""
 
     decimation: int = 4  # fast path: k x k min-pooling (0.44° blocks, the DVZ grid is 2°)
-    full_decimation: int = 2  # full path
+    full_decimation: int = 4  # full path
     voxel_m: float = 0.03  # full path voxel grid (obstacle points are counted after it)
     floor_band_m: float = 0.04  # points lower than this over the floor are floor
     guard_sigmas: float = 2.5  # ... plus this many σ(z) of depth noise, so far floor is not an obstacle
@@ -460,9 +461,13 @@ class Perception:
         mask = np.zeros(d.size, dtype=bool)
         mask[valid_idx[keep]] = True
         pixel_labels, count = cluster_organized(d.reshape(g.shape), mask.reshape(g.shape), s.organized)
+        # groups that touch in 3D are one obstacle: merged on all obstacle pixels (denser than voxels)
+        merged, count = merge_touching(pts[keep], pixel_labels.ravel()[valid_idx[keep]], count, s.organized.touch_m)
+        label_of_valid = np.full(len(pts), -1, dtype=np.int32)
+        label_of_valid[keep] = merged
         keep_vox = keep[order]
         obstacles_pts = vox[keep_vox]
-        raw = pixel_labels.ravel()[valid_idx[order[keep_vox]]]
+        raw = label_of_valid[order[keep_vox]]
         labels, clusters = clusters_from_labels(obstacles_pts, raw, count, s.clusters.min_points)
         lap("clusters")
         if frame_name != "camera":
