@@ -30,7 +30,7 @@ WALL_THICKNESS_M = 0.1  # walls' inner faces are the room bounds (DESIGN.md)
 KINDS = ("box", "cylinder", "sphere")
 
 _TOP_KEYS = ("version", "name", "description", "duration_s", "start", "target", "room", "obstacles")
-_COMMON_OBSTACLE_KEYS = ("kind", "center", "name", "velocity", "waypoints", "speed")
+_COMMON_OBSTACLE_KEYS = ("kind", "center", "name", "velocity", "waypoints", "speed", "yields")
 _KIND_KEYS = {"box": ("size", "yaw_deg"), "cylinder": ("radius", "height"), "sphere": ("radius",)}
 _WAYPOINT_TOLERANCE_M = 1e-6
 
@@ -55,7 +55,10 @@ class Obstacle:
     ``center`` is the centre of the solid [m] at t = 0. Box: ``size`` is its full extents along its own
     axes, turned by ``yaw_deg`` about z. Cylinder: vertical axis, ``radius`` and ``height``. Sphere:
     ``radius``. Motion: a constant ``velocity`` [m/s], or ``waypoints`` (x, y) walked at ``speed`` [m/s]
-    from the first (the centre's x, y) to the last, then back, and so on.
+    from the first (the centre's x, y) to the last, then back, and so on. A moving obstacle that
+    ``yields`` behaves like a pedestrian in the simulator: it turns back (or waits) rather than walk
+    into the chair (:meth:`wcnav_core.sim.world.World.observe_chair`); ``center_at`` is its path
+    when nothing is in its way.
     """
 
     kind: str
@@ -68,6 +71,7 @@ class Obstacle:
     waypoints: tuple[tuple[float, float], ...] | None = None
     speed: float = 0.0
     name: str = ""
+    yields: bool = False
 
     @property
     def is_moving(self) -> bool:
@@ -113,7 +117,7 @@ class Obstacle:
         """This solid as it stands at time t: a static obstacle at its centre then."""
         if not self.is_moving:
             return self
-        return replace(self, center=self.center_at(t), velocity=None, waypoints=None, speed=0.0)
+        return replace(self, center=self.center_at(t), velocity=None, waypoints=None, speed=0.0, yields=False)
 
 
 def point_on_shuttle(waypoints: tuple[tuple[float, float], ...], speed: float, t: float) -> tuple[float, float]:
@@ -281,6 +285,12 @@ def _parse_obstacle(c: _Checker, raw: Any, i: int) -> Obstacle:
             )
         kw["waypoints"] = points
         kw["speed"] = c.number(c.required(data, "speed", key), f"{key}.speed", positive=True)
+    if "yields" in data:
+        if not isinstance(data["yields"], bool):
+            raise c.fail(f"{key}.yields", f"expected true or false, got {data['yields']!r}")
+        if "velocity" not in data and "waypoints" not in data:
+            raise c.fail(f"{key}.yields", "only a moving obstacle (velocity or waypoints) can yield")
+        kw["yields"] = data["yields"]
     obstacle = Obstacle(**kw)
     if obstacle.z_min < -1e-9:
         raise c.fail(
@@ -488,6 +498,8 @@ def scenario_to_toml(s: Scenario) -> str:
         if o.waypoints is not None:
             lines.append("waypoints = [" + ", ".join(_vec(p) for p in o.waypoints) + "]")
             lines.append(f"speed = {float(o.speed)!r}")
+        if o.yields:
+            lines.append("yields = true")
     for sec, values in s.overrides.items():
         lines += ["", f"[{sec}]"]
         lines += [f"{k} = {_toml_value(v)}" for k, v in values.items()]

@@ -63,6 +63,7 @@ center = [0.0, 1.0, 1.45]
 size = [0.5, 0.5, 0.5]
 waypoints = [[0.0, 1.0], [0.0, -1.0]]
 speed = 0.4
+yields = true
 
 [wheelchair]
 width = 0.70
@@ -86,6 +87,7 @@ def test_good_file_parses_into_typed_objects(tmp_path: Path) -> None:
     assert s.obstacles[0].yaw_deg == 30.0
     assert s.obstacles[2].velocity == (0.0, -0.3, 0.0)
     assert s.obstacles[3].waypoints == ((0.0, 1.0), (0.0, -1.0)) and s.obstacles[3].speed == 0.4
+    assert s.obstacles[3].yields and not s.obstacles[2].yields
     assert s.overrides == {"wheelchair": {"width": 0.70}}
     assert s.params().wheelchair.width == 0.70
     assert s.params(Params().with_value("wheelchair.length", 1.2)).wheelchair.length == 1.2
@@ -252,6 +254,13 @@ BAD_CASES = [
         "obstacles[2].speed",
         "needs waypoints",
         id="speed-without-waypoints",
+    ),
+    pytest.param(("yields = true", 'yields = "yes"'), "obstacles[3].yields", "true or false", id="yields-type"),
+    pytest.param(
+        ("yaw_deg = 30", "yaw_deg = 30\nyields = true"),
+        "obstacles[0].yields",
+        "only a moving obstacle",
+        id="static-yields",
     ),
     pytest.param(("width = 0.70", "width = -0.70"), "wheelchair.width", "at least", id="override-negative"),
     pytest.param(("width = 0.70", "wingspan = 2"), "wheelchair.wingspan", "unknown key", id="override-unknown"),

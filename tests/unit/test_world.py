@@ -230,3 +230,65 @@ def test_bad_ray_shapes_are_refused() -> None:
         w.raycast(np.zeros(3), np.zeros(3))
     with pytest.raises(ValueError, match="origins"):
         w.raycast(np.zeros((2, 3)), np.zeros((3, 3)))
+
+
+def _walker_world(yields: bool) -> World:
+    person = Obstacle(
+        "cylinder",
+        (3.0, 0.0, 0.85),
+        radius=0.25,
+        height=1.7,
+        waypoints=((3.0, 0.0), (-3.0, 0.0)),
+        speed=0.5,
+        yields=yields,
+        name="person",
+    )
+    return World(Scenario("w", "", 60.0, Pose(0.0, 2.0, 0.0), Target(5.0, 5.0), None, (person,)))
+
+
+def test_a_yielding_walker_turns_back_instead_of_walking_into_the_chair() -> None:
+    from wcnav_core.config import WheelchairParams
+    from wcnav_core.sim.collision import clearance
+
+    wc = WheelchairParams()
+    chair = Pose(0.0, 0.0, math.pi / 2)  # standing across the walker's line
+    blind, polite = _walker_world(False), _walker_world(True)
+    ts = np.arange(0.0, 30.0, 0.05)
+    for t in ts:
+        polite.observe_chair(chair, float(t), wc)
+    gaps_polite = [clearance(chair, polite, float(t), wc) for t in ts]
+    gaps_blind = [clearance(chair, blind, float(t), wc) for t in ts]
+    assert min(gaps_blind) == 0.0  # the blind walker walks through the chair
+    assert min(gaps_polite) > 0.05  # the polite one stops short and walks back
+    # it came close, then went back to its start and returned again: a shuttle between the chair and x = 3
+    xs = np.array([polite.solids_at(float(t)).center[0, 0] for t in ts])
+    assert xs.min() > 0.3 and xs.max() == pytest.approx(3.0, abs=0.05)
+    assert np.sum(np.diff(np.sign(np.diff(xs))) != 0) >= 2
+    # its past does not change with later observations, and without a chair it walks its path
+    before = polite.centers_at(np.array([5.0]))[0, 0].copy()
+    polite.observe_chair(Pose(10.0, 10.0, 0.0), 3.0, wc)  # an earlier time: ignored
+    np.testing.assert_array_equal(polite.centers_at(np.array([5.0]))[0, 0], before)
+
+
+def test_a_boxed_in_walker_waits() -> None:
+    from wcnav_core.config import WheelchairParams
+
+    wc = WheelchairParams()
+    w = _walker_world(True)
+    # a chair on top of the walker's start: both ways are blocked, so it stays put
+    for t in np.arange(0.0, 3.0, 0.05):
+        w.observe_chair(Pose(2.8, 0.0, 0.0), float(t), wc)
+    assert w.solids_at(3.0).center[0, :2] == pytest.approx((3.0, 0.0))
+
+
+def test_yielding_is_deterministic() -> None:
+    from wcnav_core.config import WheelchairParams
+
+    wc = WheelchairParams()
+    runs = []
+    for _ in range(2):
+        w = _walker_world(True)
+        for k, t in enumerate(np.arange(0.0, 20.0, 0.05)):
+            w.observe_chair(Pose(0.2 * math.sin(0.1 * k), 0.0, math.pi / 2), float(t), wc)
+        runs.append(w.centers_at(np.linspace(0.0, 20.0, 50)))
+    np.testing.assert_array_equal(runs[0], runs[1])

@@ -14,7 +14,9 @@ from functools import cached_property
 
 import numpy as np
 
+from ..config import WheelchairParams
 from ..scenario import Obstacle, Scenario
+from ..types import Pose
 
 BOX, CYLINDER, SPHERE = 0, 1, 2
 _KIND_CODE = {"box": BOX, "cylinder": CYLINDER, "sphere": SPHERE}
@@ -82,8 +84,40 @@ class SolidSet:
         return out
 
 
+class _WalkerClock:
+    """A yielding walker's own clock tau(t): piecewise linear in t with slope +1 (walking on along its
+    path), -1 (walking back) or 0 (waiting); its centre at t is its free path's centre at tau(t)."""
+
+    def __init__(self) -> None:
+        self.knots_t = np.array([0.0])
+        self.knots_tau = np.array([0.0])
+        self.slope = 1.0
+        self.direction = 1.0  # the last non-zero slope
+        self.last_t = -math.inf
+
+    def tau(self, times: np.ndarray) -> np.ndarray:
+        kt, ktau = self.knots_t, self.knots_tau
+        inside = np.interp(times, kt, ktau)
+        return np.where(times > kt[-1], ktau[-1] + self.slope * (times - kt[-1]), inside)
+
+    def set_slope(self, t: float, slope: float) -> None:
+        if slope == self.slope:
+            return
+        tau_t = float(self.tau(np.array([t]))[0])
+        if t > self.knots_t[-1]:
+            self.knots_t = np.append(self.knots_t, t)
+            self.knots_tau = np.append(self.knots_tau, tau_t)
+        self.slope = slope
+        if slope != 0.0:
+            self.direction = slope
+
+
 class World:
-    """A scenario's solids over time, and raycasts against them (the floor z = 0 counts as a hit)."""
+    """A scenario's solids over time, and raycasts against them (the floor z = 0 counts as a hit).
+
+    Moving obstacles that ``yield`` (pedestrians) only do so when the loop tells the world where the
+    chair is, once per control tick, with :meth:`observe_chair`; otherwise they walk their path blind.
+    """
 
     def __init__(self, scenario: Scenario) -> None:
         self.scenario = scenario
@@ -105,6 +139,7 @@ class World:
                 pts = np.array(o.waypoints, dtype=float)
                 cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
                 self._shuttle[i] = (pts[:, 0], pts[:, 1], cum, o.speed)
+        self._clocks = {i: _WalkerClock() for i in self._moving if scenario.obstacles[i].yields}
 
     @property
     def has_moving(self) -> bool:
@@ -122,16 +157,72 @@ class World:
         times = np.asarray(times, dtype=float).reshape(-1)
         out = np.broadcast_to(self._static.center, (times.shape[0], *self._static.center.shape)).copy()
         for i, v in self._vel.items():
-            out[:, i, :] = self._static.center[i] + times[:, None] * v
-        for i, (xs, ys, cum, speed) in self._shuttle.items():
-            total = cum[-1]
-            if total <= 0.0:
-                continue
-            s = np.mod(speed * np.maximum(times, 0.0), 2.0 * total)
-            s = np.where(s > total, 2.0 * total - s, s)  # walking back
-            out[:, i, 0] = np.interp(s, cum, xs)
-            out[:, i, 1] = np.interp(s, cum, ys)
+            out[:, i, :] = self._static.center[i] + self._own_time(i, times)[:, None] * v
+        for i in self._shuttle:
+            out[:, i, :2] = self._shuttle_xy(i, self._own_time(i, times))
         return out
+
+    def _own_time(self, i: int, times: np.ndarray) -> np.ndarray:
+        clock = self._clocks.get(i)
+        return clock.tau(times) if clock is not None else np.maximum(times, 0.0)
+
+    def _shuttle_xy(self, i: int, tau: np.ndarray) -> np.ndarray:
+        """(K, 2) positions of shuttling obstacle ``i`` after walking for ``tau`` [s] (negative: backwards)."""
+        xs, ys, cum, speed = self._shuttle[i]
+        total = cum[-1]
+        if total <= 0.0:
+            return np.column_stack((np.full(tau.shape, xs[0]), np.full(tau.shape, ys[0])))
+        s = np.mod(speed * tau, 2.0 * total)
+        s = np.where(s > total, 2.0 * total - s, s)  # walking back
+        return np.column_stack((np.interp(s, cum, xs), np.interp(s, cum, ys)))
+
+    def _center_after(self, i: int, tau: np.ndarray) -> np.ndarray:
+        """(K, 3) centres of moving obstacle ``i`` at its own times ``tau``."""
+        c = np.broadcast_to(self._static.center[i], (tau.shape[0], 3)).copy()
+        if i in self._vel:
+            c += tau[:, None] * self._vel[i]
+        else:
+            c[:, :2] = self._shuttle_xy(i, tau)
+        return c
+
+    def observe_chair(
+        self, pose: Pose, t: float, wc: WheelchairParams, lookahead_s: float = 0.5, gap_m: float = 0.1
+    ) -> None:
+        """Let the yielding walkers decide how to move from t [s] until the next call, seeing the chair
+        at ``pose``.
+
+        A walker keeps going when the spot it would reach ``lookahead_s`` later is more than ``gap_m``
+        from the chair's body; otherwise it turns back if that way is clear, and waits if neither is:
+        a person does not walk into a wheelchair (the chair driving into a person is still a collision).
+        Call it once per control tick with increasing t; a call for an earlier t changes nothing.
+        """
+        if not self._clocks:
+            return
+        from .collision import body_solid_distances  # collision builds on this module
+
+        for i, clock in self._clocks.items():
+            if t <= clock.last_t:
+                continue
+            clock.last_t = t
+            tau = float(clock.tau(np.array([t]))[0])
+            d = clock.direction
+            probe = self._center_after(i, np.array([tau + d * lookahead_s, tau - d * lookahead_s]))
+            pair = SolidSet(
+                self._static.kind[[i, i]],
+                probe,
+                self._static.half[[i, i]],
+                self._static.yaw[[i, i]],
+                self._static.radius[[i, i]],
+                self._static.is_wall[[i, i]],
+                (self._static.names[i],) * 2,
+            )
+            ahead, behind = body_solid_distances(pose, pair, wc)
+            if ahead > gap_m:
+                clock.set_slope(t, d)
+            elif behind > gap_m:
+                clock.set_slope(t, -d)
+            else:
+                clock.set_slope(t, 0.0)
 
     def solids_at(self, t: float) -> SolidSet:
         """Obstacles then walls, positioned at time t [s]."""

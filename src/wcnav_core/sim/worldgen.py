@@ -316,6 +316,7 @@ def _draw_world(rng: np.random.Generator, seed: int, wc: WheelchairParams) -> Sc
                     waypoints=(e0, e1),
                     speed=float(rng.uniform(0.3, 0.7)),
                     name="person",
+                    yields=True,
                 )
             )
     counts = {
