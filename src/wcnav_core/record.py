@@ -189,7 +189,7 @@ class Recorder:
     def __init__(self, path: str | Path, *, decimate: int = 2, flush_interval_s: float = 1.0,
                  png_level: int = 3, chunk_size: int = 512 * 1024, depth_encoding: str = "disparity11",
                  disparity_a: float = -0.0030711, disparity_b: float = 3.3309495,
-                 metadata: dict[str, str] | None = None) -> None:
+                 max_pending_frames: int = 90, metadata: dict[str, str] | None = None) -> None:
         if decimate < 1:
             raise RecordingError(f"decimate must be at least 1, got {decimate}")
         self.path = Path(path)
@@ -220,7 +220,11 @@ class Recorder:
         self.counts: dict[str, int] = dict.fromkeys(self._channels, 0)
         self._closed = False
         self._error: BaseException | None = None
-        self._queue: queue.Queue[Any] = queue.Queue(maxsize=256)
+        self._queue: queue.Queue[Any] = queue.Queue()
+        self._pending_lock = threading.Lock()
+        self._pending_frames = 0
+        self.max_pending_frames = max_pending_frames
+        self.frames_dropped = 0
         self._thread = threading.Thread(target=self._run, name="recorder", daemon=True)
         self._thread.start()
 
@@ -228,11 +232,23 @@ class Recorder:
         return round((self._t0_wall + (stamp - self._t0_mono)) * 1e9)
 
     def _put(self, topic: str, stamp: float, payload: Any) -> None:
+        """Queue a message; never blocks the caller (the loop's safety paths call this).
+
+        Small messages always queue. Depth frames queue up to ``max_pending_frames``; beyond that
+        (a machine too loaded to encode them) a frame is dropped and counted in ``frames_dropped``
+        rather than stalling the sensor thread and so the sensor watchdog.
+        """
         if self._closed:
             return
         if self._error is not None:
             raise RecordingError(f"{self.path}: recording failed ({self._error})")
-        self._queue.put((topic, stamp, payload))  # blocks when the writer falls 256 messages behind
+        if topic == "/depth":
+            with self._pending_lock:
+                if self._pending_frames >= self.max_pending_frames:
+                    self.frames_dropped += 1
+                    return
+                self._pending_frames += 1
+        self._queue.put((topic, stamp, payload))
 
     def _run(self) -> None:
         while True:
@@ -247,7 +263,14 @@ class Recorder:
             try:
                 if item is not None:
                     topic, stamp, payload = item
-                    msg = self._depth_message(*payload) if topic == "/depth" else payload
+                    if topic == "/depth":
+                        try:
+                            msg = self._depth_message(*payload)
+                        finally:
+                            with self._pending_lock:
+                                self._pending_frames -= 1
+                    else:
+                        msg = payload
                     self._write(topic, stamp, msg)
                 with self._lock:
                     if now - self._last_flush >= self.flush_interval_s:

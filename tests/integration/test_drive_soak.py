@@ -88,12 +88,13 @@ class Soak:
             time.sleep(self.rng.uniform(0.5, 1.5))
             kind = self.rng.choice(STOPPING + HARMLESS)
             if kind in HARMLESS:
+                n_runs = len(self.outcomes)
                 self.board.inject_garbage(self.rng.randrange(50, 400))
                 self.board.inject_bad_checksums(2)
                 self.board.inject_long_line()
                 time.sleep(0.4)
-                if self.ended.is_set():
-                    self.errors.append("garbage on the line stopped the loop")
+                if len(self.outcomes) > n_runs:
+                    self.errors.append(f"garbage on the line stopped the loop: {self.outcomes[-1]['reason']}")
                     return
                 self.harmless_ok += 1
                 self.injected.append((kind, time.monotonic()))
@@ -107,6 +108,7 @@ class Soak:
             if not self.ended.wait(timeout=5.0):
                 self.errors.append(f"no stop after {kind}")
                 return
+            self.ended.clear()
             time.sleep(self.rng.uniform(0.1, 0.5))  # the fault lasts a while after the stop
             self.drop.clear()
             self.invalid.clear()
@@ -198,7 +200,9 @@ def soak(tmp_path: Path, duration_s: float) -> dict:
         prev = cur
     # the recording: every frame the loop took and every command it sent, up to the end
     counts = Counter(m.topic for m in iter_messages(tmp_path / "soak.mcap"))
-    assert counts["/depth"] == s.loop.frames_seen
+    # every frame the loop took is in the file, but for frames the recorder had to shed when the
+    # machine could not encode them in time (counted; it never stalls the sensor watchdog)
+    assert counts["/depth"] == s.loop.frames_seen - s.recorder.frames_dropped
     assert counts["/cmd"] == s.loop.commands_sent + s.loop.stops_sent
     assert counts["/fault"] == len(stops)
     (t1, rss1), (t2, rss2) = s.rss
@@ -210,6 +214,7 @@ def soak(tmp_path: Path, duration_s: float) -> dict:
                                  for k in {k for k, _ in latencies}},
         "frames": s.loop.frames_seen, "frames_produced": s.source.frames_produced,
         "frames_overwritten_before_read": s.source.frames_dropped,
+        "frames_shed_by_the_recorder": s.recorder.frames_dropped,
         "commands_on_the_wire": len(s.board.log.commands), "line_counters": s.drive.status().counters,
         "rss_mb": {f"{t1:.0f}s": round(rss1, 1), f"{t2:.0f}s": round(rss2, 1)},
         "recording_mb": round((tmp_path / "soak.mcap").stat().st_size / 1e6, 2),

@@ -239,3 +239,16 @@ def test_metadata_and_foxglove_schemas(tmp_path):
         schema = next(s for s in summary.schemas.values() if s.name == "foxglove.PoseInFrame")
         assert json.loads(schema.data)["properties"]["pose"]["type"] == "object"
     assert os.path.getsize(path) > 0 and Path(path).suffix == ".mcap"
+
+
+def test_an_overloaded_recorder_sheds_frames_instead_of_blocking(tmp_path):
+    frames = sim_depth(2)
+    path = tmp_path / "shed.mcap"
+    with Recorder(path, max_pending_frames=2) as rec:
+        for i in range(40):
+            rec.depth(DepthFrame(frames[i % 2].depth, i / 30.0, frames[0].intrinsics, i))
+            rec.command(i / 30.0, WheelCommand(0.1, 0.1))
+        dropped = rec.frames_dropped
+    counts = Counter(m.topic for m in iter_messages(path))
+    assert dropped > 0
+    assert counts["/depth"] == 40 - dropped and counts["/cmd"] == 40  # small messages are never shed
