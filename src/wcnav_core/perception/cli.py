@@ -66,8 +66,9 @@ def perceive_main(
         print(f"wcnav perceive: {e}", file=err)
         return 2
     read_ms = (time.perf_counter() - t0) * 1e3
-    perception = Perception(params, mount_known=mount_given)
-    result = perception.full(frame)
+    # timed on a second run: the first pays one-time costs (lazy imports, caches) the loop never sees
+    Perception(params, mount_known=mount_given).full(frame)
+    result = Perception(params, mount_known=mount_given).full(frame)
     stages = dict(result.timings_ms)
     pipeline_ms = stages.pop("total", 0.0)
     # "total" covers the whole command (read included); "pipeline" is the perception itself

@@ -19,6 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy import ndimage
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
 
 @dataclass(frozen=True)
@@ -166,9 +168,6 @@ def merge_touching(points: np.ndarray, raw: np.ndarray, count: int, cell_m: floa
     has = raw >= 0
     if count <= 1 or not np.any(has):
         return raw, count
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
     p, lab = points[has], raw[has]
     rows, cols = [], []
     for shift in (0.0, 0.5):  # a second grid shifted by half a cell: pairs across a cell face
