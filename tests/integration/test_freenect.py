@@ -204,3 +204,27 @@ def test_cli_run_without_a_kinect_exits_3():
                         "--target", "1,0"], capture_output=True, text=True, timeout=60, env=env)
     assert r.returncode == 3, r.stderr
     assert "no Kinect found" in r.stderr and "Traceback" not in r.stderr
+
+
+@needs_lib
+def test_accelerometer_and_tilt_through_the_real_libfreenect(tmp_path):
+    from wcnav_core.sensors.fakenect import tilt_state_bytes
+
+    frames = sim_frames(3)
+    # the Kinect upright and still: gravity along -y of its accelerometer (819 counts per g)
+    write_dump(tmp_path / "dump", frames, 30.0, A, B, tilt=tilt_state_bytes((12, -819, 40), tilt_half_deg=-12))
+    r = run_child("""
+        import json
+        from wcnav_core.config import Params
+        from wcnav_core.sensors import open_source
+        src = open_source("freenect", Params())
+        src.start()
+        src.read(2.0)
+        src.read(2.0)
+        t = src.read_tilt()
+        print(json.dumps({"accel": t.accel_mps2, "tilt": t.tilt_deg}))
+    """, tmp_path / "dump")
+    assert r.returncode == 0, r.stderr
+    got = json.loads(r.stdout.strip().splitlines()[-1])
+    assert got["accel"] == pytest.approx([12 * 9.80665 / 819, -9.80665, 40 * 9.80665 / 819])
+    assert got["tilt"] == -6.0

@@ -14,6 +14,7 @@ round trip is exact up to half a disparity step: |dz| <= 0.5 |a| z² (about 2.5 
 from __future__ import annotations
 
 import re
+import struct
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -83,26 +84,39 @@ class DumpFrame:
     path: Path
 
 
+def tilt_state_bytes(accel_counts: tuple[int, int, int], tilt_half_deg: int = 0, status: int = 0) -> bytes:
+    """A raw ``freenect_raw_tilt_state`` (int16 x, y, z accelerometer counts at 819 per g; int8
+    tilt angle in half degrees; int status), as fakenect's ``a-`` files hold it."""
+    return struct.pack("<hhhbxi", *accel_counts, tilt_half_deg, status)
+
+
 def write_dump(directory: str | Path, frames: Iterable[np.ndarray], rate_hz: float, a: float, b: float,
-               start_walltime: float = 1.0) -> list[DumpFrame]:
+               start_walltime: float = 1.0, tilt: bytes | None = None) -> list[DumpFrame]:
     """Write depth frames [m] (H, W) as a fakenect dump at ``rate_hz``; returns what was written.
 
     Frames must be 640x480 for libfreenect. fakenect reads the index one line ahead, so a dump
-    of one frame would hang it: at least two frames are required.
+    of one frame would hang it: at least two frames are required. ``tilt`` (see
+    ``tilt_state_bytes``) adds an accelerometer/tilt record before each frame.
     """
     out_dir = Path(directory)
     out_dir.mkdir(parents=True, exist_ok=True)
     written: list[DumpFrame] = []
+    names: list[str] = []
     for i, depth in enumerate(frames):
         wall = start_walltime + i / rate_hz
         # the Kinect's counter runs at 60 MHz in the device; any increasing 32-bit value will do
         ts = (round(wall * 60e6)) & 0xFFFFFFFF
+        if tilt is not None:
+            pa = out_dir / f"a-{wall - 0.0005:.6f}-{ts}.dump"
+            pa.write_bytes(tilt)
+            names.append(pa.name)
         p = out_dir / f"d-{wall:.6f}-{ts}.pgm"
         write_pgm16(p, depth_to_raw(depth, a, b))
         written.append(DumpFrame(wall, ts, p))
+        names.append(p.name)
     if len(written) < 2:
         raise SensorError(f"{out_dir}: a fakenect dump needs at least two frames")
-    (out_dir / "INDEX.txt").write_text("".join(f"{f.path.name}\n" for f in written), encoding="ascii")
+    (out_dir / "INDEX.txt").write_text("".join(f"{n}\n" for n in names), encoding="ascii")
     return written
 
 
