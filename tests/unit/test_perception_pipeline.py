@@ -221,3 +221,30 @@ def test_voxel_indices_keep_one_point_per_voxel() -> None:
     keys = np.floor((pts - pts.min(axis=0)) / np.float32(0.2)).astype(int)
     assert len(idx) == len(np.unique(keys, axis=0))
     assert len(np.unique(keys[idx], axis=0)) == len(idx)
+
+
+def test_binary_open_matches_scipy() -> None:
+    from scipy import ndimage
+
+    from wcnav_core.perception.pipeline import binary_open
+
+    rng = np.random.default_rng(5)
+    for n in (3, 5):
+        m = rng.random((60, 80)) > 0.3
+        np.testing.assert_array_equal(binary_open(m, n), ndimage.binary_opening(m, structure=np.ones((n, n), bool)))
+
+
+def test_people_one_behind_the_other_are_two_obstacles_and_a_box_is_one() -> None:
+    from wcnav_core.perception.synthetic import Cylinder
+
+    p = Params()
+    near = Cylinder(2.0, 0.0, 0.2, 0.0, 1.3)
+    far = Cylinder(2.45, 0.3, 0.2, 0.0, 1.3)  # overlaps the near one in the image, 14 cm behind it
+    r = Perception(p).full(frame_for(p, solids=(near, far)))
+    people = [c for c in r.obstacles if c.size[2] > 1.0]
+    assert len(people) == 2
+    a, b = sorted(people, key=lambda c: c.centroid[0])
+    assert abs(a.centroid[1]) < 0.1 and b.centroid[1] > 0.2  # the far one is partly hidden: seen left of 0.3
+    # a box seen at a grazing angle on its top is still one obstacle (front and top faces touch)
+    r = Perception(p).full(frame_for(p, solids=(Box((2.0, -0.3, 0.0), (3.0, 0.3, 0.7)),)))
+    assert len(r.obstacles) == 1
