@@ -110,8 +110,9 @@ def segment_cells(a: tuple[int, int], b: tuple[int, int]) -> tuple[np.ndarray, n
 
 def shorten_path(path: list[tuple[int, int]], cost: np.ndarray) -> list[tuple[int, int]]:
     """Drop cells the route can skip: a straight segment replaces a stretch when every cell it crosses is
-    passable and no costlier than the costliest cell of the stretch (so it does not cut closer to walls or
-    deeper into unknown floor than the search chose to)."""
+    passable and no costlier than the costlier of its two ends. So a segment never cuts closer to a wall or
+    deeper into unknown floor than where it starts or ends: a route through a door keeps a vertex in the
+    door and leaves it straight, instead of turning while the body is still between the posts."""
     if len(path) <= 2:
         return list(path)
     path_cost = np.array([cost[p] for p in path])
@@ -119,7 +120,7 @@ def shorten_path(path: list[tuple[int, int]], cost: np.ndarray) -> list[tuple[in
     def visible(i: int, j: int) -> bool:
         rows, cols = segment_cells(path[i], path[j])
         cells = cost[rows, cols]
-        return bool(np.all(np.isfinite(cells)) and cells.max() <= path_cost[i : j + 1].max() + 1e-9)
+        return bool(np.all(np.isfinite(cells)) and cells.max() <= max(path_cost[i], path_cost[j]) + 1e-9)
 
     out = [path[0]]
     i = 0

@@ -198,16 +198,15 @@ class PlanningNavigator:
         memory = getattr(self.inner, "memory", None)
         if memory is not None and hasattr(memory, "points_in_body_frame"):
             parts.append(np.asarray(memory.points_in_body_frame(pose, t), dtype=float).reshape(-1, 3))
-        parts.append(self._map_points_near(pose))
+        parts.append(self._map_points_near(pose, circumscribed_radius(self.params.wheelchair) + 0.5))
         return np.concatenate(parts)
 
-    def _map_points_near(self, pose: Pose) -> np.ndarray:
+    def _map_points_near(self, pose: Pose, reach: float) -> np.ndarray:
         """The local map's occupied cells around the chair as body-frame points (their corners and centres):
         the map remembers beyond the DVZ memory's few seconds, which matters most while standing still."""
         lm = self.local_map
         if lm is None:
             return np.zeros((0, 3))
-        reach = circumscribed_radius(self.params.wheelchair) + 0.5
         rows, cols = lm.cell_of(np.array([[pose.x - reach, pose.y - reach], [pose.x + reach, pose.y + reach]]))
         r0, r1 = max(rows[0], 0), min(rows[1] + 1, lm.shape[0])
         c0, c1 = max(cols[0], 0), min(cols[1] + 1, lm.shape[1])
@@ -221,8 +220,9 @@ class PlanningNavigator:
         xy = np.concatenate([centers + np.array(o) for o in ((0, 0), (-h, -h), (-h, h), (h, -h), (h, h))])
         c, s = math.cos(pose.heading), math.sin(pose.heading)
         dx, dy = xy[:, 0] - pose.x, xy[:, 1] - pose.y
-        z = np.full(len(xy), 0.5 * min(zone_top(self.params), self.params.wheelchair.height))
-        return np.stack([c * dx + s * dy, -s * dx + c * dy, z], -1)
+        keep = np.hypot(dx, dy) <= reach
+        z = np.full(int(keep.sum()), 0.5 * min(zone_top(self.params), self.params.wheelchair.height))
+        return np.stack([(c * dx + s * dy)[keep], (-s * dx + c * dy)[keep], z], -1)
 
     def _set_target(self, target: tuple[float, float], pose: Pose) -> None:
         self._target = target
