@@ -108,15 +108,23 @@ class OrganizedSettings:
     tolerance_m: float = 0.04  # neighbouring pixels closer in depth than tolerance_m + tolerance_per_m * z ...
     tolerance_per_m: float = 0.05  # ... belong together (the Kinect's depth step grows with z)
     touch_m: float = 0.04  # groups with points in one voxel this size touch in 3D: merged
+    flat_height_m: float = 0.02  # vertical neighbours this close in height lie on one horizontal surface ...
+    flat_gap_m: float = 0.3  # ... if they are at most this far apart in depth
 
 
-def cluster_organized(depth: np.ndarray, mask: np.ndarray, settings: OrganizedSettings) -> tuple[np.ndarray, int]:
+def cluster_organized(
+    depth: np.ndarray, mask: np.ndarray, settings: OrganizedSettings, heights: np.ndarray | None = None
+) -> tuple[np.ndarray, int]:
     """Connected components of the obstacle pixels ``mask`` (H, W) of a depth image [m] (H, W).
 
     Returns (labels (H, W) int32, 0..count-1 and -1 outside, count). Pixels at a depth discontinuity
     (a 4-neighbour in the mask farther than the tolerance) are first left out so that labelling plain
     pixels cannot jump the gap; each is then given the label of its nearest-in-depth neighbour within
     the tolerance, and any still left (a thin pole is all edge) are labelled among themselves.
+
+    ``heights`` (H, W) [m over the floor], when given, joins vertically neighbouring pixels at the same
+    height up to ``flat_gap_m`` apart in depth: the top of a box or a table seen at a grazing angle is
+    sampled sparsely along the view but stays one surface.
     """
     dd = np.where(mask, depth, np.float32(np.nan))
     tol = np.float32(settings.tolerance_m) + np.float32(settings.tolerance_per_m) * np.nan_to_num(dd)
@@ -125,7 +133,11 @@ def cluster_organized(depth: np.ndarray, mask: np.ndarray, settings: OrganizedSe
         gap = np.abs(dd[:, 1:] - dd[:, :-1]) > np.minimum(tol[:, 1:], tol[:, :-1])  # NaN compares False
         edge[:, 1:] |= gap
         edge[:, :-1] |= gap
-        gap = np.abs(dd[1:] - dd[:-1]) > np.minimum(tol[1:], tol[:-1])
+        step = np.abs(dd[1:] - dd[:-1])
+        gap = step > np.minimum(tol[1:], tol[:-1])
+        if heights is not None:
+            flat = (np.abs(heights[1:] - heights[:-1]) < settings.flat_height_m) & (step < settings.flat_gap_m)
+            gap &= ~flat
         edge[1:] |= gap
         edge[:-1] |= gap
     plain = mask & ~edge

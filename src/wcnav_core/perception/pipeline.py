@@ -482,7 +482,12 @@ class Perception:
         valid_idx = np.flatnonzero(valid)
         mask = np.zeros(d.size, dtype=bool)
         mask[valid_idx[keep]] = True
-        pixel_labels, count = cluster_organized(d.reshape(g.shape), mask.reshape(g.shape), s.organized)
+        heights_img = None
+        if frame_name != "camera":
+            heights_img = np.zeros(d.size, dtype=np.float32)
+            heights_img[valid_idx] = heights
+            heights_img = heights_img.reshape(g.shape)
+        pixel_labels, count = cluster_organized(d.reshape(g.shape), mask.reshape(g.shape), s.organized, heights_img)
         # groups that touch in 3D are one obstacle: merged on all obstacle pixels (denser than voxels)
         merged, count = merge_touching(pts[keep], pixel_labels.ravel()[valid_idx[keep]], count, s.organized.touch_m)
         label_of_valid = np.full(len(pts), -1, dtype=np.int32)
