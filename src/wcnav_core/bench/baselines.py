@@ -11,8 +11,8 @@ Shared rules, the same for every peer (and what wcnav's supervisor does too):
 - Every command passes :func:`wcnav_core.kinematics.limit_wheel_speeds` from the previous one (wheel
   speed cap, acceleration and braking limits); a NaN anywhere (pose, target, result) stops the chair.
 - Obstacles are the remembered points below the body's top (a point above it cannot touch the body).
-- The body is the wheelchair's box, covered by a row of discs along its length (:class:`Footprint`),
-  checked against a clearance map (distance to the nearest obstacle point, :class:`ClearanceMap`).
+- The body is the wheelchair's box (its outline sampled every 5 cm, :class:`Footprint`), checked
+  against a clearance map (distance to the nearest obstacle point, :class:`ClearanceMap`).
 - A footprint guard (APF and VFH+; DWA checks every arc it scores anyway): before a command is sent its
   arc over ``guard_horizon_s`` is checked; if the body would come closer than the margin, the chair
   turns on the spot if that is clear, else stops.
@@ -20,14 +20,15 @@ Shared rules, the same for every peer (and what wcnav's supervisor does too):
 Methods:
 
 - DWA: Fox, Burgard, Thrun, "The dynamic window approach to collision avoidance", IEEE RAM 1997.
-  Circular arcs (v, w) sampled in the window reachable within ``window_s``; admissible when the chair can
-  brake before the first contact on the arc (v ≤ sqrt(2 · dist · decel)); the best of
-  α·heading + β·clearance + γ·velocity, each term on a fixed [0, 1] scale, plus a progress term
+  Circular arcs (v, w), backwards down to -0.2 m/s, sampled in the window reachable within ``window_s``;
+  admissible when the chair can brake before the arc's first contact (v ≤ sqrt(2 · dist · decel)); the
+  best of α·heading + β·dist + γ·velocity (dist: the free arc length before a contact, capped), each term on a fixed [0, 1] scale, plus a progress term
   (the arc's gain in distance to the target, as ROS's dwa_local_planner scores goal distance).
 - APF: Khatib, "Real-time obstacle avoidance for manipulators and mobile robots", IJRR 1986. Attractive
   force to the target (conic far, quadratic near), repulsion ``k (1/d − 1/d0) / d²`` from every point
-  within d0 of the body; the chair steers along the resulting force, its speed set by the force's
-  direction and a braking law on the free distance ahead.
+  within d0 of the body, with a tangential (vortex, De Luca & Oriolo 1994) part so that an obstacle on
+  the line to the target is circled rather than a trap; the chair steers along the resulting force,
+  its speed set by the force's direction and a braking law on the free distance ahead.
 - VFH+: Ulrich, Borenstein, "VFH+: reliable obstacle avoidance for fast mobile robots", ICRA 1998. Polar
   histogram of obstacle magnitudes ``a − b·d²`` enlarged by the body's half width plus a safety
   distance, a binary histogram with hysteresis, a mask for the sectors the turning radius blocks, and
@@ -55,22 +56,42 @@ from ..types import Mode, Observation, Pose, WheelCommand
 
 @dataclass(frozen=True)
 class Footprint:
-    """The body box covered by ``n`` discs of one radius centred on the body's x axis.
+    """The body box's outline, sampled every ``spacing`` [m] or closer, in the body frame.
 
-    Discs of radius sqrt((l / 2n)² + (w / 2)²) at the centres of n equal slices of the length cover the
-    box (each slice's corners are on its disc); n = ceil(2 l / w) keeps the overhang beside the body
-    under a fifth of the half width.
+    An obstacle point can only get into the box by crossing its outline, and a point on the outline
+    is within half a spacing of a sample, so "every sample is farther than m + spacing / 2 from every
+    point" means the box is at least m from them (``slack`` = spacing / 2 is taken off the clearance).
     """
 
-    centers_x: np.ndarray  # [m] disc centres along the body's x axis (from the axle)
-    radius: float  # [m]
+    samples: np.ndarray  # (M, 2) [m] outline points (x forward of the axle, y left)
+    slack: float  # [m] half the largest spacing between neighbouring samples
+    rear: float  # [m] the box's extent behind the axle
+    front: float  # [m] ... ahead of it
+    half_width: float  # [m]
 
     @staticmethod
-    def of(wc: WheelchairParams) -> Footprint:
-        n = max(2, math.ceil(2.0 * wc.length / wc.width))
-        slice_len = wc.length / n
-        centers = -wc.axle_from_rear + slice_len * (np.arange(n) + 0.5)
-        return Footprint(centers, math.hypot(slice_len / 2.0, wc.width / 2.0))
+    def of(wc: WheelchairParams, spacing: float = 0.05) -> Footprint:
+        rear, front, hw = wc.axle_from_rear, wc.front, wc.width / 2.0
+        n_long = max(1, math.ceil(wc.length / spacing))
+        n_wide = max(1, math.ceil(wc.width / spacing))
+        xs = np.linspace(-rear, front, n_long + 1)
+        ys = np.linspace(-hw, hw, n_wide + 1)
+        pts = np.concatenate(
+            [
+                np.column_stack([xs, np.full_like(xs, hw)]),
+                np.column_stack([xs, np.full_like(xs, -hw)]),
+                np.column_stack([np.full_like(ys[1:-1], front), ys[1:-1]]),
+                np.column_stack([np.full_like(ys[1:-1], -rear), ys[1:-1]]),
+            ]
+        )
+        slack = 0.5 * max(wc.length / n_long, wc.width / n_wide)
+        return Footprint(pts, slack, rear, front, hw)
+
+    def distance(self, points_body: np.ndarray) -> np.ndarray:
+        """Exact distance [m] from body-frame points (N, ≥2) to the box's footprint (0 inside)."""
+        dx = np.maximum(np.maximum(-self.rear - points_body[:, 0], points_body[:, 0] - self.front), 0.0)
+        dy = np.maximum(np.abs(points_body[:, 1]) - self.half_width, 0.0)
+        return np.hypot(dx, dy)
 
 
 class ClearanceMap:
@@ -110,27 +131,34 @@ class ClearanceMap:
         return out
 
 
-def predict_arcs(
-    pose: Pose, v: np.ndarray, w: np.ndarray, horizon_s: float, dt: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Poses along constant-(v, w) arcs (exact circles): x, y, heading (K, S) [m, m, rad] and times (S,) [s]."""
-    times = dt * np.arange(1, max(1, round(horizon_s / dt)) + 1)
+def arc_poses(pose: Pose, v: np.ndarray, w: np.ndarray, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Poses on constant-(v, w) arcs (exact circles) at ``times`` (K, S) [s]: x, y, heading (K, S)."""
     v = np.asarray(v, dtype=float)[:, None]
     w = np.asarray(w, dtype=float)[:, None]
-    th = pose.heading + w * times[None, :]
+    th = pose.heading + w * times
     straight = np.abs(w) < 1e-6
     w_safe = np.where(straight, 1.0, w)
     sx = np.where(straight, v * times * np.cos(pose.heading), v / w_safe * (np.sin(th) - math.sin(pose.heading)))
     sy = np.where(straight, v * times * np.sin(pose.heading), -v / w_safe * (np.cos(th) - math.cos(pose.heading)))
-    return pose.x + sx, pose.y + sy, th, times
+    return pose.x + sx, pose.y + sy, th
+
+
+def predict_arcs(
+    pose: Pose, v: np.ndarray, w: np.ndarray, horizon_s: float, dt: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Poses along constant-(v, w) arcs every dt up to horizon_s: x, y, heading (K, S) and times (S,) [s]."""
+    times = dt * np.arange(1, max(1, round(horizon_s / dt)) + 1)
+    x, y, th = arc_poses(pose, v, w, np.broadcast_to(times, (len(np.atleast_1d(v)), len(times))))
+    return x, y, th, times
 
 
 def footprint_clearance(cmap: ClearanceMap, fp: Footprint, x: np.ndarray, y: np.ndarray, th: np.ndarray) -> np.ndarray:
-    """Clearance [m] of the body's discs at each pose (any shape): the nearest disc's distance less its radius."""
+    """Clearance [m] of the body box at each pose (any shape): its outline's nearest distance less the slack."""
     c, s = np.cos(th)[..., None], np.sin(th)[..., None]
-    dx = x[..., None] + c * fp.centers_x
-    dy = y[..., None] + s * fp.centers_x
-    return cmap.distance(dx, dy).min(axis=-1) - fp.radius
+    sx, sy = fp.samples[:, 0], fp.samples[:, 1]
+    px = x[..., None] + c * sx - s * sy
+    py = y[..., None] + s * sx + c * sy
+    return cmap.distance(px, py).min(axis=-1) - fp.slack
 
 
 def _finite_pose(pose: Pose) -> bool:
@@ -222,7 +250,7 @@ class BaselineController:
         return min(self.params.dvz.memory_radius, 4.0)
 
     def map_cell(self) -> float:
-        return 0.025
+        return 0.02
 
     # -- the control step
     def step(self, observation: Observation, pose: Pose, target: tuple[float, float] | None, t: float) -> WheelCommand:
@@ -250,14 +278,17 @@ class BaselineController:
         return bool(footprint_clearance(cmap, self.footprint, x, y, th).min() > self.margin)
 
     def _guarded(self, cmap: ClearanceMap, pose: Pose, wanted: tuple[float, float]) -> tuple[float, float]:
-        """The footprint guard: keep the command if its arc stays clear, else turn on the spot or stop."""
+        """The footprint guard: the wanted command if its arc stays clear; else turn on the spot (the
+        wanted way, then either way), else back off slowly, else stop."""
         v, w = wheels_to_body(*wanted, self.wc.wheelbase)
         if abs(v) < 1e-6 and abs(w) < 1e-6:
             return (0.0, 0.0)
         if self._arc_clear(cmap, pose, v, w):
             return wanted
-        if abs(w) > 1e-6 and self._arc_clear(cmap, pose, 0.0, w):
-            return body_to_wheels(0.0, w, self.wc.wheelbase)
+        turn = 0.5 if w >= 0.0 else -0.5  # [rad/s]
+        for v_try, w_try in ((0.0, w if abs(w) > 0.2 else turn), (0.0, -turn), (-0.1, 0.0)):
+            if self._arc_clear(cmap, pose, v_try, w_try):
+                return body_to_wheels(v_try, w_try, self.wc.wheelbase)
         return (0.0, 0.0)
 
     def _send(self, wanted: tuple[float, float], mode: Mode, reason: str, t: float) -> WheelCommand:
@@ -289,19 +320,22 @@ def _goal_brake_speed(pose: Pose, target: tuple[float, float], decel: float) -> 
 class DwaParams:
     """The Dynamic Window Approach's parameters (Fox et al. 1997; names after the paper)."""
 
-    v_samples: int = 9  # samples of v in the window
-    w_samples: int = 21  # samples of w in the window
+    v_samples: int = 7  # samples of v in the window
+    w_samples: int = 15  # samples of w in the window
     window_s: float = 0.5  # [s] the window holds the speeds reachable in this time
     horizon_s: float = 2.5  # [s] arcs are simulated this far
-    sim_dt: float = 0.1  # [s] step along the arcs
+    sim_dt: float = 0.2  # [s] step along the arcs (at the horizon; longer arcs take as many steps)
+    lookahead_m: float = 1.0  # [m] slow arcs are followed until this long ...
+    max_horizon_s: float = 8.0  # [s] ... or for this long
     heading_gain: float = 0.6  # α
-    clearance_gain: float = 0.5  # β
+    clearance_gain: float = 1.0  # β, on dist: the free arc length before a contact
     velocity_gain: float = 0.3  # γ
-    progress_gain: float = 1.0  # the goal-distance term of ROS's dwa_local_planner (not in Fox et al.)
-    clearance_cap_m: float = 1.0  # [m] clearance beyond this scores the same
-    margin_m: float = 0.03  # [m] an arc closer than this to an obstacle is a contact
+    progress_gain: float = 0.6  # the goal-distance term of ROS's dwa_local_planner (not in Fox et al.)
+    clearance_cap_m: float = 1.0  # [m] a free arc length beyond this scores the same
+    margin_m: float = 0.05  # [m] an arc closer than this to an obstacle is a contact
     w_max: float = 1.0  # [rad/s]
-    decel_fraction: float = 0.8  # braking admissibility uses this fraction of max_decel
+    v_reverse: float = 0.2  # [m/s] the slowest speed backwards the window may hold (ROS's min_vel_x = -0.2)
+    decel_fraction: float = 0.8  # the goal's braking law uses this fraction of max_decel
 
 
 class DwaController(BaselineController):
@@ -324,10 +358,11 @@ class DwaController(BaselineController):
         dv_up, dv_down = wc.max_accel * c.window_s, wc.max_decel * c.window_s
         # A wheel's acceleration limit bounds the body's angular acceleration by 2 a / L.
         dw = 2.0 * wc.max_accel / wc.wheelbase * c.window_s
-        vs = np.linspace(max(0.0, v - dv_down), min(v_max, v + dv_up), c.v_samples)
+        vs = np.linspace(max(-c.v_reverse, v - dv_down), min(v_max, v + dv_up), c.v_samples)
         ws = np.linspace(max(-w_cap, w - dw), min(w_cap, w + dw), c.w_samples)
         ws = np.union1d(ws, [0.0]) if ws[0] < 0.0 < ws[-1] else ws
-        vv, ww = np.meshgrid(np.union1d(vs, [0.0]) if vs[0] == 0.0 else vs, ws, indexing="ij")
+        vs = np.union1d(vs, [0.0]) if vs[0] < 0.0 < vs[-1] else vs
+        vv, ww = np.meshgrid(vs, ws, indexing="ij")
         vv, ww = vv.ravel(), ww.ravel()
         ok = np.abs(vv) + np.abs(ww) * half_l <= v_max + 1e-9  # both wheels within the cap
         return vv[ok], ww[ok]
@@ -339,17 +374,38 @@ class DwaController(BaselineController):
         vs, ws = self.window(v, w)
         if len(vs) == 0:
             return (0.0, 0.0)
-        x, y, th, times = predict_arcs(pose, vs, ws, c.horizon_s, c.sim_dt)
+        # Each arc is followed for the horizon, or until it is lookahead_m long when that takes longer:
+        # a time horizon alone lets a slow arc look free up to the obstacle it creeps towards.
+        n_steps = max(1, round(c.horizon_s / c.sim_dt))
+        span = np.maximum(c.horizon_s, np.minimum(c.lookahead_m / np.maximum(np.abs(vs), 1e-6), c.max_horizon_s))
+        times = span[:, None] * (np.arange(1, n_steps + 1) / n_steps)[None, :]  # (K, S)
+        x, y, th = arc_poses(pose, vs, ws, times)
         clear = footprint_clearance(cmap, self.footprint, x, y, th)  # (K, S)
-        hit = clear <= c.margin_m
-        first_hit = np.where(hit.any(axis=1), times[np.argmax(hit, axis=1)] - c.sim_dt, np.inf)
-        # Admissible: the chair can brake before the first contact (Fox et al., Eq. 13), and no contact
-        # at all while turning on the spot (there is no braking distance for the rear's swing).
+        # Contact: closer than the margin. Once the chair is inside the margin, an arc must lead out (end
+        # clearer than now, never closer than now on the way), so slow creeping cannot close the gap.
+        now = float(footprint_clearance(cmap, self.footprint, np.array(pose.x), np.array(pose.y), np.array(pose.heading)))
         decel = wc.max_decel * c.decel_fraction
-        dist = np.abs(vs) * np.where(np.isinf(first_hit), c.horizon_s * 1e3, np.maximum(first_hit, 0.0))
-        admissible = vs**2 <= 2.0 * decel * dist
-        admissible &= ~(hit.any(axis=1) & (np.abs(vs) < 1e-6))
-        admissible &= ~hit[:, 0]
+        if now > c.margin_m:
+            hit = clear <= c.margin_m
+            any_hit = hit.any(axis=1)
+            rows = np.arange(len(vs))
+            step = span / n_steps
+            t_hit = np.where(any_hit, times[rows, np.argmax(hit, axis=1)] - step, np.inf)
+            # dist: the arc length before the first contact (Fox et al.'s dist(v, w)); a free arc scores
+            # the length it was followed for (a spin on the spot, free, scores the cap)
+            free_len = np.where(np.abs(vs) > 1e-6, np.abs(vs) * span, np.inf)
+            dist = np.where(any_hit, np.abs(vs) * np.maximum(np.where(any_hit, t_hit, 0.0), 0.0), free_len)
+            # admissible: the chair can brake before the contact (Fox et al.: v ≤ sqrt(2 · dist · decel)),
+            # contact not within the next step, and a turn on the spot must not touch at all (the rear's
+            # swing has no braking distance)
+            admissible = (vs**2 <= 2.0 * decel * np.where(any_hit, dist, np.inf)) & (t_hit > 0.0)
+            admissible &= ~(any_hit & (np.abs(vs) < 1e-6))
+        else:
+            admissible = (clear.min(axis=1) >= now - 1e-3) & (clear[:, -1] > now + 0.01)
+            dist = np.where(admissible, np.inf, 0.0)
+        # Standing still is the fallback when nothing else is admissible, never a choice: a DWA that
+        # may choose to stand still stops for good in front of any obstacle on the line to the target.
+        admissible &= (np.abs(vs) > 1e-6) | (np.abs(ws) > 1e-6)
         if not admissible.any():
             return (0.0, 0.0)
         # The run ends on the target, so each arc is scored where it comes closest to it (its end when
@@ -362,7 +418,7 @@ class DwaController(BaselineController):
         bearing = np.arctan2(target[1] - y_e, target[0] - x_e)
         err = np.abs(np.angle(np.exp(1j * (bearing - th_e))))
         heading = np.where(d_end < 0.05, 1.0, 1.0 - err / math.pi)
-        clearance = np.minimum(clear.min(axis=1), c.clearance_cap_m)
+        clearance = np.minimum(dist, c.clearance_cap_m)
         velocity = vs / max(wc.max_wheel_speed, 1e-9)
         # progress: how much nearer the target the arc comes, per the most any arc of the horizon could gain
         d0 = math.hypot(target[0] - pose.x, target[1] - pose.y)
@@ -376,7 +432,7 @@ class DwaController(BaselineController):
         score = np.where(admissible, score, -np.inf)
         k = int(np.argmax(score))
         v_best, w_best = float(vs[k]), float(ws[k])
-        v_best = min(v_best, _goal_brake_speed(pose, target, decel))
+        v_best = min(v_best, _goal_brake_speed(pose, target, wc.max_decel * c.decel_fraction))
         return body_to_wheels(v_best, w_best, wc.wheelbase)
 
 
@@ -395,7 +451,8 @@ class ApfParams:
     w_max: float = 1.0  # [rad/s]
     margin_m: float = 0.03  # [m] the guard's clearance
     decel_fraction: float = 0.8  # the braking law uses this fraction of max_decel
-    max_points: int = 3000  # repulsion uses at most this many of the nearest points
+    vortex_gain: float = 1.0  # tangential part of the repulsion, per unit of its radial part
+    time_to_contact_s: float = 1.5  # [s] the speed never brings the free distance ahead closer than this
 
 
 class ApfController(BaselineController):
@@ -423,27 +480,34 @@ class ApfController(BaselineController):
         fx, fy = scale * gx, scale * gy
         pts = self._points
         if len(pts):
-            # distance from each point to the body's nearest disc surface
+            # distance from each point to the body box, and the direction from the box's nearest point
             ch, sh = math.cos(pose.heading), math.sin(pose.heading)
-            cx = pose.x + ch * self.footprint.centers_x
-            cy = pose.y + sh * self.footprint.centers_x
-            dx = pts[:, 0, None] - cx[None, :]
-            dy = pts[:, 1, None] - cy[None, :]
-            dc = np.hypot(dx, dy)
-            j = np.argmin(dc, axis=1)
-            rows = np.arange(len(pts))
-            d = np.maximum(dc[rows, j] - self.footprint.radius, 0.02)
+            rx, ry = pts[:, 0] - pose.x, pts[:, 1] - pose.y
+            bx, by = ch * rx + sh * ry, -sh * rx + ch * ry  # body frame
+            fp = self.footprint
+            nx = np.clip(bx, -fp.rear, fp.front)
+            ny = np.clip(by, -fp.half_width, fp.half_width)
+            ex, ey = bx - nx, by - ny
+            d_raw = np.hypot(ex, ey)
+            d = np.maximum(d_raw, 0.02)
             near = d < c.influence_m
             if near.any():
                 d_n = d[near]
-                ux = -dx[rows, j][near] / dc[rows, j][near]
-                uy = -dy[rows, j][near] / dc[rows, j][near]
+                # push away from the point, along the line from it to the box (inside: straight back)
+                ux_b = np.where(d_raw[near] > 1e-6, -ex[near] / np.maximum(d_raw[near], 1e-6), -np.sign(bx[near]))
+                uy_b = np.where(d_raw[near] > 1e-6, -ey[near] / np.maximum(d_raw[near], 1e-6), 0.0)
+                ux, uy = ch * ux_b - sh * uy_b, sh * ux_b + ch * uy_b
                 mag = c.k_rep * (1.0 / d_n - 1.0 / c.influence_m) / d_n**2
                 # Each point stands for a voxel of surface: normalise by the count so that a dense wall
                 # and a sparse one push alike (otherwise the gain depends on the sensor's resolution).
                 weight = 1.0 / max(1.0, math.sqrt(near.sum()))
-                fx += weight * float(np.sum(mag * ux))
-                fy += weight * float(np.sum(mag * uy))
+                rx_f, ry_f = weight * float(np.sum(mag * ux)), weight * float(np.sum(mag * uy))
+                # Vortex field (De Luca & Oriolo 1994): a tangential part turns the chair round an
+                # obstacle on the line to the target, where plain repulsion and attraction cancel.
+                # It circulates towards the side the target lies on (left when straight behind it).
+                side = 1.0 if gx * ry_f - gy * rx_f <= 0.0 else -1.0
+                fx += rx_f - side * c.vortex_gain * ry_f
+                fy += ry_f + side * c.vortex_gain * rx_f
         return fx, fy
 
     def plan(
@@ -460,7 +524,8 @@ class ApfController(BaselineController):
         decel = wc.max_decel * c.decel_fraction
         ahead = self._free_ahead(cmap, pose)
         v_cmd = wc.max_wheel_speed * max(0.0, math.cos(err)) ** 2
-        v_cmd = min(v_cmd, math.sqrt(2.0 * decel * max(0.0, ahead - c.margin_m)), _goal_brake_speed(pose, target, decel))
+        free = max(0.0, ahead - c.margin_m)
+        v_cmd = min(v_cmd, math.sqrt(2.0 * decel * free), free / c.time_to_contact_s, _goal_brake_speed(pose, target, decel))
         return body_to_wheels(v_cmd, w_cmd, wc.wheelbase)
 
     def _free_ahead(self, cmap: ClearanceMap, pose: Pose) -> float:
