@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 import textwrap
@@ -51,6 +52,13 @@ def run_child(code: str, fakenect_path: Path | None, timeout: float = 60.0) -> s
                           timeout=timeout, env=env)
 
 
+def result_of(r: subprocess.CompletedProcess) -> dict:
+    """The child's JSON line (fakenect prints its own warnings on stdout, without a newline)."""
+    m = re.search(r"RESULT (\{.*?\})(?:Warning|$)", r.stdout, re.MULTILINE)
+    assert m, r.stdout
+    return json.loads(m.group(1))
+
+
 def sim_frames(n: int) -> list[np.ndarray]:
     """Depth frames of our simulated Kinect: a floor, a box ahead and a cylinder (noise on)."""
     from wcnav_core.scenario import loads_scenario
@@ -92,7 +100,9 @@ def test_disparity_round_trip_is_within_half_a_step():
 def test_writer_and_reader_agree(tmp_path):
     frames = sim_frames(3)
     written = write_dump(tmp_path, frames, rate_hz=30.0, a=A, b=B)
-    assert (tmp_path / "INDEX.txt").read_text().splitlines() == [w.path.name for w in written]
+    index = (tmp_path / "INDEX.txt").read_text().splitlines()
+    assert [n for n in index if n.startswith("d-")] == [w.path.name for w in written]
+    assert index[-1].startswith("a-")  # the dump ends on tilt records, not on a depth frame
     assert written[0].path.read_bytes().startswith(b"P5 640 480 65535\n")
     assert written[0].path.stat().st_size == len(b"P5 640 480 65535\n") + 2 * 640 * 480
     got = read_dump(tmp_path, A, B)
@@ -152,14 +162,14 @@ def test_nyu_dump_gives_20_frames_then_the_watchdog_stops_the_chair():
         loop = LiveLoop(src, drive, lambda obs, pose, target, t: WheelCommand(0.3, 0.3), p)
         res = loop.run((100.0, 0.0), duration_s=30.0)
         loop.close()
-        print(json.dumps({"outcome": res.outcome, "reason": res.reason, "code": res.exit_code,
+        print("RESULT", json.dumps({"outcome": res.outcome, "reason": res.reason, "code": res.exit_code,
                           "frames": loop.frames_seen, "valid": loop.frames_valid,
                           "speed_after": drive.wheel_speeds(), "commanded": drive.status().commanded,
-                          "kind": res.faults[-1].kind}))
+                          "kind": res.faults[-1].kind}), flush=True)
     """, NYU_DUMP)
     # the process exits although a libfreenect call is blocked for ever in the worker thread
     assert r.returncode == 0, r.stderr
-    res = json.loads(r.stdout.strip().splitlines()[-1])
+    res = result_of(r)
     assert res["frames"] == 20 and res["valid"] == 20
     assert res["outcome"] == "fault" and res["code"] == 3 and res["kind"] == "sensor"
     assert "sensor stale" in res["reason"]
@@ -222,9 +232,9 @@ def test_accelerometer_and_tilt_through_the_real_libfreenect(tmp_path):
         src.read(2.0)
         src.read(2.0)
         t = src.read_tilt()
-        print(json.dumps({"accel": t.accel_mps2, "tilt": t.tilt_deg}))
+        print("RESULT", json.dumps({"accel": t.accel_mps2, "tilt": t.tilt_deg}), flush=True)
     """, tmp_path / "dump")
     assert r.returncode == 0, r.stderr
-    got = json.loads(r.stdout.strip().splitlines()[-1])
+    got = result_of(r)
     assert got["accel"] == pytest.approx([12 * 9.80665 / 819, -9.80665, 40 * 9.80665 / 819])
     assert got["tilt"] == -6.0

@@ -116,6 +116,16 @@ def write_dump(directory: str | Path, frames: Iterable[np.ndarray], rate_hz: flo
         names.append(p.name)
     if len(written) < 2:
         raise SensorError(f"{out_dir}: a fakenect dump needs at least two frames")
+    # Trailing non-depth records: at the end of the index fakenect's thread shuts down, and if
+    # that happens while a caller still copies the last depth buffer, it reads freed memory (seen
+    # as a segfault in ~25 % of runs with a dump that ends on a depth frame). Ending with tilt
+    # records one and two frame periods later keeps the last frame's buffer alive long enough.
+    last = written[-1]
+    for k in (1, 2):
+        wall = last.walltime + k / rate_hz
+        pa = out_dir / f"a-{wall:.6f}-{(round(wall * 60e6)) & 0xFFFFFFFF}.dump"
+        pa.write_bytes(tilt if tilt is not None else tilt_state_bytes((0, 0, 0)))
+        names.append(pa.name)
     (out_dir / "INDEX.txt").write_text("".join(f"{n}\n" for n in names), encoding="ascii")
     return written
 

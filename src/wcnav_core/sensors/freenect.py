@@ -9,6 +9,9 @@ calls return the recorded frames. Notes from ``data/README.md`` that shape this 
 - After a dump's last frame the next ``freenect_sync_get_depth`` blocks for ever, so frames are
   read in a daemon worker thread; the loop's sensor watchdog declares the source stale, and the
   process can still exit.
+- At the end of a dump fakenect's native thread shuts down; if that happens while the last
+  depth buffer is still being copied, the copy reads freed memory. Our dump writer therefore ends
+  every dump on tilt records (``fakenect.write_dump``); a live Kinect never ends its stream.
 - With no Kinect attached the call returns -1 at once: reported as NoDeviceError ("no Kinect
   found"), which the CLI maps to exit 3.
 
