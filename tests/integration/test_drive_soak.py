@@ -101,6 +101,7 @@ class Soak:
                 continue
             self.armed.clear()
             self.ended.clear()
+            self.armed.clear()  # ticks between the injection and the stop set it; only a new run may
             t_inj = time.monotonic()
             {"drop": self.drop.set, "invalid": self.invalid.set, "silent": self.board.go_silent,
              "vanish": self.board.vanish, "estop": lambda: self.board.set_status(1)}[kind]()
