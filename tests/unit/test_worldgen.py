@@ -80,6 +80,9 @@ def test_the_worlds_hold_every_kind(worlds: dict[int, Scenario]) -> None:
     high = [o for o in obstacles if o.z_min >= WC.height]
     people = [o for o in obstacles if o.is_moving]
     assert len(low) >= 5 and len(high) >= 5 and len(people) >= 5
+    # the ones to go round hang no higher than the Kinect, which sees little above its own height nearby
+    hanging = [o for o in obstacles if o.name == "low suspended box"]
+    assert hanging and all(0.3 <= o.z_min <= Params().sensor.mount_z for o in hanging)
     assert all(o.kind == "cylinder" and o.radius == 0.25 and o.height == 1.7 and o.waypoints for o in people)
     # most worlds have something on or near the start-target line
     near_line = 0

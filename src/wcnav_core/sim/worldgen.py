@@ -233,7 +233,9 @@ def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
     return float(np.linalg.norm(p - (a + f * ab)))
 
 
-def _draw_obstacle(rng: np.random.Generator, kind: str, xy: np.ndarray, wc: WheelchairParams) -> Obstacle:
+def _draw_obstacle(
+    rng: np.random.Generator, kind: str, xy: np.ndarray, wc: WheelchairParams, sensor_z: float
+) -> Obstacle:
     x, y = float(xy[0]), float(xy[1])
     if kind == "box":
         sx, sy, sz = rng.uniform(0.3, 1.0), rng.uniform(0.3, 1.0), rng.uniform(0.4, 1.5)
@@ -245,7 +247,10 @@ def _draw_obstacle(rng: np.random.Generator, kind: str, xy: np.ndarray, wc: Whee
         r = rng.uniform(0.15, 0.45)
         return Obstacle("sphere", (x, y, r), radius=r, name="ball")
     if kind == "low":  # a suspended box the body cannot pass under
-        under = rng.uniform(0.3, max(0.35, wc.height - 0.3))
+        # It hangs no higher than the Kinect: near the chair the mount sees only a little above its
+        # own height (the view's top edge rises 0.12 m a metre), so a box hung higher, at head height,
+        # could come into view too late for any controller on this sensor.
+        under = rng.uniform(0.3, max(0.35, min(wc.height - 0.3, sensor_z)))
         th = rng.uniform(0.1, 0.4)
         sx, sy = rng.uniform(0.4, 1.0), rng.uniform(0.4, 1.0)
         return Obstacle(
@@ -260,7 +265,7 @@ def _draw_obstacle(rng: np.random.Generator, kind: str, xy: np.ndarray, wc: Whee
     )
 
 
-def _draw_world(rng: np.random.Generator, seed: int, wc: WheelchairParams) -> Scenario:
+def _draw_world(rng: np.random.Generator, seed: int, wc: WheelchairParams, sensor_z: float) -> Scenario:
     x0, y0, x1, y1 = ROOM_BOUNDS
     a = rng.uniform(-math.pi, math.pi)
     start = np.array([3.0 * math.cos(a), 3.0 * math.sin(a)])
@@ -284,7 +289,7 @@ def _draw_world(rng: np.random.Generator, seed: int, wc: WheelchairParams) -> Sc
             xy = start + rng.uniform(0.2, 0.8) * line + rng.normal(0.0, 0.5) * normal
         else:
             xy = rng.uniform([x0 + 0.4, y0 + 0.4], [x1 - 0.4, y1 - 0.4])
-        o = _draw_obstacle(rng, kind, xy, wc)
+        o = _draw_obstacle(rng, kind, xy, wc, sensor_z)
         gap = min(np.linalg.norm(xy - start), np.linalg.norm(xy - goal)) - o.footprint_radius
         if gap < keep_off:
             continue
@@ -349,7 +354,7 @@ def random_world(seed: int, params: Params | None = None, margin: float = PASSAB
     wc = p.wheelchair
     for attempt in range(_MAX_ATTEMPTS):
         rng = np.random.default_rng([int(seed) & 0xFFFFFFFF, attempt])
-        s = _draw_world(rng, seed, wc)
+        s = _draw_world(rng, seed, wc, p.sensor.mount_z)
         if np.any(body_solid_distances(s.start, s.solids(0.0), wc) <= 0.05):
             continue
         if not is_passable(s, p, margin):
