@@ -19,6 +19,10 @@ from PySide6.QtCore import QObject, Signal
 from wcnav_core.config import Params
 from wcnav_core.sim.result import SimResult
 
+from .runner import Telemetry
+
+__all__ = ["IDLE", "LATCHED", "RUNNING", "Fingerprint", "Preview", "SessionModel", "Telemetry"]
+
 #: Execution states: idle (nothing running), running, latched (stopped by Stop or a fault, needs Re-arm).
 IDLE, RUNNING, LATCHED = "idle", "running", "latched"
 
@@ -42,23 +46,6 @@ class Preview:
     def safe(self) -> bool:
         """Reached the target and never touched anything."""
         return self.result.reached and not self.result.collided and self.result.collision_t is None
-
-
-@dataclass(frozen=True)
-class Telemetry:
-    """The latest state of an executing run, for the status bar and the views (SI units)."""
-
-    t: float = 0.0
-    x: float = 0.0
-    y: float = 0.0
-    heading: float = 0.0
-    v_left: float = 0.0
-    v_right: float = 0.0
-    mode: str = "STOP"
-    intrusion: float = 0.0
-    sensor_hz: float = 0.0
-    link: str = "—"
-    latency_ms: float = math.nan
 
 
 class SessionModel(QObject):

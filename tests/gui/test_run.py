@@ -109,12 +109,13 @@ def test_stop_reaches_the_loop_within_one_tick_and_latches(window, qtbot) -> Non
     assert isinstance(worker, ExecutionWorker)
     qtbot.waitSignal(window.model.telemetryChanged, timeout=PREVIEW_TIMEOUT_MS).wait()
     assert window.stop_btn.isEnabled()
-    ticks_at_press = worker.ticks
     with qtbot.waitSignal(worker.finished, timeout=10_000):
         qtbot.mouseClick(window.stop_btn, Qt.MouseButton.LeftButton)
         assert window.model.state == LATCHED  # the GUI shows the stop at once
-    assert worker.stop_sent_tick is not None
-    assert worker.stop_sent_tick - ticks_at_press <= 1
+    # the loop's tick counter when Stop was pressed, and when the loop sent the stop: at most the tick
+    # already under way ran to its end
+    assert worker.ticks_at_stop is not None and worker.stop_sent_tick is not None
+    assert worker.stop_sent_tick - worker.ticks_at_stop <= 1
     assert not window.execute_btn.isEnabled()
     assert "Re-arm" in window.execute_btn.toolTip()
     assert window.rearm_btn.isEnabled()

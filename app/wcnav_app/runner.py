@@ -1,0 +1,329 @@
+"""The child-process side of the preview and the execution: no Qt here.
+
+The simulation and the control loop run in a child process, not a thread of the GUI's process: Python
+threads share one interpreter lock, and a busy simulation thread makes every lock hand-over of the GUI
+thread (each OpenGL call of a frame releases it) wait up to the switch interval, so the GUI would stall
+for hundreds of milliseconds. In a process the loop keeps its own pace, and the GUI reads what it sends.
+
+Messages on the pipe (child -> GUI): ``("progress", f)``, ``("result", SimResult)``, ``("error", line)``,
+``("cancelled",)`` for a preview; ``("started",)``, ``("ticks", [Telemetry, ...])``, ``("cloud", (N, 3)
+float32)``, ``("ended", outcome, reason, fault, stop_tick)`` for an execution. The GUI -> child direction
+is two shared flags (stop, hold) and a shared tick counter, so a Stop needs no message round trip.
+
+Safety: the execution child checks the stop flag before every control tick and sends the stop command
+at once; it also stops the chair when the GUI's process disappears (its parent changes or the pipe breaks).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from wcnav_core.config import Params
+
+CLOUD_MIN_INTERVAL_S = 1.0 / 30.0  # the GUI shows at most this often: older clouds are not sent
+TICK_FLUSH_S = 1.0 / 50.0  # ticks are batched this long at most (the plots get every tick)
+
+
+@dataclass(frozen=True)
+class Telemetry:
+    """The state of an executing run at one control tick, for the status bar and the views (SI units)."""
+
+    t: float = 0.0  # [s] since the run began
+    x: float = 0.0  # [m]
+    y: float = 0.0  # [m]
+    heading: float = 0.0  # [rad]
+    v_left: float = 0.0  # [m/s] sent this tick
+    v_right: float = 0.0  # [m/s]
+    mode: str = "STOP"
+    intrusion: float = 0.0
+    sensor_hz: float = 0.0  # frames per second over the last second
+    link: str = "—"  # drive link state
+    latency_ms: float = math.nan  # compute time of the tick [ms]
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """Everything a child needs (picklable)."""
+
+    scenario: Any
+    params: Params
+    target: tuple[float, float]
+    sensor: str = "sim"
+    drive: str = "sim"
+    seed: int = 0
+    realtime: float = 1.0  # 1 = the control rate; >1 faster (simulated worlds only); 0 unpaced
+    resolution: tuple[int, int] = (160, 120)
+    sensor_hz: float = 10.0
+    max_duration_s: float | None = None
+
+
+def one_line(e: BaseException) -> str:
+    text = str(e).strip().splitlines()
+    return text[0] if text else type(e).__name__
+
+
+# --------------------------------------------------------------------------- preview
+def preview_main(conn: Any, cancel: Any, spec: RunSpec) -> None:
+    """Run ``simulate`` and send its progress and result."""
+    last = [-1]
+
+    def progress(frac: float) -> None:
+        pct = int(100 * min(max(frac, 0.0), 1.0))
+        if pct != last[0]:  # at most 101 messages a run
+            last[0] = pct
+            conn.send(("progress", pct / 100.0))
+
+    try:
+        from wcnav_core.sim.loop import simulate
+
+        result = simulate(spec.scenario, spec.params, seed=spec.seed, resolution=spec.resolution,
+                          sensor_hz=spec.sensor_hz, progress=progress, cancel=cancel.is_set, target=spec.target)
+        conn.send(("cancelled",) if cancel.is_set() else ("result", result))
+    except (BrokenPipeError, EOFError):
+        return
+    except Exception as e:  # reported as one line; the GUI shows it
+        conn.send(("error", one_line(e)))
+    finally:
+        conn.close()
+
+
+# --------------------------------------------------------------------------- execution
+class SensorTap:
+    """Keeps the simulated Kinect's latest depth frame and turns it into the cloud the operator sees.
+
+    Perception hands the navigator only the obstacle points; the 3D view shows the whole cloud, floor
+    included, as the Kinect delivers it. The tap wraps the session's ``kinect.render`` so nothing is
+    rendered twice.
+    """
+
+    def __init__(self, session: Any) -> None:
+        self.kinect = session.kinect
+        self._render = self.kinect.render
+        self._latest: tuple[Any, Any] | None = None
+        self._rays: np.ndarray | None = None
+        self.kinect.render = self._tapped_render
+
+    def _tapped_render(self, pose: Any, t: float) -> Any:
+        frame = self._render(pose, t)
+        self._latest = (frame, pose)
+        return frame
+
+    def has_new(self) -> bool:
+        return self._latest is not None
+
+    def drop(self) -> None:
+        self._latest = None
+
+    def take_cloud(self) -> np.ndarray | None:
+        """The newest frame as world points (N, 3) float32 [m], or None when no new frame came."""
+        if self._latest is None:
+            return None
+        frame, pose = self._latest
+        self._latest = None
+        if self._rays is None or self._rays.shape[0] != frame.depth.size:
+            from wcnav_core.geometry import pixel_rays
+
+            self._rays = pixel_rays(frame.intrinsics).reshape(-1, 3).astype(np.float32)
+        depth = frame.depth.reshape(-1)
+        ok = np.isfinite(depth)
+        cam = self._rays[ok] * depth[ok, None]
+        origin, rot = self.kinect.camera_pose(pose)
+        return (cam @ rot.T.astype(np.float32) + origin.astype(np.float32)).astype(np.float32)
+
+
+class _Outbox:
+    """Batches ticks and rate-limits clouds towards the GUI; a broken pipe means the GUI is gone."""
+
+    def __init__(self, conn: Any) -> None:
+        self.conn = conn
+        self.ticks: list[Telemetry] = []
+        self.last_flush = time.monotonic()
+        self.last_cloud = -math.inf
+        self.parent = os.getppid()
+
+    def gui_alive(self) -> bool:
+        return os.getppid() == self.parent
+
+    def tick(self, tel: Telemetry) -> None:
+        self.ticks.append(tel)
+        now = time.monotonic()
+        if now - self.last_flush >= TICK_FLUSH_S:
+            self.flush(now)
+
+    def flush(self, now: float | None = None) -> None:
+        if self.ticks:
+            self.conn.send(("ticks", self.ticks))
+            self.ticks = []
+        self.last_flush = now if now is not None else time.monotonic()
+
+    def cloud_due(self) -> bool:
+        return time.monotonic() - self.last_cloud >= CLOUD_MIN_INTERVAL_S
+
+    def cloud(self, pts: np.ndarray) -> None:
+        self.last_cloud = time.monotonic()
+        self.conn.send(("cloud", pts))
+
+    def end(self, outcome: str, reason: str, fault: bool, stop_tick: int | None) -> None:
+        try:
+            self.flush()
+            self.conn.send(("ended", outcome, reason, fault, stop_tick))
+        except (BrokenPipeError, EOFError, OSError):
+            pass
+
+
+def execute_main(conn: Any, stop: Any, hold: Any, ticks: Any, spec: RunSpec) -> None:
+    """The execution loop: the simulated world, or the live loop on a real sensor and drive."""
+    out = _Outbox(conn)
+    try:
+        if spec.sensor.partition(":")[0] == "sim" and spec.drive == "sim":
+            _execute_sim(out, stop, hold, ticks, spec)
+        else:
+            _execute_live(out, stop, ticks, spec)
+    finally:
+        conn.close()
+
+
+def _pace(wall0: float, n: int, dt: float, realtime: float, stop: Any) -> None:
+    """Wait for tick n's due time, in short slices so a Stop is seen at once."""
+    if realtime <= 0:
+        return
+    due = wall0 + n * dt / realtime
+    while not stop.is_set() and (rest := due - time.monotonic()) > 0:
+        stop.wait(min(rest, 0.01))
+
+
+def _execute_sim(out: _Outbox, stop: Any, hold: Any, ticks: Any, spec: RunSpec) -> None:
+    try:
+        from wcnav_core.sim.loop import SimSession
+
+        session = SimSession(spec.scenario, spec.params, seed=spec.seed, resolution=spec.resolution,
+                             sensor_hz=spec.sensor_hz, target=spec.target)
+        tap = SensorTap(session)
+    except Exception as e:
+        out.end("stopped", f"cannot start the simulated world: {one_line(e)}", True, None)
+        return
+    dt = 1.0 / spec.params.supervisor.control_hz
+    wall0 = time.monotonic()
+    frame_times: list[float] = []
+    n = 0
+    try:
+        out.conn.send(("started",))
+        while True:
+            while hold.is_set() and not stop.is_set():
+                stop.wait(0.01)
+            if stop.is_set() or not out.gui_alive():
+                # the simulated chair gets no further command: it stands still from this tick
+                out.end("stopped", "the GUI went away" if not stop.is_set() else "Stop", True, n)
+                return
+            ticks.value = n + 1  # tick n+1 begins (the GUI reads this when Stop is pressed)
+            t_start = time.perf_counter()
+            sample = session.step()
+            latency_ms = 1e3 * (time.perf_counter() - t_start)
+            n += 1
+            fresh = tap.has_new()
+            if fresh:
+                frame_times.append(sample.t)
+            frame_times = [t for t in frame_times if t > sample.t - 1.0]
+            pose = session.pose
+            out.tick(Telemetry(session.t, pose.x, pose.y, pose.heading, sample.v_left, sample.v_right, sample.mode,
+                               sample.intrusion, float(len(frame_times)), "simulated: ok", latency_ms))
+            if fresh:
+                if out.cloud_due():
+                    cloud = tap.take_cloud()
+                    if cloud is not None:
+                        out.cloud(cloud)
+                else:
+                    tap.drop()  # the GUI would not show it in time: the next frame replaces it
+            if session.finished:
+                r = session.result
+                out.end(r.outcome, "Target reached" if r.reached else (r.reason or r.verdict()), not r.reached, None)
+                return
+            if spec.max_duration_s is not None and session.t >= spec.max_duration_s:
+                out.end("stopped", f"execution limit of {spec.max_duration_s:.0f} s reached", True, n)
+                return
+            _pace(wall0, n, dt, spec.realtime, stop)
+    except (BrokenPipeError, EOFError, OSError):
+        return  # the GUI is gone; the simulated chair stands still
+    except Exception as e:  # a controller or simulator exception is a fault: stop and latch
+        out.end("stopped", f"fault: {one_line(e)}", True, n)
+
+
+def _execute_live(out: _Outbox, stop: Any, ticks: Any, spec: RunSpec) -> None:
+    """A real (or replayed) sensor and drive through ``wcnav_core.live.LiveLoop``; the stop goes out first
+    on every path."""
+    try:
+        from wcnav_core.drive import open_drive
+        from wcnav_core.live import LiveLoop, _default_observe_fn, _default_step_fn
+        from wcnav_core.sensors.base import SourceContext, open_source
+    except ImportError as e:
+        out.end("stopped", f"live execution is not available: {one_line(e)}", True, None)
+        return
+    link = None
+    source = None
+    loop = None
+    n = 0
+    try:
+        try:
+            link = open_drive(spec.drive, spec.params)
+            holder: dict[str, Any] = {}
+            source = open_source(spec.sensor, spec.params, SourceContext(
+                pose_fn=lambda: holder["loop"].pose() if "loop" in holder else link.odometry()))
+            source.start()
+            loop = LiveLoop(source, link, _default_step_fn(spec.params), spec.params, None,
+                            observe_fn=_default_observe_fn(spec.params))
+            holder["loop"] = loop
+            loop.begin(spec.target, spec.max_duration_s)
+        except Exception as e:
+            out.end("stopped", f"cannot start: {one_line(e)}", True, None)
+            return
+        out.conn.send(("started",))
+        dt = loop.period
+        wall0 = time.monotonic()
+        while True:
+            if stop.is_set() or not out.gui_alive():
+                loop.stop()  # zero speed at once, latched in the loop too
+                out.end("stopped", "Stop" if stop.is_set() else "the GUI went away", True, n)
+                return
+            ticks.value = n + 1
+            t_start = time.perf_counter()
+            sample, _cloud, info = loop.step()
+            n += 1
+            status = loop.status
+            out.tick(Telemetry(sample.t, sample.x, sample.y, sample.heading_rad, sample.v_left, sample.v_right,
+                               sample.mode, sample.intrusion, float(status.sensor_hz), str(status.link),
+                               1e3 * (time.perf_counter() - t_start)))
+            if info.outcome:
+                reached = info.outcome == "reached"
+                out.end(info.outcome, "Target reached" if reached else (info.reason or info.outcome),
+                        info.outcome not in ("reached", "duration"), None)
+                return
+            _pace(wall0, n, dt, 1.0, stop)  # a real chair runs at the control rate, never faster
+    except (BrokenPipeError, EOFError, OSError) as e:
+        if loop is not None:
+            loop.stop()
+        out.end("stopped", f"fault: {one_line(e)}", True, n)
+    except Exception as e:  # port vanished, sensor stale...: stop, latch, say why
+        if loop is not None:
+            loop.stop()
+        out.end("stopped", f"fault: {one_line(e)}", True, n)
+    finally:
+        if link is not None:
+            try:
+                link.stop("GUI execution ended")
+            except Exception:
+                pass
+        if loop is not None:
+            loop.close()
+        elif source is not None:
+            source.close()
+        if link is not None:
+            try:
+                link.close()
+            except Exception:
+                pass
