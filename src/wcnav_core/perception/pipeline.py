@@ -420,7 +420,11 @@ class Perception:
 
     # ------------------------------------------------------------------ the full path
     def full(self, frame: DepthFrame, pose: Pose | None = None) -> PerceptionResult:
-        """Voxel grid, floor plane, clusters, tracks and calibration for one frame, timed per stage."""
+        """Voxel grid, floor plane, clusters, tracks and calibration for one frame, timed per stage.
+
+        ``pose`` (odometry) lets the tracker compensate the chair's own motion; without it the chair is
+        taken as standing still at the origin (right for one file, wrong for a moving chair).
+        """
         s = self.settings
         timings: dict[str, float] = {}
         t_start = tick = time.perf_counter()
@@ -464,6 +468,8 @@ class Perception:
             warnings.extend(mount_check.warnings)
             cam_h = self.params.sensor.mount_z + mount_check.height_error_m
             pitch = self.params.sensor.pitch_deg + mount_check.pitch_error_deg
+        elif blind:
+            warnings.append("blind: too few valid pixels (the watchdog counts this frame as none)")
         elif self.mount_known:
             warnings.append("no floor plane found: the floor is cut by the configured mount")
         lap("floor")
