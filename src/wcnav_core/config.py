@@ -303,6 +303,19 @@ class SupervisorParams(_Section):
     blocked_timeout_s: float = param(15.0, "s", "Stopped by obstacles for this long ends the run as blocked", lo=0.5, hi=3600.0)
     safety_margin: float = param(0.05, "m", "Clearance the swept-footprint check keeps around the body", lo=0.0, hi=1.0)
     check_horizon_s: float = param(0.5, "s", "How far ahead the swept-footprint check looks", lo=0.05, hi=5.0)
+    # The heading selection (navigator.free_heading): the reactive FLC + DVZ alone drove head-on into
+    # the paper's table/ball scene and wedged in a corner (stop "blocked" after 0.7 m), since the
+    # FLC aims at the target through the obstacle and the DVZ only pushes away. The FLC now aims at
+    # the free heading nearest the target: a straight run the body's width plus gap_margin wide that
+    # is free for gap_lookahead (or up to the target). 0.12 m a side passes the paper's 1.2 m gaps.
+    gap_margin: float = param(0.12, "m", "Clearance a side the heading selection keeps around the body's width", lo=0.0, hi=1.0)
+    gap_lookahead: float = param(2.0, "m", "How far ahead a heading must be free for the FLC to aim along it", lo=0.3, hi=10.0)
+    gap_hysteresis: float = param(0.5, "", "Weight of staying near the last chosen heading against aiming at the target", lo=0.0, hi=10.0)
+    # When the avoidance law or the swept-footprint check leave no motion, the chair used to stop
+    # until "blocked" (15 s): it now tries creeping towards the free heading, then turning in place
+    # towards it, each only when the swept footprint is clear.
+    creep_speed: float = param(0.15, "m/s", "Speed of the creep towards the free heading when the law leaves no motion", lo=0.0, hi=1.0)
+    turn_rate: float = param(0.6, "rad/s", "Turn rate of the turn in place towards the free heading", lo=0.0, hi=3.0)
 
 
 SECTIONS: dict[str, type[_Section]] = {

@@ -81,68 +81,119 @@ def box_distance(points_body: np.ndarray, wc: WheelchairParams) -> np.ndarray:
 
 
 class ObstacleMemory:
-    """World-frame voxel memory of obstacle points with the time each voxel was last seen."""
+    """World-frame voxel memory of obstacle points with the time each voxel was last seen.
+
+    Each voxel keeps one real point of the frame that last saw it (not the voxel centre), so the
+    remembered obstacle is where the sensor saw it, within one voxel. Deduplication uses a dense
+    scratch grid around the chair (no sort): a frame of ~25k points merges in a few numpy passes."""
 
     def __init__(self, params: DvzParams, wheelchair: WheelchairParams | None = None) -> None:
         self.params = params
         self.wheelchair = wheelchair or WheelchairParams()
         self.voxel = params.memory_voxel
-        self.keys = np.zeros(0, dtype=np.int64)
-        self.points = np.zeros((0, 3))  # world frame [m]: voxel centres
-        self.stamps = np.zeros(0)
+        # the scratch grid: a square of half-size memory_radius around the chair, z from the floor
+        # to 3 m (perception cuts at the zone top; a taller zone is clipped at 3 m) [voxels]
+        self._half = math.ceil(params.memory_radius / self.voxel) + 2
+        self._nz = math.ceil(3.0 / self.voxel) + 1
+        self._n_xy = 2 * self._half
+        self._scratch = np.full(self._n_xy * self._n_xy * self._nz, -1, dtype=np.int32)
+        self.clear()
 
     def __len__(self) -> int:
-        return int(self.keys.size)
+        return int(self.stamps.size)
 
     def clear(self) -> None:
-        self.keys = np.zeros(0, dtype=np.int64)
-        self.points = np.zeros((0, 3))
+        self.index = np.zeros((0, 3), dtype=np.int64)  # global voxel indices
+        self.points = np.zeros((0, 3))  # world frame [m]: one seen point per voxel
         self.stamps = np.zeros(0)
+        self.labels = np.zeros(0, dtype=np.intp)  # track index in the latest frame's tracks, or -1
 
-    def _keys(self, idx: np.ndarray) -> np.ndarray:
-        i = idx.astype(np.int64) + _OFF
+    @property
+    def keys(self) -> np.ndarray:
+        """One int64 key per voxel (its packed global index)."""
+        i = self.index + _OFF
         return (i[:, 0] << 42) | (i[:, 1] << 21) | i[:, 2]
 
-    def update(self, points_wheelchair: np.ndarray, pose: Pose, t: float, visible: VisibleFn | None = None) -> None:
-        """Merge one frame's obstacle points (N, 3, wheelchair frame, at ``pose``, time ``t`` [s]).
+    def _cells(self, idx: np.ndarray, pose: Pose) -> tuple[np.ndarray, np.ndarray]:
+        """Scratch-grid cell of voxel indices (N, 3) around ``pose`` and which lie inside it."""
+        bx = math.floor(pose.x / self.voxel) - self._half
+        by = math.floor(pose.y / self.voxel) - self._half
+        ix, iy, iz = idx[:, 0] - bx, idx[:, 1] - by, idx[:, 2]
+        n = self._n_xy
+        inside = (ix >= 0) & (ix < n) & (iy >= 0) & (iy < n) & (iz >= 0) & (iz < self._nz)
+        return (ix * n + iy) * self._nz + iz, inside
+
+    def _keep(self, keep: np.ndarray) -> None:
+        self.index, self.points, self.stamps = self.index[keep], self.points[keep], self.stamps[keep]
+        self.labels = self.labels[keep]
+
+    def update(self, points_wheelchair: np.ndarray, pose: Pose, t: float, visible: VisibleFn | None = None,
+               labels: np.ndarray | None = None) -> None:
+        """Merge one frame's obstacle points (N, 3, wheelchair frame, seen at ``pose``, time ``t`` [s]).
 
         ``visible`` tells which wheelchair-frame points the sensor sees now (see :func:`sensor_view`);
-        remembered voxels inside it that this frame did not see again are cleared. ``None`` clears
-        nothing (an all-around source that always re-observes)."""
+        remembered voxels inside it are replaced by what this frame saw (seen-through ones go).
+        ``None`` clears nothing (an all-around source that always re-observes). ``labels`` (N,) are
+        the points' track indices in this frame (-1: static); older voxels lose theirs (a track
+        index means something only in the frame that made it)."""
         p = self.params
-        pts = np.asarray(points_wheelchair, dtype=float).reshape(-1, 3)
-        pts = pts[np.isfinite(pts).all(axis=1)]
+        pts = np.asarray(points_wheelchair).reshape(-1, 3)
+        lab = np.full(len(pts), -1, dtype=np.intp) if labels is None else np.asarray(labels, dtype=np.intp).reshape(-1)
+        self.labels[:] = -1
         # old voxels: drop seen-through, expired (unless next to the body) and far ones
-        if self.keys.size:
+        if self.stamps.size:
             body = world_to_body(self.points, pose)
-            keep = np.hypot(body[:, 0], body[:, 1]) <= p.memory_radius
+            keep = body[:, 0] * body[:, 0] + body[:, 1] * body[:, 1] <= p.memory_radius**2
             if visible is not None:
                 keep &= ~visible(body)
             old = (t - self.stamps) > p.memory_s
             if old.any():
                 near = box_distance(body, self.wheelchair) <= p.memory_keep_near
                 keep &= ~old | near
-            self.keys, self.points, self.stamps = self.keys[keep], self.points[keep], self.stamps[keep]
-        if pts.size:
-            world = body_to_world(pts, pose)
-            idx = np.floor(world / self.voxel)
-            keys = self._keys(idx)
-            keys, first = unique_first(keys)
-            centres = (idx[first] + 0.5) * self.voxel
-            allk = np.concatenate([keys, self.keys])
-            allp = np.concatenate([centres, self.points])
-            alls = np.concatenate([np.full(keys.size, float(t)), self.stamps])
-            # new entries come first, so the first occurrence of a key is the newest
-            allk, first = unique_first(allk)
-            self.keys, self.points, self.stamps = allk, allp[first], alls[first]
+            if not keep.all():
+                self._keep(keep)
+        if not pts.size:
+            return
+        world = body_to_world(pts, pose)
+        fin = np.isfinite(world).all(axis=1)
+        if not fin.all():
+            world, lab = world[fin], lab[fin]
+        idx = np.floor(world * (1.0 / self.voxel)).astype(np.int64)
+        cell, inside = self._cells(idx, pose)
+        if not inside.all():
+            idx, world, cell, lab = idx[inside], world[inside], cell[inside], lab[inside]
+        # one point per cell: the last writer of each cell wins (scatter, gather, compare)
+        g = self._scratch
+        order = np.arange(cell.size, dtype=np.int32)
+        g[cell] = order
+        won = g[cell] == order
+        new_idx, new_pts, new_cells, new_lab = idx[won], world[won], cell[won], lab[won]
+        if self.stamps.size:
+            # an old voxel the frame saw again is replaced by the new one
+            old_cell, old_in = self._cells(self.index, pose)
+            again = np.zeros(old_cell.size, dtype=bool)
+            again[old_in] = g[old_cell[old_in]] >= 0
+            if again.any():
+                self._keep(~again)
+        g[new_cells] = -1  # leave the scratch grid clean for the next frame
+        self.index = np.concatenate([new_idx, self.index])
+        self.points = np.concatenate([new_pts, self.points])
+        self.stamps = np.concatenate([np.full(new_idx.shape[0], float(t)), self.stamps])
+        self.labels = np.concatenate([new_lab, self.labels])
 
     def points_in_body_frame(self, pose: Pose, t: float) -> np.ndarray:
-        """The remembered voxels (M, 3) in the wheelchair frame of ``pose`` [m] (the ones still
+        """The remembered points (M, 3) in the wheelchair frame of ``pose`` [m] (the ones still
         valid at time ``t``: not yet expired, or next to the body)."""
-        if not self.keys.size:
-            return np.zeros((0, 3))
+        return self.points_and_labels(pose, t)[0]
+
+    def points_and_labels(self, pose: Pose, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`points_in_body_frame` and each point's track label (-1: static or not from the
+        latest frame)."""
+        if not self.stamps.size:
+            return np.zeros((0, 3)), np.zeros(0, dtype=np.intp)
         body = world_to_body(self.points, pose)
         alive = (t - self.stamps) <= self.params.memory_s
-        if not alive.all():
-            alive |= box_distance(body, self.wheelchair) <= self.params.memory_keep_near
-        return body[alive]
+        if alive.all():
+            return body, self.labels
+        alive |= box_distance(body, self.wheelchair) <= self.params.memory_keep_near
+        return body[alive], self.labels[alive]

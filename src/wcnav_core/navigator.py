@@ -15,12 +15,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import dvz
-from .config import Params
+from .config import Params, SupervisorParams, WheelchairParams
 from .flc import FuzzyGoalTracker
 from .kinematics import body_to_wheels, wheels_to_body, wrap_angle
 from .memory import ObstacleMemory, sensor_view
 from .supervisor import Supervisor, swept_footprint_blocked
-from .types import Mode, Observation, Pose, WheelCommand
+from .types import Mode, Observation, Pose, Track, WheelCommand
 
 _V_STOPPED = 0.02  # [m/s] below this (and |w| below 0.05 rad/s) the chair counts as stopped
 
@@ -46,6 +46,68 @@ class StepInfo:
     zone: np.ndarray | None = field(default=None, repr=False, compare=False)
 
 
+def free_distances(points_body: np.ndarray, directions: np.ndarray, wc: WheelchairParams, margin: float,
+                   reach: float, n_bins: int = 180) -> np.ndarray:
+    """How far [m] the body's front could run straight along each direction (K,) [rad, wheelchair
+    frame, from the axle] before a point (N, 3) comes within the body's half-width + ``margin`` of
+    the run's centre line (inf: free up to ``reach``). Points beside the body (not ahead of its
+    front) count with the bare half-width: the chair is already beside them.
+
+    The points are first reduced to a polar histogram about the axle (n_bins bins, nearest range
+    each), so the cost is K x n_bins, not K x N."""
+    out = np.full(directions.shape, np.inf)
+    if points_body.size == 0:
+        return out
+    x, y = points_body[:, 0], points_body[:, 1]
+    r = np.hypot(x, y)
+    near = r <= reach
+    if not near.any():
+        return out
+    r, x, y = r[near], x[near], y[near]
+    width = 2.0 * math.pi / n_bins
+    ib = np.floor((np.arctan2(y, x) + math.pi) / width).astype(np.intp) % n_bins
+    rmin = np.full(n_bins, np.inf)
+    np.minimum.at(rmin, ib, r)
+    occ = np.isfinite(rmin)
+    rb = rmin[occ]
+    beta = -math.pi + (np.flatnonzero(occ) + 0.5) * width
+    delta = directions[:, None] - beta[None, :]
+    along = rb * np.cos(delta)
+    lat = rb * np.abs(np.sin(delta)) - 0.5 * width * rb  # the bin's own angular width, conservatively
+    half = 0.5 * wc.width
+    ahead = along > wc.front
+    block = (along > 0.0) & (lat <= np.where(ahead, half + margin, half + 0.02))
+    dist = np.where(block, np.maximum(along - wc.front, 0.0), np.inf)
+    return dist.min(axis=1)
+
+
+def free_heading(points_body: np.ndarray, phi_goal: float, d_goal: float, phi_prev: float | None,
+                 wc: WheelchairParams, spv: SupervisorParams, n_dirs: int = 120) -> float:
+    """The heading [rad, relative to the chair] the FLC aims along: the goal's bearing ``phi_goal``
+    when a straight run towards it is free for min(gap_lookahead, d_goal - 0.3 m) [m]; otherwise the
+    free heading that minimises |psi - phi_goal| + gap_hysteresis |psi - phi_prev| (so the chair does
+    not dither between the two sides of an obstacle); when no heading is free that far, the one with
+    the longest free run. Points are the obstacle points (N, 3) in the wheelchair frame."""
+    need = min(spv.gap_lookahead, max(d_goal - 0.3, 0.2))
+    reach = need + wc.front + 0.5 * wc.width + spv.gap_margin + 0.5
+    goal = free_distances(points_body, np.array([phi_goal]), wc, spv.gap_margin, reach)[0]
+    if goal >= need:
+        return phi_goal
+    dirs = -math.pi + np.arange(n_dirs) * (2.0 * math.pi / n_dirs)
+    free = free_distances(points_body, dirs, wc, spv.gap_margin, reach)
+    ok = free >= need
+    if not ok.any():
+        best = float(np.max(free))
+        cand = free >= best - 1e-9
+        dev = np.abs(np.angle(np.exp(1j * (dirs - phi_goal))))
+        return float(dirs[cand][np.argmin(dev[cand])])
+    cost = np.abs(np.angle(np.exp(1j * (dirs - phi_goal))))
+    if phi_prev is not None:
+        cost = cost + spv.gap_hysteresis * np.abs(np.angle(np.exp(1j * (dirs - phi_prev))))
+    cost = np.where(ok, cost, np.inf)
+    return float(dirs[int(np.argmin(cost))])
+
+
 class Navigator:
     """FLC goal tracking + 3D DVZ avoidance + supervisor, one :meth:`step` per control period."""
 
@@ -61,6 +123,8 @@ class Navigator:
         self.keep_arrays = keep_arrays
         self.route: list[tuple[float, float]] = []
         self.timings_ms: dict[str, float] = {}
+        self._last_stamp = -math.inf  # the stamp of the last observation merged into the memory
+        self._tracks: tuple[Track, ...] = ()  # the tracks of that observation (its labels are in the memory)
         self._reset_state()
 
     def _reset_state(self) -> None:
@@ -70,6 +134,7 @@ class Navigator:
         self._w = 0.0
         self._tie = 0
         self._blocked_since: float | None = None
+        self._heading_world: float | None = None
         self.last = StepInfo(Mode.STOP, 0.0, self.geometry.c_xmin, 0.0, 0.0, 0.0, "", "not started")
 
     # -- operator actions ----------------------------------------------------------------------
@@ -106,7 +171,12 @@ class Navigator:
         return gx, gy
 
     def step(self, observation: Observation, pose: Pose, target: tuple[float, float] | None, t: float) -> WheelCommand:
-        """One control period at time t [s]: the command for the chair until the next step."""
+        """One control period at time t [s]: the command for the chair until the next step.
+
+        The same observation may come again (the simulator senses at 10 Hz and steps at 20 Hz; a
+        live loop may pass a frame twice): a repeated ``stamp`` is not merged into the memory again
+        (its points were seen from an earlier pose; the memory holds them in the world frame), and
+        the sensor counts as stale when no new valid frame has come for sensor_timeout_s."""
         try:
             return self._step(observation, pose, target, t)
         except Exception as e:  # a controller exception is a fault: stop and latch (Safety rules)
@@ -121,9 +191,8 @@ class Navigator:
         dt_nom = 1.0 / p.supervisor.control_hz
         dt = dt_nom if self._t_prev is None else min(max(t - self._t_prev, 0.0), 4.0 * dt_nom)
         self._t_prev = t
-        if self._last_valid is None:
-            self._last_valid = t
-        if not obs.blind:
+        new_frame = obs.stamp != self._last_stamp
+        if self._last_valid is None or (new_frame and not obs.blind):
             self._last_valid = t
         if sup.faulted:
             return self._stop(t, sup.fault_reason)
@@ -131,22 +200,23 @@ class Navigator:
             self.fault("pose or time is not finite")
             return self._stop(t, sup.fault_reason)
         if t - self._last_valid > p.supervisor.sensor_timeout_s:
-            self.fault(f"sensor stale: no valid frame for {t - self._last_valid:.2f} s")
+            self.fault(f"sensor stale: no new valid frame for {t - self._last_valid:.2f} s")
             return self._stop(t, sup.fault_reason)
-        # 1. memory (what the sensor sees now replaces memory inside its view)
-        pts_now = np.asarray(obs.points, dtype=float).reshape(-1, 3)
-        if not obs.blind:
-            self.memory.update(pts_now, pose, t, self.visible)
+        # 1. memory: a new frame is merged at this pose (what the sensor sees now replaces memory
+        #    inside its view); every step then reads the memory alone, moved to this pose
+        if new_frame:
+            self._last_stamp = obs.stamp
+            if not obs.blind:
+                labels = obs.labels if (obs.labels is not None and obs.tracks) else None
+                self.memory.update(obs.points, pose, t, self.visible, labels)
+                self._tracks = obs.tracks if labels is not None else ()
         t1 = tick()
-        remembered = self.memory.points_in_body_frame(pose, t)
-        pts = np.concatenate([pts_now, remembered]) if not obs.blind else remembered
+        pts, lab = self.memory.points_and_labels(pose, t)
         geo = self.geometry
         in_zone_height = (pts[:, 2] <= geo.zone_height) & (pts[:, 2] > 0.0)
-        pts = pts[in_zone_height]
-        labels = None
-        if obs.labels is not None and obs.tracks and not obs.blind:
-            lab = np.concatenate([np.asarray(obs.labels, dtype=np.intp).reshape(-1), np.full(len(remembered), -1)])
-            labels = lab[in_zone_height]
+        pts, lab = pts[in_zone_height], lab[in_zone_height]
+        moving = lab >= 0
+        labels = lab if (self._tracks and moving.any()) else None
         rel = pts - geo.origin
         t2 = tick()
         ranges = dvz.bin_points(rel, self.grid)
@@ -154,7 +224,7 @@ class Navigator:
         t3 = tick()
         v_prev, w_prev = self._v, self._w
         c_x = geo.c_x(v_prev)
-        vel = np.array([tr.velocity for tr in obs.tracks], dtype=float) if label_grid is not None else None
+        vel = np.array([tr.velocity for tr in self._tracks], dtype=float).reshape(-1, 3) if label_grid is not None else None
         terms = dvz.zone_terms(self.shape, ranges, c_x, label_grid, vel)
         t4 = tick()
         intrusion = terms.intrusion
@@ -163,13 +233,17 @@ class Navigator:
             cmd = self._stop(t, "no target", intrusion, c_x, Mode.STOP, terms, ranges, len(pts))
             self._record_times(t0, t1, t2, t3, t4)
             return cmd
-        # 2. nominal: the FLC towards the next waypoint or the target
+        # 2. nominal: the FLC towards the free heading nearest the next waypoint or the target
+        wc, spv = p.wheelchair, p.supervisor
         gx, gy = self._goal(pose, target)
         d = math.hypot(gx - pose.x, gy - pose.y)
-        phi = wrap_angle(math.atan2(gy - pose.y, gx - pose.x) - pose.heading)
+        phi_goal = wrap_angle(math.atan2(gy - pose.y, gx - pose.x) - pose.heading)
+        prev = None if self._heading_world is None else wrap_angle(self._heading_world - pose.heading)
+        phi = free_heading(pts, phi_goal, d, prev, wc, spv)
+        self._heading_world = wrap_angle(pose.heading + phi)
         vl_nom, vr_nom = self.flc.wheel_speeds(d, phi)
-        v_nom, w_nom = wheels_to_body(vl_nom, vr_nom, p.wheelchair.wheelbase)
-        reason = "goal seeking"
+        v_nom, w_nom = wheels_to_body(vl_nom, vr_nom, wc.wheelbase)
+        reason = "goal seeking" if phi == phi_goal else "goal seeking (free heading)"
         if mode == Mode.FLC:
             self._tie = 0
             v_cmd, w_cmd = v_nom, w_nom
@@ -181,14 +255,19 @@ class Navigator:
             else:
                 law = dvz.robust_law(terms, v_prev, w_nom, v_dot_nom, p.dvz, geo.lambda_cx, self._tie, goal_side)
             self._tie = law.tie_dir
-            v_cmd, w_cmd, _ = dvz.saturate(v_prev, w_prev, law.v_dot, law.w, dt, p.dvz, p.wheelchair)
+            v_cmd, w_cmd, _ = dvz.saturate(v_prev, w_prev, law.v_dot, law.w, dt, p.dvz, wc)
             reason = "avoiding"
-        # 3. limits, then the swept footprint of what would really be sent, against memory + frame.
-        #    Candidates in order: the command; braking as hard as allowed on the same turn; turning
-        #    in place; a stop (always allowed at once).
-        wc, spv = p.wheelchair, p.supervisor
+        # 3. limits, then the swept footprint of what would really be sent, against the memory (moving
+        #    obstacles also where they will be). Candidates in order: the command; braking as hard as
+        #    allowed on the same turn; turning in place; creeping towards the free heading; turning in
+        #    place towards it. A stop is always allowed at once.
+        guard = self._with_motion(pts, lab, spv.check_horizon_s)
+        turn_dir = 1.0 if phi >= 0.0 else -1.0
         candidates = [(v_cmd, w_cmd, reason), (max(0.0, v_prev - wc.max_decel * dt), w_cmd, "swept footprint: braking"),
                       (0.0, w_cmd, "swept footprint: turning in place")]
+        if abs(phi) < math.radians(60.0):
+            candidates.append((min(max(v_nom, 0.0), spv.creep_speed), w_nom, "creeping towards the free heading"))
+        candidates.append((0.0, turn_dir * spv.turn_rate, "turning in place towards the free heading"))
         chosen: tuple[float, float, str] | None = None
         for v_c, w_c, why in candidates:
             if v_c < _V_STOPPED and abs(w_c) < 0.05 and not (v_c == v_cmd and w_c == w_cmd and mode == Mode.FLC):
@@ -196,7 +275,7 @@ class Navigator:
             lim = sup.limited(body_to_wheels(v_c, w_c, wc.wheelbase), dt)
             v_l, w_l = wheels_to_body(lim[0], lim[1], wc.wheelbase)
             horizon = max(spv.check_horizon_s, max(v_l, 0.0) / wc.max_decel + dt)
-            if not swept_footprint_blocked(v_l, w_l, pts, wc, horizon, spv.safety_margin):
+            if not swept_footprint_blocked(v_l, w_l, guard, wc, horizon, spv.safety_margin):
                 chosen = (v_l, w_l, why)
                 break
         if chosen is None or (mode != Mode.FLC and chosen[0] < _V_STOPPED and abs(chosen[1]) < 0.05):
@@ -218,6 +297,23 @@ class Navigator:
                              terms.d if self.keep_arrays else None)
         self._record_times(t0, t1, t2, t3, t4)
         return WheelCommand(out_l, out_r, mode, reason)
+
+    def _with_motion(self, pts: np.ndarray, labels: np.ndarray, horizon_s: float) -> np.ndarray:
+        """The points for the swept-footprint check: the memory plus, for tracked obstacles moving
+        faster than 0.15 m/s, copies where they will be after horizon/2 and horizon (the check
+        itself treats every point as still)."""
+        if not self._tracks or not (labels >= 0).any():
+            return pts
+        vel = np.array([tr.velocity for tr in self._tracks], dtype=float).reshape(-1, 3)
+        fast = np.hypot(vel[:, 0], vel[:, 1]) > 0.15
+        sel = labels >= 0
+        sel[sel] = fast[labels[sel]]
+        if not sel.any():
+            return pts
+        mv = pts[sel]
+        v = vel[labels[sel]]
+        v[:, 2] = 0.0
+        return np.concatenate([pts, mv + 0.5 * horizon_s * v, mv + horizon_s * v])
 
     def _record_times(self, t0: float, t1: float, t2: float, t3: float, t4: float) -> None:
         t5 = time.perf_counter()

@@ -86,7 +86,9 @@ class SimSession:
 
     def _sense(self) -> None:
         frame = self.kinect.render(self.pose, self.t)
-        self.observation = self.perception.fast(frame)
+        # with the pose, perception clusters and tracks too (Observation.tracks / labels), as on the
+        # live chair (live.py): the navigator's moving-obstacle term G needs them
+        self.observation = self.perception.fast(frame, self.pose)
         pts = self.observation.points
         if len(pts):
             c, s = math.cos(self.pose.heading), math.sin(self.pose.heading)
@@ -115,6 +117,9 @@ class SimSession:
         if self.finished:
             raise RuntimeError("the run has ended")
         wc = self.params.wheelchair
+        # yielding walkers (pedestrians) see the chair once per tick (World.observe_chair); without
+        # this call they walk their path blind, straight into a stopped chair
+        self.world.observe_chair(self.pose, self.t, wc)
         if self.t + 1e-9 >= self._next_frame_t:
             self._sense()
             self._next_frame_t += self.frame_period
