@@ -257,3 +257,12 @@ def test_perceive_bad_file_is_exit_2_with_one_line(tmp_path: Path) -> None:
     assert perceive_main(str(bad), None, None, Params(), False, out=out, err=err) == 2
     lines = err.getvalue().strip().splitlines()
     assert len(lines) == 1 and "broken.png" in lines[0]
+
+
+def test_fast_path_marks_the_same_missing_floor() -> None:
+    """The command path, mount unknown, calibrates on the frame's floor and marks the same region."""
+    obs = Perception(Params(), mount_known=False).fast(read_depth_file(DATA / BOTTLES))
+    assert not obs.blind
+    m = obs.points[obs.points[:, 2] == 0.0]
+    assert len(m) > 20
+    assert np.count_nonzero((m[:, 0] < 0.45) & (m[:, 1] > 0.0)) > 0.5 * len(m)
