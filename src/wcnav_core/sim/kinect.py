@@ -168,8 +168,11 @@ def _near_depth_edges(depth: np.ndarray) -> np.ndarray:
     outline does. The Kinect loses the background side of an outline (the projector's shadow and
     mixed pixels), so that side is the one marked; the object keeps its silhouette.
     """
-    with np.errstate(divide="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore"):
         w = np.reciprocal(depth, dtype=np.float32)  # no hit (inf) -> 0
+    # a zero or NaN depth (a ray starting inside a solid, the live loop's pose inside an obstacle)
+    # counts as no hit, not as a NaN that poisons the edge test
+    w[~np.isfinite(w)] = 0.0
     edges = np.zeros(depth.shape, dtype=bool)
     d = w[1:, :] - w[:-1, :]  # > 0: the lower pixel is nearer, so the upper one is behind the edge
     edges[:-1, :] |= d > EDGE_INV_DEPTH_JUMP
