@@ -248,3 +248,15 @@ def test_people_one_behind_the_other_are_two_obstacles_and_a_box_is_one() -> Non
     # a box seen at a grazing angle on its top is still one obstacle (front and top faces touch)
     r = Perception(p).full(frame_for(p, solids=(Box((2.0, -0.3, 0.0), (3.0, 0.3, 0.7)),)))
     assert len(r.obstacles) == 1
+
+
+@pytest.mark.parametrize(("width", "height"), [(160, 120), (320, 240)])
+def test_smaller_frames_are_pooled_less_and_give_the_same_box(width: int, height: int) -> None:
+    p = Params()
+    s = p.sensor
+    frame = render_depth(sensor_intrinsics(s).scaled(width, height), camera_to_wheelchair(s), solids=(BOX,))
+    obs = Perception(p).fast(frame)
+    assert len(obs.points) > 1000  # the preview's 160x120 frame is not pooled to 40x30
+    assert obs.points[:, 0].min() == pytest.approx(2.0, abs=0.03)
+    r = Perception(p).full(frame)
+    assert len(r.obstacles) == 1 and r.camera_height_m == pytest.approx(0.9, abs=0.01)

@@ -66,6 +66,7 @@ class PerceptionSettings:
 
     decimation: int = 4  # fast path: k x k min-pooling (0.44° blocks, the DVZ grid is 2°)
     full_decimation: int = 4  # full path
+    min_pooled_width_px: int = 160  # smaller frames are pooled less (0.36° per pooled pixel at 57°)
     voxel_m: float = 0.03  # full path voxel grid (obstacle points are counted after it)
     floor_band_m: float = 0.04  # points lower than this over the floor are floor
     guard_sigmas: float = 2.5  # ... plus this many σ(z) of depth noise, so far floor is not an obstacle
@@ -288,6 +289,12 @@ class Perception:
             self._geometry_cache[key] = g
         return g
 
+    def _k(self, frame: DepthFrame, k: int) -> int:
+        """The pooling factor for this frame: ``k``, but never below min_pooled_width_px across (a 160x120
+        preview frame is used whole), a power of two."""
+        k = max(1, min(k, frame.depth.shape[1] // self.settings.min_pooled_width_px))
+        return 1 << (k.bit_length() - 1)
+
     def _body_front(self) -> float:
         return self.params.wheelchair.front if self.mount_known else 0.0
 
@@ -364,7 +371,7 @@ class Perception:
         s = self.settings
         if self._mount is None or self._frames_since_calibration >= s.recalibrate_every:
             self._frames_since_calibration = 0
-            _, valid, pts, g = self._cloud(frame, s.decimation, np.eye(4))
+            _, valid, pts, g = self._cloud(frame, self._k(frame, s.decimation), np.eye(4))
             triplets = self._triplets(pts, valid, g.shape)
             plane = find_floor(pts, _CAMERA_UP, self._rng, s.floor, mount_known=False, triplets=triplets)
             self._mount = estimate_mount(plane) if plane is not None else self._mount
@@ -391,7 +398,7 @@ class Perception:
             obs.blind, obs.valid_fraction = True, vf
             obs.timings_ms["total"] = (time.perf_counter() - t0) * 1e3
             return obs
-        d, valid, pts, g = self._cloud(frame, self.settings.decimation, transform)
+        d, valid, pts, g = self._cloud(frame, self._k(frame, self.settings.decimation), transform)
         keep = self._obstacle_mask(pts, d[valid], pts[:, 2], body=self.mount_known)
         obstacles = pts[keep]
         markers = self._dropoffs(d, g)
@@ -438,7 +445,8 @@ class Perception:
         vf = self._valid_fraction(frame)
         blind = vf < self.params.sensor.min_valid_fraction
         transform = self._chair_transform if self.mount_known else np.eye(4)
-        d, valid, pts, g = self._cloud(frame, s.full_decimation, transform)
+        k_full, k_fast = self._k(frame, s.full_decimation), self._k(frame, s.decimation)
+        d, valid, pts, g = self._cloud(frame, k_full, transform)
         depth_valid = d[valid]
         valid_points = int(np.count_nonzero(frame.depth > 0))
         lap("cloud")
@@ -480,8 +488,8 @@ class Perception:
             heights = plane.height(pts) if plane is not None else pts[:, 2]
             keep = self._obstacle_mask(pts, depth_valid, heights, body=self.mount_known)
             final = self._chair_transform if self.mount_known else est.camera_to_floor
-            gd = self._geometry(frame.intrinsics, s.decimation, final, self._body_front())
-            d_drop = d if s.full_decimation == s.decimation else pool_min(frame.depth, s.decimation).ravel()
+            gd = self._geometry(frame.intrinsics, k_fast, final, self._body_front())
+            d_drop = d if k_full == k_fast else pool_min(frame.depth, k_fast).ravel()
             markers = self._dropoffs(d_drop, gd)
         lap("obstacles")
         # cluster on the organized image (all obstacle pixels), count and bound on the voxel points
