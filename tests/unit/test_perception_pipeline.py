@@ -256,7 +256,7 @@ def test_smaller_frames_are_pooled_less_and_give_the_same_box(width: int, height
     s = p.sensor
     frame = render_depth(sensor_intrinsics(s).scaled(width, height), camera_to_wheelchair(s), solids=(BOX,))
     obs = Perception(p).fast(frame)
-    assert len(obs.points) > 1000  # the preview's 160x120 frame is not pooled to 40x30
+    assert len(obs.points) > 300  # the preview's 160x120 frame is pooled to 80x60, not 40x30
     assert obs.points[:, 0].min() == pytest.approx(2.0, abs=0.03)
     r = Perception(p).full(frame)
     assert len(r.obstacles) == 1 and r.camera_height_m == pytest.approx(0.9, abs=0.01)

@@ -66,7 +66,7 @@ class PerceptionSettings:
 
     decimation: int = 4  # fast path: k x k min-pooling (0.44° blocks, the DVZ grid is 2°)
     full_decimation: int = 4  # full path
-    min_pooled_width_px: int = 160  # smaller frames are pooled less (0.36° per pooled pixel at 57°)
+    min_pooled_width_px: int = 80  # smaller frames are pooled less: 0.7° per pooled pixel at most (DVZ bins: 2°)
     voxel_m: float = 0.03  # full path voxel grid (obstacle points are counted after it)
     floor_band_m: float = 0.04  # points lower than this over the floor are floor
     guard_sigmas: float = 2.5  # ... plus this many σ(z) of depth noise, so far floor is not an obstacle
@@ -290,8 +290,8 @@ class Perception:
         return g
 
     def _k(self, frame: DepthFrame, k: int) -> int:
-        """The pooling factor for this frame: ``k``, but never below min_pooled_width_px across (a 160x120
-        preview frame is used whole), a power of two."""
+        """The pooling factor for this frame: ``k``, but the pooled image stays at least
+        ``min_pooled_width_px`` across (the preview's 160x120 frame is pooled 2x2, not 4x4); a power of two."""
         k = max(1, min(k, frame.depth.shape[1] // self.settings.min_pooled_width_px))
         return 1 << (k.bit_length() - 1)
 
