@@ -48,7 +48,7 @@ import numpy as np
 from scipy import ndimage
 
 from ..config import Params, WheelchairParams
-from ..kinematics import body_to_wheels, limit_wheel_speeds, wheels_to_body, wrap_angle
+from ..kinematics import body_to_wheels, integrate_arc, limit_wheel_speeds, wheels_to_body, wrap_angle
 from ..types import Mode, Observation, Pose, WheelCommand
 
 # ----------------------------------------------------------------------------- shared geometry
@@ -217,7 +217,7 @@ class BaselineController:
         self._map: ClearanceMap | None = None
         self._map_key: tuple[float, float, float] | None = None
         self.margin = 0.03  # [m] clearance kept around the body; subclasses set it from their params
-        self.guard_horizon_s = 0.6  # [s]
+        self.guard_horizon_s = 1.0  # [s] (holds the braking time from the top speed)
 
     # -- obstacle points
     def _obstacle_points(self, observation: Observation, pose: Pose, t: float) -> np.ndarray:
@@ -274,8 +274,30 @@ class BaselineController:
         raise NotImplementedError
 
     def _arc_clear(self, cmap: ClearanceMap, pose: Pose, v: float, w: float) -> bool:
-        x, y, th, _ = predict_arcs(pose, np.array([v]), np.array([w]), self.guard_horizon_s, 0.05)
-        return bool(footprint_clearance(cmap, self.footprint, x, y, th).min() > self.margin)
+        """Whether holding (v, w) keeps the margin for guard_horizon_s, as the drive would follow it:
+        from the current wheel speeds through the acceleration and braking limits."""
+        wc = self.wc
+        target = body_to_wheels(v, w, wc.wheelbase)
+        wheels = self.wheels
+        xs, ys, hs = [], [], []
+        p = pose
+        for _ in range(max(1, round(self.guard_horizon_s / self.dt))):
+            wheels = limit_wheel_speeds(wheels, target, wc.max_wheel_speed, wc.max_accel, wc.max_decel, self.dt)
+            p = integrate_arc(p, wheels[0], wheels[1], wc.wheelbase, self.dt)
+            xs.append(p.x)
+            ys.append(p.y)
+            hs.append(p.heading)
+        clear = footprint_clearance(cmap, self.footprint, np.array(xs), np.array(ys), np.array(hs))
+        return bool(clear.min() > self.margin)
+
+    def _free_ahead(self, cmap: ClearanceMap, pose: Pose) -> float:
+        """How far [m] the body can go straight ahead before its discs come within the margin."""
+        s = np.arange(0.0, 3.0, 0.05)
+        x = pose.x + s * math.cos(pose.heading)
+        y = pose.y + s * math.sin(pose.heading)
+        clear = footprint_clearance(cmap, self.footprint, x, y, np.full_like(s, pose.heading))
+        bad = np.nonzero(clear <= self.margin)[0]
+        return float(s[bad[0]]) if len(bad) else 3.0
 
     def _guarded(self, cmap: ClearanceMap, pose: Pose, wanted: tuple[float, float]) -> tuple[float, float]:
         """The footprint guard: the wanted command if its arc stays clear; else turn on the spot (the
@@ -528,16 +550,6 @@ class ApfController(BaselineController):
         v_cmd = min(v_cmd, math.sqrt(2.0 * decel * free), free / c.time_to_contact_s, _goal_brake_speed(pose, target, decel))
         return body_to_wheels(v_cmd, w_cmd, wc.wheelbase)
 
-    def _free_ahead(self, cmap: ClearanceMap, pose: Pose) -> float:
-        """How far [m] the body can go straight ahead before its discs come within the margin."""
-        s = np.arange(0.0, 3.0, 0.05)
-        x = pose.x + s * math.cos(pose.heading)
-        y = pose.y + s * math.sin(pose.heading)
-        clear = footprint_clearance(cmap, self.footprint, x, y, np.full_like(s, pose.heading))
-        bad = np.nonzero(clear <= self.cfg.margin_m)[0]
-        return float(s[bad[0]]) if len(bad) else 3.0
-
-
 # ----------------------------------------------------------------------------- VFH+
 
 
@@ -646,7 +658,8 @@ class VfhController(BaselineController):
         decel = wc.max_decel * c.decel_fraction
         v_cmd = wc.max_wheel_speed * (1.0 - min(h_c, c.h_m) / c.h_m) * max(0.0, math.cos(err)) ** 2
         v_cmd *= 1.0 - abs(w_cmd) / (2.0 * c.w_max)  # slow down in tight turns (VFH+'s speed law)
-        v_cmd = min(v_cmd, _goal_brake_speed(pose, target, decel))
+        free = max(0.0, self._free_ahead(cmap, pose) - c.margin_m)
+        v_cmd = min(v_cmd, math.sqrt(2.0 * decel * free), _goal_brake_speed(pose, target, decel))
         return body_to_wheels(v_cmd, w_cmd, wc.wheelbase)
 
     def _turn_mask(self, pose: Pose, r_turn: float) -> np.ndarray:

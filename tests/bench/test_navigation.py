@@ -1,0 +1,93 @@
+"""Navigation suites: worlds, per-run records, the summary's JSON, the table and ``bench_main``."""
+
+from __future__ import annotations
+
+import io
+import json
+
+import pytest
+
+from wcnav_core.bench.barn import barn_score
+from wcnav_core.bench.navigation import (
+    CONTROLLERS,
+    BenchError,
+    WorldSpec,
+    check_controllers,
+    format_table,
+    run_suite,
+    suite_worlds,
+    summarize,
+)
+from wcnav_core.bench.runner import bench_main
+from wcnav_core.config import ConfigError, Params
+
+KEYS = {"runs", "success", "collisions", "timeouts", "mean_time_s", "mean_path_ratio", "score"}
+
+
+def test_suites_list_their_worlds() -> None:
+    assert [w.key for w in suite_worlds("paper")] == [
+        "paper-dynamic",
+        "paper-real-static",
+        "paper-static",
+        "paper-suspended",
+        "paper-suspended-sim",
+    ]
+    assert len(suite_worlds("random")) == 100 and len(suite_worlds("random", runs=3)) == 3
+    assert len(suite_worlds("barn")) == 50 and len(suite_worlds("barn", all_worlds=True)) == 300
+    with pytest.raises(BenchError, match="unknown suite"):
+        suite_worlds("nope")
+
+
+def test_controller_names_are_checked() -> None:
+    assert check_controllers(None) == CONTROLLERS
+    assert check_controllers(["dwa", " apf"]) == ("dwa", "apf")
+    with pytest.raises(BenchError, match="unknown controller 'pid'"):
+        check_controllers(["dwa", "pid"])
+
+
+def test_summary_counts_and_means_over_successes() -> None:
+    def rec(outcome: str, t: float, ratio: float | None, score: float) -> dict:
+        return {"controller": "dwa", "outcome": outcome, "success": outcome == "reached", "time_s": t,
+                "path_ratio": ratio, "score": score}
+
+    records = [rec("reached", 10.0, 1.1, 0.4), rec("reached", 20.0, 1.3, 0.2), rec("collision", 3.0, None, 0.0),
+               rec("timeout", 60.0, None, 0.0)]
+    s = summarize(records, ["dwa"])["dwa"]
+    assert KEYS <= set(s)
+    assert (s["runs"], s["success"], s["collisions"], s["timeouts"]) == (4, 0.5, 1, 1)
+    assert s["mean_time_s"] == pytest.approx(15.0) and s["mean_path_ratio"] == pytest.approx(1.2)
+    assert s["score"] == pytest.approx(0.15)
+    assert "dwa" in format_table("x", summarize(records, ["dwa"]))
+
+
+def test_a_suite_runs_every_controller_on_every_world() -> None:
+    out = io.StringIO()
+    worlds = [WorldSpec("paper", "paper-static"), WorldSpec("paper", "paper-suspended")]
+    res = run_suite("paper", Params(), controllers=["dwa"], worlds=worlds, jobs=2, stream=out)
+    assert res["suite"] == "paper" and set(res["controllers"]) == {"dwa"}
+    assert KEYS <= set(res["controllers"]["dwa"]) and res["controllers"]["dwa"]["runs"] == 2
+    assert "[paper 2/2" in out.getvalue()  # progress on the stream
+    for r in res["runs"]:
+        assert r["outcome"] in ("reached", "collision", "timeout", "stopped", "no_route", "error")
+        assert r["shortest_m"] is not None and r["shortest_m"] > 0
+        if r["success"]:
+            assert r["path_ratio"] >= 0.97  # no run is much shorter than the shortest grid path
+            ref = r["shortest_m"]
+            assert r["score"] == pytest.approx(barn_score(True, r["time_s"], ref, Params().wheelchair.max_wheel_speed))
+    json.dumps(res, allow_nan=False)
+
+
+def test_bench_main_writes_one_suite_object(tmp_path, capsys) -> None:
+    path = tmp_path / "random.json"
+    rc = bench_main(["random"], str(path), Params(), all_worlds=False, runs=1, jobs=1, controllers=["dwa"])
+    assert rc == 0
+    data = json.loads(path.read_text())
+    assert data["suite"] == "random" and data["controllers"]["dwa"]["runs"] == 1
+    assert "suite random" in capsys.readouterr().out
+
+
+def test_bench_main_refuses_bad_requests_before_running(tmp_path) -> None:
+    with pytest.raises(ConfigError, match="unknown controller"):
+        bench_main(["paper"], None, Params(), False, None, None, ["nope"])
+    with pytest.raises(ConfigError, match="no such folder"):
+        bench_main(["paper"], str(tmp_path / "missing" / "x.json"), Params(), False, None, None, None)
