@@ -59,9 +59,14 @@ def test_plans_around_a_seen_wall_and_feeds_the_inner_navigator() -> None:
 
 
 def test_goes_straight_when_nothing_is_in_the_way() -> None:
+    """An empty frame: the floor ahead is seen free from ~1.2 m on (below the view it stays unknown, so the
+    route may keep a vertex where it leaves that strip), and the route runs along the straight line."""
     nav = PlanningNavigator(PARAMS)
     nav.step(Observation.empty(0.0), Pose(0.0, 0.0, 0.0), (3.0, 0.0), 0.0)
-    assert nav.route == [(0.0, 0.0), (3.0, 0.0)]
+    route = nav.route
+    assert route[0] == (0.0, 0.0) and route[-1] == (3.0, 0.0) and len(route) <= 3
+    assert all(abs(y) <= nav.planner.resolution_m for _, y in route)
+    assert all(b[0] > a[0] for a, b in zip(route, route[1:]))  # never backwards
 
 
 def test_walled_in_target_from_a_floor_plan_stops_with_no_route(tmp_path: Path) -> None:

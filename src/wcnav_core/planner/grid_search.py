@@ -18,6 +18,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 _SQRT2 = math.sqrt(2.0)
+_SHORTCUT_MISSES = 15  # cells: how far past a failed shortcut the scan still looks
 # the 8 neighbours: (drow, dcol, step length in cells)
 _MOVES = ((0, 1, 1.0), (1, 0, 1.0), (1, 1, _SQRT2), (1, -1, _SQRT2))  # the other 4 are their reverses
 
@@ -112,7 +113,8 @@ def shorten_path(path: list[tuple[int, int]], cost: np.ndarray) -> list[tuple[in
     """Drop cells the route can skip: a straight segment replaces a stretch when every cell it crosses is
     passable and no costlier than the costlier of its two ends. So a segment never cuts closer to a wall or
     deeper into unknown floor than where it starts or ends: a route through a door keeps a vertex in the
-    door and leaves it straight, instead of turning while the body is still between the posts."""
+    door and leaves it straight, instead of turning while the body is still between the posts.
+    """
     if len(path) <= 2:
         return list(path)
     path_cost = np.array([cost[p] for p in path])
@@ -125,10 +127,17 @@ def shorten_path(path: list[tuple[int, int]], cost: np.ndarray) -> list[tuple[in
     out = [path[0]]
     i = 0
     while i < len(path) - 1:
-        # extend the segment while it stays valid (forward scan: linear in the path length)
-        j = i + 1
-        while j + 1 < len(path) and visible(i, j + 1):
-            j += 1
+        # extend the segment as far as it stays valid; visibility along a grid path is not monotonic (a
+        # segment to a nearer cell may clip a costlier corner that a farther one misses), so a few misses
+        # in a row are tolerated before the scan stops (linear in the path length)
+        j, misses = i + 1, 0
+        for k in range(i + 2, len(path)):
+            if visible(i, k):
+                j, misses = k, 0
+            else:
+                misses += 1
+                if misses > _SHORTCUT_MISSES:
+                    break
         out.append(path[j])
         i = j
     return out

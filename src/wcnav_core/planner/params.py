@@ -53,8 +53,8 @@ class PlannerParams:
     l_occupied: float = 0.5  # a cell at or above this is occupied
     l_free: float = -0.2  # a seen cell at or below this is free; between the two it is unknown
     # Inflation: the axle midpoint must stay half the body width (plus this margin) from any occupied cell;
-    # the cost then falls off to soft_radius_m (default: the body's circumscribed radius about the axle,
-    # the distance at which turning on the spot cannot touch anything).
+    # the cost then falls off to soft_radius_m (default: the body's circumscribed radius about the axle, the
+    # distance at which turning on the spot cannot touch anything, plus 0.3 m).
     inflation_margin_m: float = 0.05  # [m]
     soft_radius_m: float | None = None  # [m]; None = circumscribed radius of the body about the axle
     soft_cost: float = 4.0  # extra cost per metre at the hard radius, falling linearly to 0 at soft_radius_m

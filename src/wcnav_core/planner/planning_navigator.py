@@ -44,10 +44,12 @@ def hard_radius(params: Params, planner: PlannerParams) -> float:
 
 
 def soft_radius(params: Params, planner: PlannerParams) -> float:
-    """Where the wall-keeping cost ends [m]: the body's circumscribed radius unless set."""
+    """Where the wall-keeping cost ends [m]: unless set, the body's circumscribed radius plus 0.3 m, so that
+    a route keeps the room to turn on the spot wherever there is room (the chair does not reverse: in a
+    dead end it must turn round where it stands), and follows a corridor's centre line."""
     if planner.soft_radius_m is not None:
         return planner.soft_radius_m
-    return circumscribed_radius(params.wheelchair)
+    return circumscribed_radius(params.wheelchair) + 0.3
 
 
 class PlanningNavigator:
