@@ -213,7 +213,7 @@ class Navigator:
         t1 = tick()
         pts, lab = self.memory.points_and_labels(pose, t)
         geo = self.geometry
-        in_zone_height = (pts[:, 2] <= geo.zone_height) & (pts[:, 2] > 0.0)
+        in_zone_height = (pts[:, 2] <= geo.zone_height) & (pts[:, 2] >= 0.0)  # drop-off markers lie at z = 0
         pts, lab = pts[in_zone_height], lab[in_zone_height]
         moving = lab >= 0
         labels = lab if (self._tracks and moving.any()) else None

@@ -64,6 +64,7 @@ def render_depth(
     floor: bool = True,
     step_at_x: float | None = None,
     step_depth: float = 0.3,
+    step_normal: tuple[float, float] = (1.0, 0.0),
     max_range: float = 8.0,
     noise_sigma: float = 0.0,
     rng: np.random.Generator | None = None,
@@ -71,7 +72,8 @@ def render_depth(
 ) -> DepthFrame:
     """A depth frame [m] (NaN = no return) of the scene seen by a camera at ``camera_to_chair``.
 
-    ``step_at_x``: the floor drops by ``step_depth`` for x beyond it (a step down, a kerb, stairs).
+    ``step_at_x``: the floor drops by ``step_depth`` where ``step_normal · (x, y) >= step_at_x`` (a step
+    down, a kerb, stairs; with the default normal, for x beyond it).
     ``noise_sigma``: Gaussian depth noise [m] (needs ``rng``).
     """
     rays_opt = pixel_rays(intr).reshape(-1, 3)  # optical z = 1: the ray parameter is the depth
@@ -82,10 +84,11 @@ def render_depth(
         with np.errstate(divide="ignore", invalid="ignore"):
             t0 = np.where(d[2] < 0, -o[2] / d[2], np.inf)
         if step_at_x is not None:
-            x0 = o[0] + t0 * d[0]
-            with np.errstate(divide="ignore", invalid="ignore"):
+            nx, ny = step_normal
+            with np.errstate(divide="ignore", invalid="ignore"):  # rays above the horizon: inf * 0
+                x0 = nx * (o[0] + t0 * d[0]) + ny * (o[1] + t0 * d[1])
                 t_low = np.where(d[2] < 0, -(o[2] + step_depth) / d[2], np.inf)
-            x_low = o[0] + t_low * d[0]
+                x_low = nx * (o[0] + t_low * d[0]) + ny * (o[1] + t_low * d[1])
             # beyond the edge the ray passes over the upper floor and lands on the lower one
             t0 = np.where(x0 < step_at_x, t0, np.where(x_low >= step_at_x, t_low, np.inf))
         t = np.minimum(t, t0)
