@@ -19,7 +19,7 @@ from .config import Params, SupervisorParams, WheelchairParams
 from .flc import FuzzyGoalTracker
 from .kinematics import body_to_wheels, wheels_to_body, wrap_angle
 from .memory import ObstacleMemory, sensor_view
-from .supervisor import Supervisor, swept_footprint_blocked
+from .supervisor import Supervisor, swept_footprint_blocked, turn_room_blocked
 from .types import Mode, Observation, Pose, Track, WheelCommand
 
 _V_STOPPED = 0.02  # [m/s] below this (and |w| below 0.05 rad/s) the chair counts as stopped
@@ -77,8 +77,20 @@ def free_distances(points_body: np.ndarray, directions: np.ndarray, wc: Wheelcha
     half = 0.5 * wc.width
     ahead = along > wc.front
     block = (along > 0.0) & (lat <= np.where(ahead, half + margin, half + 0.02))
-    dist = np.where(block, np.maximum(along - wc.front, 0.0), np.inf)
-    return dist.min(axis=1)
+    dist = np.where(block, np.maximum(along - wc.front, 0.0), np.inf).min(axis=1)
+    # turning on the spot towards a direction sweeps the circle of the front corners: a point inside
+    # it (beyond the body's own angular extent at its range) makes every direction past it unreachable
+    r_turn = math.hypot(wc.front, half) + margin
+    near = rb <= r_turn
+    if near.any():
+        ext = np.arcsin(np.minimum(1.0, (half + 0.02) / np.maximum(rb[near], 1e-6)))  # body's half-angle there
+        bn = beta[near]
+        d = directions[:, None]
+        # a right turn (d < 0) sweeps bearings [d - ext, -ext], a left turn [ext, d + ext]
+        hit_r = (d < 0.0) & (bn[None, :] <= -ext[None, :]) & (bn[None, :] >= d - ext[None, :])
+        hit_l = (d > 0.0) & (bn[None, :] >= ext[None, :]) & (bn[None, :] <= d + ext[None, :])
+        dist = np.where((hit_r | hit_l).any(axis=1), 0.0, dist)
+    return dist
 
 
 def free_heading(points_body: np.ndarray, phi_goal: float, d_goal: float, phi_prev: float | None,
@@ -263,11 +275,19 @@ class Navigator:
         #    place towards it. A stop is always allowed at once.
         guard = self._with_motion(pts, lab, spv.check_horizon_s)
         turn_dir = 1.0 if phi >= 0.0 else -1.0
+        creep = (min(max(v_nom, 0.0), spv.creep_speed), w_nom, "creeping towards the free heading")
+        turn = (0.0, turn_dir * spv.turn_rate, "turning in place towards the free heading")
         candidates = [(v_cmd, w_cmd, reason), (max(0.0, v_prev - wc.max_decel * dt), w_cmd, "swept footprint: braking"),
                       (0.0, w_cmd, "swept footprint: turning in place")]
-        if abs(phi) < math.radians(60.0):
-            candidates.append((min(max(v_nom, 0.0), spv.creep_speed), w_nom, "creeping towards the free heading"))
-        candidates.append((0.0, turn_dir * spv.turn_rate, "turning in place towards the free heading"))
+        if mode != Mode.FLC and v_cmd < _V_STOPPED and v_prev < _V_STOPPED:
+            # The robust law never raises V from a standstill inside an intruded zone (dV_I/dt <= 0;
+            # DVZ.md §4): in a passage narrower than the zone (1.25 m at rest) it would hold the chair
+            # forever. Progress along the free heading then comes first, guarded by the swept footprint.
+            candidates = ([creep] if abs(phi) < math.radians(25.0) else []) + [turn] + candidates
+        elif abs(phi) < math.radians(60.0):
+            candidates.append(creep)
+        candidates.append(turn)
+        candidates.append((0.0, -turn_dir * spv.turn_rate, "turning in place away from a blocked turn"))
         chosen: tuple[float, float, str] | None = None
         for v_c, w_c, why in candidates:
             if v_c < _V_STOPPED and abs(w_c) < 0.05 and not (v_c == v_cmd and w_c == w_cmd and mode == Mode.FLC):
@@ -275,7 +295,8 @@ class Navigator:
             lim = sup.limited(body_to_wheels(v_c, w_c, wc.wheelbase), dt)
             v_l, w_l = wheels_to_body(lim[0], lim[1], wc.wheelbase)
             horizon = max(spv.check_horizon_s, max(v_l, 0.0) / wc.max_decel + dt)
-            if not swept_footprint_blocked(v_l, w_l, guard, wc, horizon, spv.safety_margin):
+            if not swept_footprint_blocked(v_l, w_l, guard, wc, horizon, spv.safety_margin) and \
+                    not turn_room_blocked(v_l, w_l, guard, wc, horizon, spv.safety_margin):
                 chosen = (v_l, w_l, why)
                 break
         if chosen is None or (mode != Mode.FLC and chosen[0] < _V_STOPPED and abs(chosen[1]) < 0.05):
@@ -319,31 +340,3 @@ class Navigator:
         t5 = time.perf_counter()
         self.timings_ms = {"memory": (t1 - t0) * 1e3, "gather": (t2 - t1) * 1e3, "bin": (t3 - t2) * 1e3,
                            "zone": (t4 - t3) * 1e3, "control": (t5 - t4) * 1e3, "total": (t5 - t0) * 1e3}
-
-
-def naive_step_reference(nav: Navigator, obs: Observation, pose: Pose, target: tuple[float, float] | None, t: float) -> WheelCommand:
-    """The benchmark's naive reference of the zone part of a step: per-bin minimum in a Python dict
-    and I, S, J_a, F_x (smooth part) in a Python loop over intruded bins; then the real step (the
-    comparison is its time, the command is the real one)."""
-    geo, grid, shape = nav.geometry, nav.grid, nav.shape
-    pts = np.asarray(obs.points, dtype=float) - geo.origin
-    best: dict[int, float] = {}
-    for x, y, z in pts.tolist():
-        r = math.sqrt(x * x + y * y + z * z)
-        it = int((math.atan2(y, x) - grid.theta_min) // grid.d_theta) % grid.n_theta
-        ip = int((math.atan2(z, math.hypot(x, y)) - grid.phi_min) // grid.d_phi)
-        if 0 <= ip < grid.n_phi:
-            k = ip * grid.n_theta + it
-            if r < best.get(k, math.inf):
-                best[k] = r
-    c_x = geo.c_x(nav._v)
-    acc = [0.0, 0.0, 0.0, 0.0]
-    rho = shape.rho.ravel().tolist()
-    for k, r in best.items():
-        dh = c_x * rho[k]
-        if r < dh:
-            acc[0] += dh / r - 1.0
-            acc[1] += dh / r
-            acc[2] -= c_x * float(shape.rho_th.flat[k]) / r
-            acc[3] += dh * float(shape.flow["x"]["uv"].flat[k]) / (r * r)
-    return nav.step(obs, pose, target, t)

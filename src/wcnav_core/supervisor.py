@@ -83,6 +83,35 @@ def swept_footprint_blocked(v: float, w: float, points_body: np.ndarray, wc: Whe
     return bool(np.any((s_k < margin) & (s_k < s_0 - 1e-4)))
 
 
+def turn_room_blocked(v: float, w: float, points_body: np.ndarray, wc: WheelchairParams, horizon_s: float,
+                      margin: float) -> bool:
+    """Would driving forward at (V, w) for ``horizon_s`` bring a point ahead of the bumper (N, 3,
+    wheelchair frame) inside the circle the front corners sweep when turning on the spot (radius
+    hypot(front, width/2) + margin about the axle)? Then the chair could neither go on nor turn
+    away, and it cannot back up (front-only sensor): it must stop before. Only points that come
+    closer to the axle count, so a chair already that close may still leave."""
+    if v <= 0.0 or points_body.size == 0:
+        return False
+    half = 0.5 * wc.width
+    radius = math.hypot(wc.front, half) + margin
+    p = points_body[(points_body[:, 2] <= wc.height) & (points_body[:, 2] > 0.0)]
+    p = p[np.hypot(p[:, 0], p[:, 1]) <= radius + abs(v) * horizon_s]
+    if p.size == 0:
+        return False
+    a = w * horizon_s
+    if abs(w) < 1e-9:
+        tx, ty = v * horizon_s, 0.0
+    else:
+        tx, ty = v / w * math.sin(a), v / w * (1.0 - math.cos(a))
+    c, s = math.cos(a), math.sin(a)
+    dx, dy = p[:, 0] - tx, p[:, 1] - ty
+    x, y = c * dx + s * dy, -s * dx + c * dy
+    r_now = np.hypot(p[:, 0], p[:, 1])
+    r_new = np.hypot(x, y)
+    bad = (x > wc.front - 0.02) & (np.abs(y) <= half + margin) & (r_new < radius) & (r_new < r_now - 1e-4)
+    return bool(bad.any())
+
+
 class Supervisor:
     """Mode hysteresis, latched faults and the last command (for the acceleration limits)."""
 

@@ -200,12 +200,78 @@ def benchmark_scene() -> tuple[list[Solid], Pose, tuple[float, float]]:
     return solids, Pose(0.0, 0.0, 0.0), (5.0, -0.5)
 
 
+def naive_step_reference(ref: dict, nav: object, obs: Observation, pose: Pose, target: tuple[float, float], t: float) -> tuple[float, float]:
+    """The benchmark's naive reference of one navigator step, the same mathematics written the plain
+    way (it never calls Navigator.step): the memory as a Python dict of voxels (every raw point
+    merged one by one, every voxel transformed and view-tested one by one), the per-bin minimum in a
+    dict, I, S, J_a and the smooth part of F_x in a Python loop over the intruded bins, then the FLC
+    and the robust law's speed/turn formula. ``ref`` holds its memory between calls. Returns (V, w)."""
+    from ..dvz import sat
+    from ..kinematics import wheels_to_body, wrap_angle
+
+    geo, grid, shape, p = nav.geometry, nav.grid, nav.shape, nav.params  # type: ignore[attr-defined]
+    vox = p.dvz.memory_voxel
+    mem: dict[tuple[int, int, int], tuple[float, float, float, float]] = ref.setdefault("memory", {})
+    c, s = math.cos(pose.heading), math.sin(pose.heading)
+    visible = nav.visible  # type: ignore[attr-defined]
+    # 1. memory: drop what the view sees (it is replaced), far and expired voxels; merge the frame
+    for key, (wx, wy, wz, stamp) in list(mem.items()):
+        dx, dy = wx - pose.x, wy - pose.y
+        bx, by = c * dx + s * dy, -s * dx + c * dy
+        if math.hypot(bx, by) > p.dvz.memory_radius or t - stamp > p.dvz.memory_s or visible(np.array([[bx, by, wz]]))[0]:
+            del mem[key]
+    for x, y, z in np.asarray(obs.points, dtype=float).tolist():
+        wx, wy = pose.x + c * x - s * y, pose.y + s * x + c * y
+        mem[(math.floor(wx / vox), math.floor(wy / vox), math.floor(z / vox))] = (wx, wy, z, t)
+    # 2. per-bin minimum range from O
+    best: dict[int, float] = {}
+    ox, oz = -geo.origin_back, geo.origin_height
+    for wx, wy, wz, _ in mem.values():
+        dx, dy = wx - pose.x, wy - pose.y
+        x, y, z = c * dx + s * dy - ox, -s * dx + c * dy, wz - oz
+        if not 0.0 < wz <= geo.zone_height:
+            continue
+        r = math.sqrt(x * x + y * y + z * z)
+        it = int((math.atan2(y, x) - grid.theta_min) // grid.d_theta) % grid.n_theta
+        ip = int((math.atan2(z, math.hypot(x, y)) - grid.phi_min) // grid.d_phi)
+        if 0 <= ip < grid.n_phi and r < best.get(ip * grid.n_theta + it, math.inf):
+            best[ip * grid.n_theta + it] = r
+    # 3. zone sums over the intruded bins
+    v_prev = ref.get("v", 0.0)
+    c_x = geo.c_x(v_prev)
+    i_sum = s_sum = ja = fx = 0.0
+    rho, rho_th, uv = shape.rho.ravel().tolist(), shape.rho_th.ravel().tolist(), shape.flow["x"]["uv"].ravel().tolist()
+    for k, r in best.items():
+        dh = c_x * rho[k]
+        if r < dh:
+            i_sum += dh / r - 1.0
+            s_sum += dh / r
+            ja -= c_x * rho_th[k] / r
+            fx += dh * uv[k] / (r * r)
+    da = shape.d_area
+    i_sum, s_sum, ja, fx = i_sum * da, s_sum * da, ja * da, fx * da
+    # 4. FLC towards the target, then the robust law's formula when intruded
+    d = math.hypot(target[0] - pose.x, target[1] - pose.y)
+    phi = wrap_angle(math.atan2(target[1] - pose.y, target[0] - pose.x) - pose.heading)
+    v_nom, w_nom = wheels_to_body(*nav.flc.wheel_speeds(d, phi), p.wheelchair.wheelbase)  # type: ignore[attr-defined]
+    if i_sum <= p.dvz.i_flc_to_dvz:
+        v, w = v_nom, w_nom
+    else:
+        w = -p.dvz.w_s * sat(ja / s_sum / p.dvz.kappa_a)
+        jv = 2.0 * geo.lambda_cx * max(v_prev, p.dvz.v_eps) * s_sum / c_x
+        v_dot = min((v_nom - v_prev) * p.supervisor.control_hz, -max(0.0, fx * v_prev + ja * w) / jv)
+        v = max(0.0, v_prev + v_dot / p.supervisor.control_hz)
+    ref["v"] = v
+    return v, w
+
+
 def bench_navigator_step_ms(params: Params | None = None, n_points: int = 30000, repeat: int = 60) -> dict:
     """One Navigator.step [ms] from an observation already in the wheelchair frame (``n_points``
-    obstacle points, Kinect-like 57° view) vs the same step with the naive reference: per-bin
-    minimum with a Python dict and a Python loop over intruded bins for I, S, J_a, F (the
-    untabulated, unvectorised version of the same mathematics)."""
-    from ..navigator import Navigator, naive_step_reference
+    requested, ~25k obstacle points, Kinect-like 57° view; each step a new frame, so the memory
+    merges it) vs :func:`naive_step_reference`, the same step written plainly in Python. Also
+    ``reused_median``: a step that gets the same observation again (the simulator's 20 Hz control on
+    10 Hz frames), and the per-stage breakdown of the last new-frame step."""
+    from ..navigator import Navigator
 
     p = params or Params()
     solids, pose, target = benchmark_scene()
@@ -224,14 +290,28 @@ def bench_navigator_step_ms(params: Params | None = None, n_points: int = 30000,
     for _ in range(5):
         ours()
     t_ours = _timed(ours, repeat)
+    breakdown = dict(nav.timings_ms)
+    same = Observation(points=pts, stamp=t[0] + 0.05)
+
+    def reused() -> None:
+        t[0] += 0.05
+        nav.step(same, pose, target, t[0])
+
+    reused()
+    t_reused = _timed(reused, max(3, repeat // 4))
     ref_nav = Navigator(p)
+    state: dict = {}
 
     def ref() -> None:
         t[0] += 0.05
-        naive_step_reference(ref_nav, Observation(points=pts, stamp=t[0]), pose, target, t[0])
+        naive_step_reference(state, ref_nav, Observation(points=pts, stamp=t[0]), pose, target, t[0])
 
+    ref()
     t_ref = _timed(ref, max(3, repeat // 20))
-    out = _figures("navigator_step_ms", "ms", 1e3, t_ours, "naive per-bin dict + Python loop over the zone", t_ref)
+    out = _figures("navigator_step_ms", "ms", 1e3, t_ours, "the same step written plainly in Python (dict memory and bins, loop sums)",
+                   t_ref)
     out["points"] = len(pts)
-    out["breakdown_ms"] = dict(nav.timings_ms)
+    out["memory_voxels"] = len(nav.memory)
+    out["reused_median"] = statistics.median(t_reused) * 1e3
+    out["breakdown_ms"] = breakdown
     return out
