@@ -247,7 +247,8 @@ class BaselineController:
         return self._map
 
     def map_half_size(self) -> float:
-        return min(self.params.dvz.memory_radius, 4.0)
+        # [m] 3 m holds every arc and the VFH+ window; beyond it everything scores as free
+        return min(self.params.dvz.memory_radius, 3.0)
 
     def map_cell(self) -> float:
         return 0.02

@@ -8,16 +8,16 @@ Entries (``{"benchmarks": [{"name", "unit", "median", "p90", "reference", "refer
 - ``flc_call_us`` and ``navigator_step_ms`` come from :mod:`wcnav_core.bench.controllers`,
   ``perception_full_ms`` from :mod:`wcnav_core.bench.perception` (their helpers' own references).
 - ``frame_to_grid_ms``: one 640x480 depth frame -> the DVZ range grid: ``Perception.fast`` then
-  ``dvz.bin_points`` about the zone origin O. Reference: the paper's PCL order in Open3D (cloud from the
-  depth image, 1 cm VoxelGrid, PassThrough at the sensor's range, RANSAC plane removal, zone-height
-  crop) and the same ``bin_points``.
+  ``dvz.bin_points`` about the zone origin O. Reference: the paper's PCL order in Open3D (the perception
+  benchmark's chain: cloud, 1 cm VoxelGrid, PassThrough at the sensor's range, RANSAC plane removal),
+  into the wheelchair frame, and the same ``bin_points``.
 - ``frame_to_command_ms``: one 640x480 frame -> a wheel command: ``Perception.fast`` then
   ``Navigator.step``. Reference: the Open3D chain above, then ``Navigator.step``.
 - ``preview_realtime_factor`` (160x120 at 10 Hz, the preview's simulated Kinect) and
   ``preview_realtime_factor_640x480``: simulated seconds per wall-clock second of a 20 s run of
   ``paper-static``. Reference: the same run with the simulator's fast paths off (every pixel's ray
-  tested against every solid, no range or image-window culling). ``p90`` for a factor is the slow end
-  (the factor of the 90th-percentile wall time).
+  tested against every solid, no range or image-window culling), on the run's first 5 s at 640x480.
+  ``p90`` for a factor is the slow end (the factor of the 90th-percentile wall time).
 
 The frames are the simulated Kinect's (noise on, seed 0) at the start of ``paper-static``.
 """
@@ -92,28 +92,17 @@ def speed_frame(params: Params, width: int = 640, height: int = 480) -> tuple[De
 def naive_points(frame: DepthFrame, params: Params) -> np.ndarray:
     """Obstacle points (N, 3) in the wheelchair frame by the paper's PCL order, in Open3D (the reference).
 
-    Cloud from the depth image, into the wheelchair frame, VoxelGrid 1 cm, PassThrough (the sensor's
-    range ahead), RANSAC plane (2 cm) removed, points above the zone top dropped.
+    The perception benchmark's chain (:func:`wcnav_core.bench.perception.open3d_paper_chain`: cloud,
+    VoxelGrid 1 cm, PassThrough to the sensor's range, RANSAC plane removal), then into the wheelchair
+    frame and cropped at the zone's top, as the DVZ needs them.
     """
-    import open3d as o3d
-
     from ..geometry import camera_to_wheelchair
     from ..perception.pipeline import zone_height
+    from .perception import open3d_paper_chain
 
-    intr = frame.intrinsics
-    depth = np.nan_to_num(frame.depth, nan=0.0, posinf=0.0, neginf=0.0).astype(np.float32)
-    cam = o3d.camera.PinholeCameraIntrinsic(intr.width, intr.height, intr.fx, intr.fy, intr.cx, intr.cy)
-    pcd = o3d.geometry.PointCloud.create_from_depth_image(
-        o3d.geometry.Image(depth), cam, depth_scale=1.0, depth_trunc=params.sensor.max_range
-    )
-    pcd.transform(camera_to_wheelchair(params.sensor))
-    pcd = pcd.voxel_down_sample(0.01)
-    box = o3d.geometry.AxisAlignedBoundingBox((-10.0, -10.0, -1.0), (params.sensor.max_range, 10.0, 10.0))
-    pcd = pcd.crop(box)
-    if len(pcd.points) >= 3:
-        _, inliers = pcd.segment_plane(distance_threshold=0.02, ransac_n=3, num_iterations=100)
-        pcd = pcd.select_by_index(inliers, invert=True)
-    pts = np.asarray(pcd.points)
+    pts_cam, _ = open3d_paper_chain(frame, params, cluster=False)
+    tf = camera_to_wheelchair(params.sensor)
+    pts = pts_cam.astype(np.float64) @ tf[:3, :3].T + tf[:3, 3]
     return pts[pts[:, 2] <= zone_height(params)].astype(np.float32)
 
 
@@ -194,12 +183,14 @@ def _naive_kinect_class() -> type:
     return NaiveKinect
 
 
-def _preview_run(params: Params, resolution: tuple[int, int], naive: bool) -> tuple[float, float]:
-    """(simulated time [s], wall time [s]) of one preview run of the speed scenario, 20 s at most."""
+def _preview_run(
+    params: Params, resolution: tuple[int, int], naive: bool, duration_s: float = PREVIEW_DURATION_S
+) -> tuple[float, float]:
+    """(simulated time [s], wall time [s]) of one preview run of the speed scenario, ``duration_s`` at most."""
     from ..scenario import load_scenario
     from ..sim.loop import SimSession
 
-    sc = dataclasses.replace(load_scenario(SPEED_SCENARIO), duration_s=PREVIEW_DURATION_S)
+    sc = dataclasses.replace(load_scenario(SPEED_SCENARIO), duration_s=duration_s)
     p = sc.params(params)
     t0 = time.perf_counter()
     session = SimSession(sc, p, seed=0, resolution=resolution, sensor_hz=10.0)
@@ -215,7 +206,9 @@ def _preview_run(params: Params, resolution: tuple[int, int], naive: bool) -> tu
 def bench_preview_realtime_factor(params: Params, resolution: tuple[int, int] = (160, 120), repeat: int = 3) -> dict[str, Any]:
     """Simulated / wall time of a 20 s preview (the loop with the simulated Kinect), vs the naive simulator."""
     ours = [_preview_run(params, resolution, naive=False) for _ in range(repeat)]
-    ref = [_preview_run(params, resolution, naive=True) for _ in range(1)]
+    # The naive simulator is slow at 640x480: its factor is measured on the run's first 5 s there.
+    ref_s = PREVIEW_DURATION_S if resolution[0] * resolution[1] <= 160 * 120 else 5.0
+    ref = [_preview_run(params, resolution, naive=True, duration_s=ref_s)]
     factors = [sim / wall for sim, wall in ours]
     p90 = 1.0 / _p90([wall / sim for sim, wall in ours])  # the slow end: 90th percentile of wall per simulated s
     ref_factor = statistics.median([sim / wall for sim, wall in ref])
@@ -249,7 +242,7 @@ def speed_benchmarks(params: Params) -> list[tuple[str, Callable[[], dict[str, A
     return [
         ("flc_call_us", lambda: _helper_entry("controllers", "bench_flc_call_us", params)),
         ("navigator_step_ms", lambda: _helper_entry("controllers", "bench_navigator_step_ms", params)),
-        ("perception_full_ms", lambda: _helper_entry("perception", "bench_perception_full_ms", params)),
+        ("perception_full_ms", lambda: _helper_entry("perception", "bench_perception_full", params)),
         ("frame_to_grid_ms", lambda: bench_frame_to_grid_ms(params)),
         ("frame_to_command_ms", lambda: bench_frame_to_command_ms(params)),
         ("preview_realtime_factor", lambda: bench_preview_realtime_factor(params, (160, 120))),
