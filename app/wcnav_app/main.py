@@ -47,7 +47,8 @@ from .workers import ExecutionWorker, PreviewWorker
 log = logging.getLogger(__name__)
 DEFAULT_SCENARIO = "paper-static"
 RESOURCES = Path(__file__).resolve().parent / "resources"
-GUI_HZ = 30.0  # how often the views take the latest execution frame
+GUI_HZ = 15.0  # how often the views take the latest execution frame (the 3D view's target rate)
+PLOT_EVERY = 3  # the plots redraw every 3rd GUI frame (5 Hz): they get every tick, but need no video rate
 
 
 def prepare_application() -> None:
@@ -82,6 +83,17 @@ def load_world(source: str) -> Any:
     return load_scenario(source)
 
 
+def blind_drive_reason(sensor: str, drive: str) -> str:
+    """Why this sensor/drive pair may only run with the chair on blocks ('' when it may run): a real drive
+    with a sensor that does not see the real room (DESIGN.md, ``wcnav run --bench-test``)."""
+    real_drive = drive.partition(":")[0] in ("bridge", "whill")
+    live_sensor = sensor.partition(":")[0] == "freenect"
+    if real_drive and not live_sensor:
+        return (f"the real drive ({drive}) with a sensor that does not see the room ({sensor}) "
+                "needs the chair on blocks: tick 'bench test'")
+    return ""
+
+
 class StopKeyFilter(QObject):
     """Space and Esc stop the chair from anywhere in the application.
 
@@ -96,7 +108,7 @@ class StopKeyFilter(QObject):
     def eventFilter(self, obj: QObject, event: QEvent) -> bool:
         # Key events reach a QWindow first and then the focused widget: act on the widget delivery only,
         # where we know whether the user is typing into a field.
-        if event.type() == QEvent.Type.KeyPress and isinstance(event, QKeyEvent) and isinstance(obj, QWidget):
+        if event.type() == QEvent.Type.KeyPress and isinstance(event, QKeyEvent) and self._is_target(obj):
             key = event.key()
             if key in (Qt.Key.Key_Space, Qt.Key.Key_Escape):
                 running = self.window.model.state == RUNNING
@@ -105,6 +117,16 @@ class StopKeyFilter(QObject):
                         self.window.stop("Stop pressed (key)")
                     return True
         return False
+
+
+    @staticmethod
+    def _is_target(obj: QObject) -> bool:
+        if isinstance(obj, QWidget):
+            return True
+        # the 3D view is a native window of its own (not a widget): its keys come to it directly
+        from .view3d import GLViewWindow
+
+        return isinstance(obj, GLViewWindow)
 
 
 def _is_text_entry(w: QObject | None) -> bool:
@@ -127,6 +149,7 @@ class MainWindow(QMainWindow):
         self.preview_worker: PreviewWorker | None = None
         self.exec_worker: ExecutionWorker | None = None
         self.persist = True  # save the settings on close (not for --screenshot runs)
+        self._frames = 0
         self.setWindowTitle("wcnav — wheelchair navigation")
         self.setWindowIcon(app_icon())
         self.resize(QSize(1500, 950))
@@ -400,6 +423,10 @@ class MainWindow(QMainWindow):
         if not ok or self.exec_worker is not None:
             self.model.message.emit(f"Execute refused: {why or 'already executing'}")
             return None
+        blind = blind_drive_reason(self.model.sensor_spec, self.model.drive_spec)
+        if blind and not self.sources.bench_test.isChecked():
+            self._error(f"Execute refused: {blind}")
+            return None
         w = ExecutionWorker(self.model.scenario, self.model.params, self.model.target,
                             sensor=self.model.sensor_spec, drive=self.model.drive_spec, seed=self.seed,
                             realtime=self.realtime)
@@ -434,7 +461,8 @@ class MainWindow(QMainWindow):
         rows = w.drain_history()
         for tel in rows:
             self.plots.add_live(tel)
-        if rows:
+        self._frames += 1
+        if rows and (self._frames % PLOT_EVERY == 0 or not w.isRunning()):
             self.plots.redraw_live()
         tel = w.mailbox.take()
         if tel is not None:
@@ -580,7 +608,12 @@ def gui_main(scenario: str | None, preview: bool, screenshot: str | None, params
         window._pull_frame()
     if screenshot:
         _wait_for(app, lambda: False, 0.3)  # let layouts and GL settle
-        ok = window.grab().save(screenshot)
+        if window.view3d is not None:
+            from .view3d import grab_with_3d
+
+            ok = grab_with_3d(window, [window.view3d]).save(screenshot)
+        else:
+            ok = window.grab().save(screenshot)
         window.close()
         if not ok:
             print(f"wcnav gui: cannot write {screenshot}", file=sys.stderr)

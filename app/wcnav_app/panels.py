@@ -310,6 +310,11 @@ class QtSourcesPanel(QGroupBox):
         refresh.clicked.connect(self.refresh_ports)
         prow.addWidget(refresh)
         form.addRow("Port", prow)
+        self.bench_test = QCheckBox("Chair on blocks (bench test)")
+        self.bench_test.setObjectName("bench_test")
+        self.bench_test.setToolTip("A real drive with a sensor that does not see the room (simulated or replayed) "
+                                   "moves the wheels blind: allowed only with the chair on blocks")
+        form.addRow("", self.bench_test)
         for w in (self.sensor, self.drive):
             w.currentIndexChanged.connect(self._emit_sources)
         self.replay_path.editingFinished.connect(self._emit_sources)

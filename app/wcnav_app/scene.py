@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -139,15 +140,22 @@ def dvz_zone(params: Params, x: float, y: float, heading: float, speed: float) -
     c_x(V) = lambda V² + c_xmin, c_y = ratio_y c_x, c_z = ratio_z c_x, centred centre_ratio c_x ahead of
     the origin O, which sits origin_back behind the axle at origin_height (DVZ.md).
     """
-    from wcnav_core.dvz import zone_geometry
-
-    g = zone_geometry(params)
+    g = _zone_geometry(params)
     cx = float(g.c_x(abs(speed)))
     ahead = -float(g.origin_back) + float(g.centre_ratio) * cx
     c, s = math.cos(heading), math.sin(heading)
     e = Ellipsoid((x + ahead * c, y + ahead * s, float(g.origin_height)),
                   (cx, float(g.ratio_y) * cx, float(g.ratio_z) * cx), heading)
     return e, float(g.zone_height)
+
+
+@lru_cache(maxsize=4)
+def _zone_geometry(params: Params) -> Any:
+    """The resolved zone for these (immutable, hashable) parameters: resolving it searches the origin's
+    offset, far too slow to repeat at every frame of the 3D view."""
+    from wcnav_core.dvz import zone_geometry
+
+    return zone_geometry(params)
 
 
 def dvz_ellipsoid(params: Params, x: float, y: float, heading: float, speed: float) -> Ellipsoid:
@@ -170,14 +178,18 @@ def ellipsoid_mesh(e: Ellipsoid, rows: int = 12, cols: int = 24, z_clip: tuple[f
     v = v @ r.T + np.asarray(e.center)
     if z_clip is not None:
         v[:, 2] = np.clip(v[:, 2], z_clip[0], z_clip[1])
-    faces = []
-    for i in range(rows):
-        for j in range(cols):
-            j2 = (j + 1) % cols
-            p, q, r_, s_ = i * cols + j, i * cols + j2, (i + 1) * cols + j, (i + 1) * cols + j2
-            faces.append((p, r_, q))
-            faces.append((q, r_, s_))
-    return v, np.asarray(faces, dtype=np.int32)
+    return v, _sphere_faces(rows, cols)
+
+
+@lru_cache(maxsize=8)
+def _sphere_faces(rows: int, cols: int) -> np.ndarray:
+    """Triangles of a (rows + 1) x cols latitude-longitude grid (the same for every zone: computed once)."""
+    i, j = np.meshgrid(np.arange(rows), np.arange(cols), indexing="ij")
+    j2 = (j + 1) % cols
+    p, q, r, s = i * cols + j, i * cols + j2, (i + 1) * cols + j, (i + 1) * cols + j2
+    faces = np.stack([np.stack([p, r, q], -1), np.stack([q, r, s], -1)], axis=2).reshape(-1, 3).astype(np.int32)
+    faces.setflags(write=False)  # shared between calls
+    return faces
 
 
 def box_mesh(center: tuple[float, float, float], size: tuple[float, float, float], yaw: float) -> tuple[np.ndarray, np.ndarray]:

@@ -13,8 +13,11 @@ from typing import Any
 
 import numpy as np
 import pyqtgraph.opengl as gl
+from OpenGL import GL
+from pyqtgraph.opengl.GLViewWidget import GLViewMixin
 from PySide6.QtCore import Qt
-from PySide6.QtGui import QOffscreenSurface, QOpenGLContext, QVector3D
+from PySide6.QtGui import QImage, QOffscreenSurface, QOpenGLContext, QPainter, QVector3D
+from PySide6.QtOpenGL import QOpenGLWindow
 from PySide6.QtWidgets import QCheckBox, QHBoxLayout, QLabel, QPushButton, QVBoxLayout, QWidget
 
 from wcnav_core.config import Params
@@ -36,6 +39,18 @@ from .scene import (
 )
 
 MAX_CLOUD_POINTS = 30_000
+
+
+class GLViewWindow(GLViewMixin, QOpenGLWindow):
+    """pyqtgraph's 3D view as a native OpenGL window, embedded with ``QWidget.createWindowContainer``.
+
+    Why not ``GLViewWidget`` (a QOpenGLWidget): one QOpenGLWidget makes Qt compose the *whole* main window
+    through OpenGL at every frame; with Mesa's software rasteriser that costs far more than the 3D scene
+    itself. A native child window swaps only its own pixels and leaves the other widgets alone.
+    """
+
+    def devicePixelRatioF(self) -> float:  # the mixin asks a QWidget's question
+        return float(self.devicePixelRatio())
 
 
 def gl_available() -> bool:
@@ -89,21 +104,29 @@ class QtView3D(QWidget):
         self.info.setStyleSheet("color: gray;")
         bar.addWidget(self.info)
         lay.addLayout(bar)
-        self.view = gl.GLViewWidget()
+        self.view = GLViewWindow()
         self.view.setObjectName("view3d")
         self.view.setBackgroundColor((245, 245, 248))
-        lay.addWidget(self.view, 1)
+        self.container = QWidget.createWindowContainer(self.view, self)
+        self.container.setObjectName("view3d_container")
+        self.container.setMinimumSize(200, 150)
+        self.container.setFocusPolicy(Qt.FocusPolicy.ClickFocus)
+        lay.addWidget(self.container, 1)
 
         self.grid = gl.GLGridItem(color=(120, 120, 120, 120))
         self.view.addItem(self.grid)
         self.obstacle_items: list[gl.GLMeshItem] = []
         # flat colours with dark edges: software GL has no nice lighting, and flat reads better at a glance
-        self.chair = gl.GLMeshItem(color=(0.25, 0.45, 0.9, 0.85), smooth=False, shader=None, drawEdges=True,
-                                   edgeColor=(0.05, 0.1, 0.35, 1.0), glOptions="translucent")
-        self.zone = gl.GLMeshItem(color=(1.0, 0.6, 0.1, 0.18), smooth=True, shader=None, glOptions="translucent")
-        self.path = gl.GLLinePlotItem(width=3, antialias=True, mode="line_strip")
+        self.chair = gl.GLMeshItem(color=(0.25, 0.45, 0.9, 1.0), smooth=False, shader=None, drawEdges=True,
+                                   edgeColor=(0.05, 0.1, 0.35, 1.0), glOptions="opaque")
+        # one translucent layer: cull the far side of the zone so the chair inside keeps its colour
+        zone_gl = {GL.GL_DEPTH_TEST: True, GL.GL_BLEND: True, GL.GL_CULL_FACE: True,
+                   "glBlendFunc": (GL.GL_SRC_ALPHA, GL.GL_ONE_MINUS_SRC_ALPHA), "glDepthMask": (GL.GL_FALSE,)}
+        self.zone = gl.GLMeshItem(color=(1.0, 0.6, 0.1, 0.22), smooth=False, shader=None, glOptions=zone_gl)
+        # lines blend "translucent": pyqtgraph's default "additive" turns them white on a light background
+        self.path = gl.GLLinePlotItem(width=3, antialias=True, mode="line_strip", glOptions="translucent")
         self.cloud = gl.GLScatterPlotItem(size=3.0, pxMode=True, glOptions="opaque")  # additive blending washes out on a light background
-        self.fov = gl.GLLinePlotItem(width=1.5, mode="lines", color=(0.45, 0.1, 0.6, 0.9))
+        self.fov = gl.GLLinePlotItem(width=1.5, mode="lines", color=(0.45, 0.1, 0.6, 0.9), glOptions="translucent")
         self.blind = gl.GLMeshItem(color=(0.9, 0.1, 0.1, 0.25), glOptions="translucent", shader=None)
         for item in (self.chair, self.zone, self.path, self.cloud, self.fov, self.blind):
             self.view.addItem(item)
@@ -157,7 +180,8 @@ class QtView3D(QWidget):
             self.obstacle_items.append(item)
         room = getattr(scenario, "room", None) if scenario is not None else None
         if room is not None:  # walls as outlines: solid walls would hide the room from most viewpoints
-            item = gl.GLLinePlotItem(pos=_walls_outline(room), mode="lines", width=2, color=(0.3, 0.3, 0.35, 1.0))
+            item = gl.GLLinePlotItem(pos=_walls_outline(room), mode="lines", width=2, color=(0.3, 0.3, 0.35, 1.0),
+                                     glOptions="translucent")
             self.view.addItem(item)
             self.obstacle_items.append(item)
         if scenario is not None:
@@ -233,6 +257,35 @@ class QtView3D(QWidget):
 
     def mode_legend(self) -> str:
         return "  ".join(f"{m}" for m in MODE_COLORS)
+
+    def render_image(self) -> QImage:
+        """The 3D scene as an opaque image (the native window is not part of ``QWidget.grab``; translucent
+        items leave alpha < 1 in the framebuffer, which the screen ignores and an image must too)."""
+        if not self.view.isExposed() or not self.view.isValid():
+            return QImage()
+        # draw the current scene into the back buffer and read it back (what the next swap would show)
+        self.view.makeCurrent()
+        self.view.paintGL()
+        img = self.view.grabFramebuffer()
+        self.view.doneCurrent()
+        return img.convertToFormat(QImage.Format.Format_RGB32)
+
+
+def grab_with_3d(window: QWidget, views: list[QtView3D]) -> QImage:
+    """``window.grab()`` with the native 3D windows painted in where their containers are."""
+    img = window.grab().toImage()
+    painter = QPainter(img)
+    try:
+        for v in views:
+            if not v.container.isVisible():
+                continue
+            top_left = v.container.mapTo(window, v.container.rect().topLeft())
+            frame = v.render_image()
+            dpr = img.devicePixelRatio() or 1.0
+            painter.drawImage(top_left, frame.scaled(int(v.container.width() * dpr), int(v.container.height() * dpr)))
+    finally:
+        painter.end()
+    return img
 
 
 def _walls_outline(room: Any) -> np.ndarray:

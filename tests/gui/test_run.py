@@ -78,8 +78,9 @@ def test_a_failed_preview_does_not_allow_execute(window, qtbot, world_file: Path
 def test_cancel_stops_the_preview(window, qtbot) -> None:
     w = window.start_preview()
     assert w is not None and window.cancel_btn.isEnabled()
-    with qtbot.waitSignal(w.finished, timeout=PREVIEW_TIMEOUT_MS):
+    with qtbot.waitSignal(w.cancelled, timeout=PREVIEW_TIMEOUT_MS):
         qtbot.mouseClick(window.cancel_btn, Qt.MouseButton.LeftButton)
+    qtbot.waitUntil(lambda: window.preview_worker is None, timeout=PREVIEW_TIMEOUT_MS)
     assert window.model.preview is None
     assert not window.execute_btn.isEnabled()
     assert window.preview_btn.isEnabled()

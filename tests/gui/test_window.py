@@ -125,3 +125,22 @@ def test_a_broken_settings_file_warns_and_starts(qtbot, isolated_settings: Path,
     qtbot.addWidget(w)
     w.apply_settings(s)
     assert "settings ignored" in w.statusBar().currentMessage()
+
+
+def test_a_real_drive_with_a_simulated_sensor_needs_the_bench_test_box(window, qtbot) -> None:
+    from wcnav_app.main import blind_drive_reason
+
+    assert blind_drive_reason("sim:paper-static", "bridge:/dev/ttyUSB0")
+    assert blind_drive_reason("replay:/data/rec", "whill:/dev/ttyUSB0")
+    assert blind_drive_reason("freenect", "bridge:/dev/ttyUSB0") == ""
+    assert blind_drive_reason("sim:paper-static", "sim") == ""
+    # in the window: a preview in the simulated world does not let a real drive run blind
+    window.sources.drive.setCurrentIndex(window.sources.drive.findData("bridge"))
+    window.sources.port.setCurrentText("/dev/ttyUSB-test")
+    assert window.model.drive_spec == "bridge:/dev/ttyUSB-test"
+    with qtbot.waitSignal(window.model.previewChanged, timeout=120_000, check_params_cb=lambda p: p is not None):
+        window.start_preview()
+    assert window.execute_btn.isEnabled()  # the preview itself was fine
+    assert window.execute() is None
+    assert "bench test" in window.statusBar().currentMessage()
+    assert window.model.state != "running"
