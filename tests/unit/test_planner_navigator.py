@@ -11,8 +11,8 @@ import pytest
 from wcnav_core.config import Params
 from wcnav_core.navigator import Navigator
 from wcnav_core.planner import NO_ROUTE_REASON, FloorPlanError, PlanningNavigator
-from wcnav_core.planner.planning_navigator import hard_radius
-from wcnav_core.types import Mode, Observation, Pose
+from wcnav_core.planner.planning_navigator import RECOVERY_REASON, hard_radius
+from wcnav_core.types import Mode, Observation, Pose, WheelCommand
 
 PARAMS = Params().with_sections({"wheelchair": {"height": 1.0}, "dvz": {"zone_height": 1.0}})
 DT = 1.0 / PARAMS.supervisor.control_hz
@@ -130,3 +130,46 @@ def test_fault_latches_through_the_inner_navigator() -> None:
 def test_bad_floor_plan_path_is_one_line_error(tmp_path: Path) -> None:
     with pytest.raises(FloorPlanError, match="no such file"):
         PlanningNavigator(PARAMS, floor_plan=tmp_path / "nope.yaml")
+
+
+class StalledNavigator(Navigator):
+    """The real Navigator (memory, supervisor, limits) whose command is always a stop: the reactive layer
+    held still by its zone, as in a dead end."""
+
+    def step(self, observation, pose, target, t):  # type: ignore[no-untyped-def]
+        super().step(observation, pose, target, t)
+        self.supervisor.output((0.0, 0.0), 1.0)
+        return WheelCommand.stop("no free way: the zone leaves no motion")
+
+
+def run_stalled(points: np.ndarray, target: tuple[float, float], seconds: float) -> list[WheelCommand]:
+    nav = PlanningNavigator(PARAMS, inner=StalledNavigator(PARAMS))
+    pose = Pose(0.0, 0.0, 0.0)
+    out, t = [], 0.0
+    while t < seconds:
+        out.append(nav.step(Observation(points=points, stamp=round(t, 1)), pose, target, t))
+        t += DT
+    return out
+
+
+def test_stuck_with_the_route_behind_turns_on_the_spot_towards_it() -> None:
+    cmds = run_stalled(wall(1.2, -1.5, 1.5), (-3.0, 1.0), 5.0)  # a wall ahead, the target behind on the left
+    stuck_ticks = int(PlanningNavigator(PARAMS).planner.stuck_s / DT)
+    assert all(c.is_stop for c in cmds[: stuck_ticks - 1])  # the inner navigator's stop, untouched at first
+    turns = [c for c in cmds if c.reason == RECOVERY_REASON]
+    assert turns, "no recovery turn"
+    assert all(c.v_right > 0 > c.v_left and math.isclose(c.v_right, -c.v_left) for c in turns)  # on the spot, left
+    wc = PARAMS.wheelchair
+    for a, b in zip(turns, turns[1:]):  # within the acceleration limit
+        assert abs(b.v_right - a.v_right) <= wc.max_accel * DT + 1e-9
+
+
+def test_no_recovery_turn_when_the_turn_would_touch_something() -> None:
+    """A wall 0.1 m beside the body on each side: turning on the spot would swing the corners into it."""
+    hw = PARAMS.wheelchair.width / 2
+    pts = np.vstack([
+        np.stack([np.linspace(-0.6, 1.0, 40), np.full(40, hw + 0.1), np.full(40, 0.5)], -1),
+        np.stack([np.linspace(-0.6, 1.0, 40), np.full(40, -hw - 0.1), np.full(40, 0.5)], -1),
+    ])
+    cmds = run_stalled(pts, (-3.0, 0.5), 5.0)
+    assert all(c.reason != RECOVERY_REASON and c.is_stop for c in cmds)
