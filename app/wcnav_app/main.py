@@ -212,6 +212,7 @@ class MainWindow(QMainWindow):
         model.previewChanged.connect(self._on_preview)
         model.message.connect(lambda text: self.statusBar().showMessage(text, 10_000))
         model.telemetryChanged.connect(self._on_telemetry)
+        model.sourcesChanged.connect(self._on_sources)
         self.key_filter = StopKeyFilter(self)
         QApplication.instance().installEventFilter(self.key_filter)  # type: ignore[union-attr]
         self.frame_timer = QTimer(self)
@@ -356,12 +357,15 @@ class MainWindow(QMainWindow):
         if self.model.scenario is None:
             self._error("Choose a world (scenario) first")
             return None
-        if not self.model.sensor_spec.startswith("sim"):
-            self._error("Preview on a live sensor's obstacle memory is not available in this build: "
-                        "choose the simulated Kinect")
+        spec = self.model.sensor_spec
+        if spec.partition(":")[0] == "replay" and not spec.partition(":")[2]:
+            self._error("Replay: give the recording's path")
             return None
         w = PreviewWorker(self.model.scenario, self.model.params, self.model.fingerprint(), seed=self.seed)
+        w.world.connect(self.model.show_world)
         w.progressed.connect(lambda f: self.progress.setValue(int(100 * f)))
+        if not spec.startswith("sim"):
+            self.verdict.setText(f"Looking at what {spec} sees…")
         w.done.connect(self._on_preview_done)
         w.failed.connect(lambda msg: self._error(f"Preview failed: {msg}"))
         w.cancelled.connect(lambda: self.model.message.emit("Preview cancelled"))
@@ -501,6 +505,11 @@ class MainWindow(QMainWindow):
         text = {IDLE: "idle", RUNNING: "EXECUTING", LATCHED: "STOPPED (Re-arm)"}.get(state, state)
         self.state_label.setText(text)
         self.state_label.setStyleSheet("color: #c62828; font-weight: bold;" if state == LATCHED else "")
+
+    def _on_sources(self, sensor: str, _drive: str) -> None:
+        # back to the simulated Kinect after a live snapshot: show the chosen world again
+        if sensor.startswith("sim") and self.model.live_world and self.model.world_source:
+            self.load_scenario(self.model.world_source)
 
     def _on_telemetry(self, tel: Telemetry) -> None:
         self.mode_label.setText(f"Mode: {tel.mode}")

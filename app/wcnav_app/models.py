@@ -66,6 +66,7 @@ class SessionModel(QObject):
         super().__init__(parent)
         self.params: Params = params if params is not None else Params()
         self.scenario: Any = None
+        self.live_world = False  # the shown world is a live sensor's snapshot
         self.world_source: str = ""
         self._world_rev = 0
         self.target: tuple[float, float] = (0.0, 0.0)
@@ -89,6 +90,7 @@ class SessionModel(QObject):
     def set_scenario(self, source: str, scenario: Any, params: Params | None = None) -> None:
         """Switch the world; the target and (when given) the parameters follow the scenario."""
         self.scenario = scenario
+        self.live_world = False
         self.world_source = source
         self._world_rev += 1
         self.scenarioChanged.emit(scenario)
@@ -97,6 +99,13 @@ class SessionModel(QObject):
         if scenario is not None:
             self.set_target(float(scenario.target.x), float(scenario.target.y))
         self._update_gate()
+
+    def show_world(self, scenario: Any) -> None:
+        """Show a world built from a live sensor's snapshot. It is not a new world for the gating: for a live
+        sensor the world is the sensor itself (part of the fingerprint), and the preview was made for it."""
+        self.scenario = scenario
+        self.live_world = True
+        self.scenarioChanged.emit(scenario)
 
     def set_target(self, x: float, y: float) -> None:
         if not (math.isfinite(x) and math.isfinite(y)):

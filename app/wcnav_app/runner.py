@@ -69,8 +69,64 @@ def one_line(e: BaseException) -> str:
 
 
 # --------------------------------------------------------------------------- preview
+SNAPSHOT_CELL_M = 0.15  # obstacle columns of the live snapshot world [m]
+SNAPSHOT_MAX_COLUMNS = 600  # the nearest ones are kept (the simulated Kinect raycasts each)
+
+
+def snapshot_world(sensor: str, params: Params, target: tuple[float, float], *, frames: int = 10,
+                   timeout_s: float = 4.0) -> Any:
+    """What a live sensor sees now, as a world to preview in (DESIGN.md, "Safety rules").
+
+    Reads up to ``frames`` valid frames, runs the chair's own perception on each (floor and body removed,
+    wheelchair frame) and turns the obstacle points into vertical boxes on a 0.15 m grid, each from the
+    lowest to the highest point of its column (so a table top stays a suspended obstacle). The chair stands
+    at the origin facing +x: the odometry frame in which a live target is given.
+    """
+    from wcnav_core.perception.pipeline import Perception
+    from wcnav_core.scenario import Obstacle, Scenario, Target
+    from wcnav_core.sensors.base import open_source
+    from wcnav_core.types import Pose
+
+    source = open_source(sensor, params)
+    pts: list[np.ndarray] = []
+    try:
+        source.start()
+        perception = Perception(params)
+        t_end = time.monotonic() + timeout_s
+        while len(pts) < frames and time.monotonic() < t_end and not source.ended:
+            frame = source.read(0.2)
+            if frame is None:
+                continue
+            obs = perception.fast(frame)
+            if not obs.blind and len(obs.points):
+                pts.append(np.asarray(obs.points, dtype=np.float64))
+    finally:
+        source.close()
+    if not pts:
+        raise RuntimeError(f"{sensor}: no valid frame to preview on (is the sensor connected and seeing the room?)")
+    cloud = np.vstack(pts)
+    cells = np.floor(cloud[:, :2] / SNAPSHOT_CELL_M).astype(np.int64)
+    keys, inverse = np.unique(cells, axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    zmin = np.full(len(keys), np.inf)
+    zmax = np.full(len(keys), -np.inf)
+    np.minimum.at(zmin, inverse, cloud[:, 2])
+    np.maximum.at(zmax, inverse, cloud[:, 2])
+    centres = (keys + 0.5) * SNAPSHOT_CELL_M
+    order = np.argsort(np.hypot(centres[:, 0], centres[:, 1]))[:SNAPSHOT_MAX_COLUMNS]
+    obstacles = []
+    for k in order:
+        lo, hi = max(float(zmin[k]), 0.0), max(float(zmax[k]), float(zmin[k]) + 0.05)
+        obstacles.append(Obstacle("box", (float(centres[k, 0]), float(centres[k, 1]), (lo + hi) / 2),
+                                  (SNAPSHOT_CELL_M, SNAPSHOT_CELL_M, hi - lo), name=f"seen {len(obstacles)}"))
+    return Scenario(name="live snapshot", description=f"what {sensor} saw ({len(pts)} frames)", duration_s=120.0,
+                    start=Pose(0.0, 0.0, 0.0), target=Target(float(target[0]), float(target[1])),
+                    obstacles=tuple(obstacles), source=f"live:{sensor}")
+
+
 def preview_main(conn: Any, cancel: Any, spec: RunSpec) -> None:
-    """Run ``simulate`` and send its progress and result."""
+    """Run ``simulate`` and send its progress and result. With a live sensor, first build the world from
+    what it sees now and send it (``("world", Scenario)``)."""
     last = [-1]
 
     def progress(frac: float) -> None:
@@ -82,7 +138,11 @@ def preview_main(conn: Any, cancel: Any, spec: RunSpec) -> None:
     try:
         from wcnav_core.sim.loop import simulate
 
-        result = simulate(spec.scenario, spec.params, seed=spec.seed, resolution=spec.resolution,
+        scenario = spec.scenario
+        if spec.sensor.partition(":")[0] != "sim":
+            scenario = snapshot_world(spec.sensor, spec.params, spec.target)
+            conn.send(("world", scenario))
+        result = simulate(scenario, spec.params, seed=spec.seed, resolution=spec.resolution,
                           sensor_hz=spec.sensor_hz, progress=progress, cancel=cancel.is_set, target=spec.target)
         conn.send(("cancelled",) if cancel.is_set() else ("result", result))
     except (BrokenPipeError, EOFError):

@@ -69,13 +69,14 @@ class PreviewWorker(QThread):
     done = Signal(object)  # Preview
     failed = Signal(str)  # one line
     cancelled = Signal()
+    world = Signal(object)  # the world a live sensor's snapshot made (before ``done``)
 
     def __init__(self, scenario: Any, params: Params, fingerprint: Fingerprint, *, seed: int = 0,
                  resolution: tuple[int, int] = (160, 120), sensor_hz: float = 10.0) -> None:
         super().__init__()
         self.fingerprint = fingerprint
-        self.spec = RunSpec(scenario, params, fingerprint.target, seed=seed, resolution=resolution,
-                            sensor_hz=sensor_hz)
+        self.spec = RunSpec(scenario, params, fingerprint.target, sensor=fingerprint.sensor, seed=seed,
+                            resolution=resolution, sensor_hz=sensor_hz)
         ctx = mp_context()
         self._cancel = ctx.Event()
 
@@ -105,6 +106,8 @@ class PreviewWorker(QThread):
                 kind = msg[0]
                 if kind == "progress":
                     self.progressed.emit(msg[1])
+                elif kind == "world":
+                    self.world.emit(msg[1])
                 elif kind == "result":
                     self.done.emit(Preview(msg[1], self.fingerprint))
                     return

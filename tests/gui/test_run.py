@@ -157,3 +157,39 @@ def test_a_source_that_cannot_start_is_a_fault_message(qtbot, world_file: Path) 
     outcome, reason, fault = sig.args
     assert outcome == "stopped" and fault
     assert "\n" not in reason and reason
+
+
+REPLAY = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "depth" / "fakenect_nyu"
+
+
+@pytest.mark.skipif(not REPLAY.is_dir(), reason="the shared fakenect recording is not here")
+def test_a_live_sensor_previews_what_it_sees_and_its_end_is_a_fault(window, qtbot) -> None:
+    """Replay stands in for the Kinect: the preview runs on a world made from its frames, and when the
+    recording ends during execution the sensor goes stale: the chair stops and the window says why."""
+    window.sources.sensor.setCurrentIndex(window.sources.sensor.findData("replay"))
+    window.sources.replay_path.setText(str(REPLAY))
+    window.sources.replay_path.editingFinished.emit()
+    assert window.model.sensor_spec == f"replay:{REPLAY}"
+    window.model.set_target(0.3, 0.0)  # a short run in the odometry frame (x forward)
+    with qtbot.waitSignal(window.model.previewChanged, timeout=PREVIEW_TIMEOUT_MS,
+                          check_params_cb=lambda p: p is not None):
+        qtbot.mouseClick(window.preview_btn, Qt.MouseButton.LeftButton)
+    qtbot.waitUntil(lambda: window.preview_worker is None, timeout=PREVIEW_TIMEOUT_MS)
+    world = window.model.scenario
+    assert world.name == "live snapshot" and len(world.obstacles) > 10  # the basement's walls and things
+    p = window.model.preview
+    assert p.fingerprint.sensor == f"replay:{REPLAY}"
+    if not p.safe:  # the recorded room blocks this target: then Execute must stay greyed out
+        assert not window.execute_btn.isEnabled()
+        return
+    assert window.execute_btn.isEnabled()
+    with qtbot.waitSignal(window.model.executionChanged, timeout=PREVIEW_TIMEOUT_MS,
+                          check_params_cb=lambda state, _r: state != RUNNING):
+        window.execute()
+    qtbot.waitUntil(lambda: window.exec_worker is None, timeout=PREVIEW_TIMEOUT_MS)
+    if window.model.state == IDLE:  # the target was reached before the recording ran out
+        assert window.model.reason == "Target reached"
+    else:  # the recording ended: a stale sensor is a fault, the chair stopped and waits for Re-arm
+        assert window.model.state == LATCHED
+        assert "sensor" in window.model.reason
+        assert window.rearm_btn.isEnabled()
