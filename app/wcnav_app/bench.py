@@ -4,7 +4,8 @@
 
 * ``gui_block_ms_preview`` / ``gui_block_ms_execute``: the longest time the GUI thread was busy (a 5 ms
   timer's lateness) while a preview ran and while a simulated execution streamed clouds, poses and speeds
-  at the real control rate. Target: ≤ 50 ms.
+  at the real control rate. Target: ≤ 50 ms. ``gui_block_ms_idle`` is the same meter with nothing running:
+  the machine's own scheduling noise (large on a loaded machine; compare against it).
 * ``view3d_fps_30k``: frames per second of the 3D view when every frame brings a new 30,000-point cloud
   (upload included), under Mesa's software OpenGL. Target: ≥ 15. Needs an X display (run it under
   ``xvfb-run``); skipped on the offscreen platform, which has no OpenGL widgets.
@@ -80,11 +81,17 @@ def bench_blocking(app: Any, scenario: str, execute_s: float) -> dict[str, Any]:
     w.show()
     _spin(app, lambda: False, 0.5)
     meter = BlockMeter()
+    # the machine's own noise first: the same meter with the window idle (a loaded machine shows up here)
+    meter.start()
+    _spin(app, lambda: False, 3.0)
+    idle = meter.stop()
     meter.start()
     w.start_preview()
     _spin(app, lambda: w.preview_worker is None, 300)
     preview = meter.stop()
-    out: dict[str, Any] = {"gui_block_ms_preview": round(preview["max"], 1), "gui_block_p99_ms_preview": round(preview["p99"], 1)}
+    out: dict[str, Any] = {"gui_block_ms_idle": round(idle["max"], 1), "gui_block_p99_ms_idle": round(idle["p99"], 1),
+                           "gui_block_ms_preview": round(preview["max"], 1),
+                           "gui_block_p99_ms_preview": round(preview["p99"], 1)}
     if w.execute() is not None:
         meter.start()
         _spin(app, lambda: w.model.telemetry.t >= execute_s or w.exec_worker is None, execute_s * 3 + 30)
@@ -188,10 +195,12 @@ def main(argv: list[str] | None = None) -> int:
 
     prepare_application()
     app = QApplication.instance() or QApplication(sys.argv[:1])
-    results: dict[str, Any] = {"platform": app.platformName()}
+    results: dict[str, Any] = {"platform": app.platformName(), "load_avg_1min_start": round(os.getloadavg()[0], 2),
+                               "cpus": os.cpu_count()}
     results |= bench_blocking(app, args.scenario, args.execute_s)
     results |= bench_fps(app)
     results |= bench_memory(app, args.minutes, args.scenario)
+    results["load_avg_1min_end"] = round(os.getloadavg()[0], 2)
     for k, v in results.items():
         print(f"{k:32s} {v}")
     if args.json:

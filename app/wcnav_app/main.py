@@ -597,6 +597,13 @@ def gui_main(scenario: str | None, preview: bool, screenshot: str | None, params
     if profile and not window.load_profile(profile):
         print(f"wcnav gui: {window.statusBar().currentMessage()}", file=sys.stderr)
         return 2
+    if not profile and screenshot is None and params == Params() and settings.last_profile:
+        # the last session's profile, unless this run was given parameters; a profile that has gone or
+        # broken since is a warning, never a reason not to start
+        if Path(settings.last_profile).is_file():
+            window.load_profile(settings.last_profile)
+        else:
+            window.model.message.emit(f"last profile {settings.last_profile} is gone; using the defaults")
     source = scenario or settings.last_scenario or DEFAULT_SCENARIO
     if not window.load_scenario(source):
         if scenario:  # the user named it: a clear error

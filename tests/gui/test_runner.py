@@ -1,0 +1,59 @@
+"""The child-process side (no Qt): a Stop, and a GUI that disappears, both end the loop."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from wcnav_app.runner import RunSpec, Telemetry, execute_main
+from wcnav_app.workers import mp_context
+
+from wcnav_core.config import Params
+from wcnav_core.scenario import load_scenario
+
+
+def _start(world_file: Path, realtime: float = 1.0):
+    s = load_scenario(world_file)
+    ctx = mp_context()
+    parent, child = ctx.Pipe(duplex=False)
+    stop, hold, ticks = ctx.Event(), ctx.Event(), ctx.RawValue("l", 0)
+    spec = RunSpec(s, s.params(Params()), (2.0, 0.0), realtime=realtime)
+    proc = ctx.Process(target=execute_main, args=(child, stop, hold, ticks, spec), daemon=True)
+    proc.start()
+    child.close()
+    # keep every shared object referenced until the child has them (start() drops its own references)
+    return proc, parent, stop, ticks, hold
+
+
+def _first_ticks(parent) -> list[Telemetry]:
+    while True:
+        assert parent.poll(60), "no message from the execution child"
+        msg = parent.recv()
+        if msg[0] == "ticks":
+            return msg[1]
+
+
+def test_the_child_stops_at_the_flag_and_says_when(world_file: Path) -> None:
+    proc, parent, stop, ticks, _hold = _start(world_file)
+    rows = _first_ticks(parent)
+    assert rows and isinstance(rows[0], Telemetry)
+    at_press = ticks.value
+    stop.set()
+    while True:
+        assert parent.poll(30)
+        msg = parent.recv()
+        if msg[0] == "ended":
+            break
+    _, outcome, _reason, fault, stop_tick = msg
+    assert outcome == "stopped" and fault
+    assert stop_tick - at_press <= 1  # no control tick began after the Stop
+    proc.join(10)
+    assert proc.exitcode == 0
+
+
+def test_the_child_ends_when_the_gui_goes_away(world_file: Path) -> None:
+    proc, parent, _stop, _ticks, _hold = _start(world_file)
+    _first_ticks(parent)
+    parent.close()  # the GUI's end of the pipe is gone, as when the GUI process dies
+    proc.join(30)
+    assert not proc.is_alive()
+    assert proc.exitcode == 0
