@@ -97,6 +97,7 @@ class ObstacleMemory:
         self._nz = math.ceil(3.0 / self.voxel) + 1
         self._n_xy = 2 * self._half
         self._scratch = np.full(self._n_xy * self._n_xy * self._nz, -1, dtype=np.int32)
+        self._near = np.full(self._scratch.size, np.inf, dtype=np.float32)  # per cell: the nearest squared range [m²]
         self.clear()
 
     def __len__(self) -> int:
@@ -162,7 +163,15 @@ class ObstacleMemory:
         cell, inside = self._cells(idx, pose)
         if not inside.all():
             idx, world, cell, lab = idx[inside], world[inside], cell[inside], lab[inside]
-        # one point per cell: the last writer of each cell wins (scatter, gather, compare)
+        # one point per cell: the one nearest the chair (a corner stays where it was seen, not up to
+        # a voxel diagonal away from it), then among equals the last writer (scatter, gather, compare)
+        near = self._near
+        dx, dy = world[:, 0] - pose.x, world[:, 1] - pose.y
+        r2 = (dx * dx + dy * dy).astype(np.float32)
+        np.minimum.at(near, cell, r2)
+        nearest = r2 <= near[cell]
+        near[cell] = np.inf
+        idx, world, cell, lab = idx[nearest], world[nearest], cell[nearest], lab[nearest]
         g = self._scratch
         order = np.arange(cell.size, dtype=np.int32)
         g[cell] = order
@@ -197,3 +206,90 @@ class ObstacleMemory:
             return body, self.labels
         alive |= box_distance(body, self.wheelchair) <= self.params.memory_keep_near
         return body[alive], self.labels[alive]
+
+
+class SeenArea:
+    """Which floor cells (world frame, ``cell`` [m]) the chair knows: inside the sensor's view in some
+    frame, or under its own body at some step. The sensor looks only ahead (57°), so a turn sweeps
+    the body's sides over floor that may never have been seen (a box passed on the right, out of
+    view, was hit by the front corner when the chair turned right): motion must stay over known
+    floor. A dense grid ``size`` [m] square, re-centred on the chair when it nears an edge."""
+
+    def __init__(self, sensor: SensorParams, wheelchair: WheelchairParams, cell: float = 0.1, size: float = 24.0) -> None:
+        self.cell = cell
+        self.n = round(size / cell)
+        self.known = np.zeros((self.n, self.n), dtype=bool)
+        self.origin: tuple[int, int] | None = None  # world cell index of known[0, 0]
+        self.wheelchair = wheelchair
+        # the view's floor cells in the body frame: where the sensor sees the column above the floor
+        # at 0.05, 0.3 or 0.6 m (pitched down from 0.9 m it sees the floor only from ~1.4 m ahead;
+        # the band nearer is seen at mid height, and was seen lower down from farther away)
+        xs = np.arange(0.0, sensor.max_range + 1.0, 0.5 * cell)
+        ys = np.arange(-sensor.max_range, sensor.max_range, 0.5 * cell)
+        gx, gy = np.meshgrid(xs, ys)
+        flat = np.stack([gx.ravel(), gy.ravel()], axis=1)
+        view = sensor_view(sensor)
+        seen = np.zeros(len(flat), dtype=bool)
+        for z in (0.05, 0.3, 0.6):
+            seen |= view(np.column_stack([flat, np.full(len(flat), z)]))
+        self._view = flat[seen]
+        # the body's footprint, and the circle it sweeps turning on the spot (known at the start)
+        bx = np.arange(-wheelchair.axle_from_rear, wheelchair.front + 1e-9, 0.5 * cell)
+        by = np.arange(-0.5 * wheelchair.width, 0.5 * wheelchair.width + 1e-9, 0.5 * cell)
+        fx, fy = np.meshgrid(bx, by)
+        self._body = np.stack([fx.ravel(), fy.ravel()], axis=1)
+        r = math.hypot(max(wheelchair.front, wheelchair.axle_from_rear), 0.5 * wheelchair.width) + 0.1
+        cx, cy = np.meshgrid(np.arange(-r, r, 0.5 * cell), np.arange(-r, r, 0.5 * cell))
+        disc = np.stack([cx.ravel(), cy.ravel()], axis=1)
+        self._disc = disc[np.hypot(disc[:, 0], disc[:, 1]) <= r]
+
+    def clear(self) -> None:
+        self.known[:] = False
+        self.origin = None
+
+    def _recentre(self, pose: Pose) -> None:
+        ci, cj = math.floor(pose.x / self.cell), math.floor(pose.y / self.cell)
+        if self.origin is None:
+            self.origin = (ci - self.n // 2, cj - self.n // 2)
+            return
+        oi, oj = self.origin
+        margin = self.n // 4
+        if margin <= ci - oi < self.n - margin and margin <= cj - oj < self.n - margin:
+            return
+        new = (ci - self.n // 2, cj - self.n // 2)
+        di, dj = new[0] - oi, new[1] - oj
+        out = np.zeros_like(self.known)
+        src = self.known[max(di, 0):self.n + min(di, 0), max(dj, 0):self.n + min(dj, 0)]
+        out[max(-di, 0):max(-di, 0) + src.shape[0], max(-dj, 0):max(-dj, 0) + src.shape[1]] = src
+        self.known, self.origin = out, new
+
+    def _index(self, world_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        assert self.origin is not None
+        i = np.floor(world_xy[:, 0] / self.cell).astype(np.intp) - self.origin[0]
+        j = np.floor(world_xy[:, 1] / self.cell).astype(np.intp) - self.origin[1]
+        ok = (i >= 0) & (i < self.n) & (j >= 0) & (j < self.n)
+        return i, j, ok
+
+    def _mark(self, body_xy: np.ndarray, pose: Pose) -> None:
+        c, s = math.cos(pose.heading), math.sin(pose.heading)
+        w = np.stack([pose.x + c * body_xy[:, 0] - s * body_xy[:, 1], pose.y + s * body_xy[:, 0] + c * body_xy[:, 1]], axis=1)
+        i, j, ok = self._index(w)
+        self.known[i[ok], j[ok]] = True
+
+    def update(self, pose: Pose, new_frame: bool) -> None:
+        """Mark the body's footprint at ``pose`` (and, for a new frame, the view) as known; the
+        first call also marks the circle the body sweeps turning on the spot (the start is clear)."""
+        first = self.origin is None
+        self._recentre(pose)
+        if first:
+            self._mark(self._disc, pose)
+        self._mark(self._body, pose)
+        if new_frame:
+            self._mark(self._view, pose)
+
+    def all_known(self, world_xy: np.ndarray) -> bool:
+        """Whether every floor point (N, 2, world frame) lies in a known cell."""
+        if self.origin is None:
+            return False
+        i, j, ok = self._index(world_xy)
+        return bool(ok.all() and self.known[i, j].all())

@@ -18,7 +18,7 @@ from . import dvz
 from .config import Params, SupervisorParams, WheelchairParams
 from .flc import FuzzyGoalTracker
 from .kinematics import body_to_wheels, wheels_to_body, wrap_angle
-from .memory import ObstacleMemory, sensor_view
+from .memory import ObstacleMemory, SeenArea, sensor_view
 from .supervisor import Supervisor, swept_footprint_blocked, turn_room_blocked
 from .types import Mode, Observation, Pose, Track, WheelCommand
 
@@ -94,12 +94,14 @@ def free_distances(points_body: np.ndarray, directions: np.ndarray, wc: Wheelcha
 
 
 def free_heading(points_body: np.ndarray, phi_goal: float, d_goal: float, phi_prev: float | None,
-                 wc: WheelchairParams, spv: SupervisorParams, n_dirs: int = 120) -> float:
+                 wc: WheelchairParams, spv: SupervisorParams, n_dirs: int = 120, side: int = 0) -> float:
     """The heading [rad, relative to the chair] the FLC aims along: the goal's bearing ``phi_goal``
     when a straight run towards it is free for min(gap_lookahead, d_goal - 0.3 m) [m]; otherwise the
     free heading that minimises |psi - phi_goal| + gap_hysteresis |psi - phi_prev| (so the chair does
     not dither between the two sides of an obstacle); when no heading is free that far, the one with
-    the longest free run. Points are the obstacle points (N, 3) in the wheelchair frame."""
+    the longest free run. ``side`` (+1 left, -1 right) makes headings on the other side cost an extra
+    pi (a turn on the spot, once begun, goes on the same way). Points are the obstacle points (N, 3)
+    in the wheelchair frame."""
     need = min(spv.gap_lookahead, max(d_goal - 0.3, 0.2))
     reach = need + wc.front + 0.5 * wc.width + spv.gap_margin + 0.5
     goal = free_distances(points_body, np.array([phi_goal]), wc, spv.gap_margin, reach)[0]
@@ -108,12 +110,13 @@ def free_heading(points_body: np.ndarray, phi_goal: float, d_goal: float, phi_pr
     dirs = -math.pi + np.arange(n_dirs) * (2.0 * math.pi / n_dirs)
     free = free_distances(points_body, dirs, wc, spv.gap_margin, reach)
     ok = free >= need
+    wrong_side = (dirs * side < -0.05) if side else np.zeros(n_dirs, dtype=bool)
     if not ok.any():
-        best = float(np.max(free))
-        cand = free >= best - 1e-9
+        best = float(np.max(np.where(wrong_side, -1.0, free))) if not wrong_side.all() else float(np.max(free))
+        cand = (free >= best - 1e-9) & (~wrong_side | wrong_side.all())
         dev = np.abs(np.angle(np.exp(1j * (dirs - phi_goal))))
         return float(dirs[cand][np.argmin(dev[cand])])
-    cost = np.abs(np.angle(np.exp(1j * (dirs - phi_goal))))
+    cost = np.abs(np.angle(np.exp(1j * (dirs - phi_goal)))) + np.where(wrong_side, math.pi, 0.0)
     if phi_prev is not None:
         cost = cost + spv.gap_hysteresis * np.abs(np.angle(np.exp(1j * (dirs - phi_prev))))
     cost = np.where(ok, cost, np.inf)
@@ -131,6 +134,13 @@ class Navigator:
         self.flc = FuzzyGoalTracker(params.flc)
         self.memory = ObstacleMemory(params.dvz, params.wheelchair)
         self.visible = sensor_view(params.sensor)
+        self.seen = SeenArea(params.sensor, params.wheelchair)
+        wc = params.wheelchair
+        xs = np.arange(-wc.axle_from_rear, wc.front + 1e-9, 0.05)
+        ys = np.arange(-0.5 * wc.width, 0.5 * wc.width + 1e-9, 0.05)
+        self._outline = np.concatenate([  # the body's outline, points 5 cm apart (wheelchair frame)
+            np.column_stack([xs, np.full_like(xs, ys[0])]), np.column_stack([xs, np.full_like(xs, ys[-1])]),
+            np.column_stack([np.full_like(ys, xs[0]), ys]), np.column_stack([np.full_like(ys, xs[-1]), ys])])
         self.supervisor = Supervisor(params)
         self.keep_arrays = keep_arrays
         self.route: list[tuple[float, float]] = []
@@ -147,6 +157,7 @@ class Navigator:
         self._tie = 0
         self._blocked_since: float | None = None
         self._heading_world: float | None = None
+        self._turn_side = 0  # the side of a turn on the spot in progress (+1 left, -1 right)
         self.last = StepInfo(Mode.STOP, 0.0, self.geometry.c_xmin, 0.0, 0.0, 0.0, "", "not started")
 
     # -- operator actions ----------------------------------------------------------------------
@@ -222,6 +233,7 @@ class Navigator:
                 labels = obs.labels if (obs.labels is not None and obs.tracks) else None
                 self.memory.update(obs.points, pose, t, self.visible, labels)
                 self._tracks = obs.tracks if labels is not None else ()
+        self.seen.update(pose, new_frame and not obs.blind)
         t1 = tick()
         pts, lab = self.memory.points_and_labels(pose, t)
         geo = self.geometry
@@ -251,7 +263,9 @@ class Navigator:
         d = math.hypot(gx - pose.x, gy - pose.y)
         phi_goal = wrap_angle(math.atan2(gy - pose.y, gx - pose.x) - pose.heading)
         prev = None if self._heading_world is None else wrap_angle(self._heading_world - pose.heading)
-        phi = free_heading(pts, phi_goal, d, prev, wc, spv)
+        if v_prev > 0.1:
+            self._turn_side = 0  # driving on again: a later turn on the spot chooses afresh
+        phi = free_heading(pts, phi_goal, d, prev, wc, spv, side=self._turn_side)
         self._heading_world = wrap_angle(pose.heading + phi)
         vl_nom, vr_nom = self.flc.wheel_speeds(d, phi)
         v_nom, w_nom = wheels_to_body(vl_nom, vr_nom, wc.wheelbase)
@@ -296,7 +310,8 @@ class Navigator:
             v_l, w_l = wheels_to_body(lim[0], lim[1], wc.wheelbase)
             horizon = max(spv.check_horizon_s, max(v_l, 0.0) / wc.max_decel + dt)
             if not swept_footprint_blocked(v_l, w_l, guard, wc, horizon, spv.safety_margin) and \
-                    not turn_room_blocked(v_l, w_l, guard, wc, horizon, spv.safety_margin):
+                    not turn_room_blocked(v_l, w_l, guard, wc, horizon, spv.safety_margin) and \
+                    (v_l < _V_STOPPED or self._over_known_floor(v_l, w_l, pose, horizon)):
                 chosen = (v_l, w_l, why)
                 break
         if chosen is None or (mode != Mode.FLC and chosen[0] < _V_STOPPED and abs(chosen[1]) < 0.05):
@@ -307,6 +322,8 @@ class Navigator:
             self._record_times(t0, t1, t2, t3, t4)
             return cmd
         v_l, w_l, reason = chosen
+        if v_l < _V_STOPPED and abs(w_l) >= 0.05 and self._turn_side == 0:
+            self._turn_side = 1 if w_l > 0.0 else -1
         if abs(v_l) >= _V_STOPPED or abs(w_l) >= 0.05:
             self._blocked_since = None
         out_l, out_r = sup.output(body_to_wheels(v_l, w_l, wc.wheelbase), dt)
@@ -318,6 +335,27 @@ class Navigator:
                              terms.d if self.keep_arrays else None)
         self._record_times(t0, t1, t2, t3, t4)
         return WheelCommand(out_l, out_r, mode, reason)
+
+    def _over_known_floor(self, v: float, w: float, pose: Pose, horizon_s: float, n_steps: int = 5) -> bool:
+        """Whether the body's outline stays over known floor (:class:`SeenArea`) while driving at
+        (V, w) for ``horizon_s``: the sensor sees only ahead, so a turn while driving must not sweep
+        the body's side over floor never seen. (Turning on the spot is not held to it: right after
+        the start the sides have never been in view, and the chair could never turn.)"""
+        ts = np.linspace(horizon_s / n_steps, horizon_s, n_steps)
+        a = w * ts
+        if abs(w) < 1e-9:
+            tx, ty = v * ts, np.zeros_like(ts)
+        else:
+            tx, ty = v / w * np.sin(a), v / w * (1.0 - np.cos(a))
+        h = pose.heading + a
+        ch, sh = np.cos(h)[:, None], np.sin(h)[:, None]
+        c0, s0 = math.cos(pose.heading), math.sin(pose.heading)
+        px = pose.x + c0 * tx - s0 * ty
+        py = pose.y + s0 * tx + c0 * ty
+        ox, oy = self._outline[:, 0][None, :], self._outline[:, 1][None, :]
+        wx = px[:, None] + ch * ox - sh * oy
+        wy = py[:, None] + sh * ox + ch * oy
+        return self.seen.all_known(np.column_stack([wx.ravel(), wy.ravel()]))
 
     def _with_motion(self, pts: np.ndarray, labels: np.ndarray, horizon_s: float) -> np.ndarray:
         """The points for the swept-footprint check: the memory plus, for tracked obstacles moving
