@@ -43,6 +43,9 @@ class BoardLog:
     watchdog_stops: int = 0  # the board's own 300 ms heartbeat watchdog fired
     watchdog_times: list[float] = field(default_factory=list)  # when it fired
     resets: list[float] = field(default_factory=list)  # the board (re)started on a new pty: motors off
+    # every change of what the motors were told, in arrival order: (t, left, right, cause) [mm/s],
+    # cause "V", "S", "watchdog" or "reset"
+    motor_events: list[tuple[float, int, int, str]] = field(default_factory=list)
 
 
 class _PtyBoard:
@@ -207,6 +210,7 @@ class BridgeBoard(_PtyBoard):
         self.motors = (0, 0)
         self.last_valid = time.monotonic()
         self.log.resets.append(self.last_valid)
+        self.log.motor_events.append((self.last_valid, 0, 0, "reset"))
 
     def _on_bytes(self, data: bytes, now: float) -> None:
         for line in self._splitter.feed(data):
@@ -218,9 +222,11 @@ class BridgeBoard(_PtyBoard):
             if msg.kind == "V":
                 self.motors = (msg.values[0], msg.values[1])
                 self.log.commands.append((now, msg.seq, msg.values[0], msg.values[1]))
+                self.log.motor_events.append((now, msg.values[0], msg.values[1], "V"))
             elif msg.kind == "S":
                 self.motors = (0, 0)
                 self.log.stops.append((now, msg.seq))
+                self.log.motor_events.append((now, 0, 0, "S"))
             else:
                 self.log.bad_lines += 1
                 continue
@@ -244,6 +250,7 @@ class BridgeBoard(_PtyBoard):
             self.motors = (0, 0)
             self.log.watchdog_stops += 1
             self.log.watchdog_times.append(now)
+            self.log.motor_events.append((now, 0, 0, "watchdog"))
 
 
 def _corrupt_checksum(line: bytes) -> bytes:
