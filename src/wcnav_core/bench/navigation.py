@@ -15,7 +15,8 @@ successful runs; ``null`` when there are none) and ``score``, the mean over all 
 (the world's ``path_files`` length at 2 m/s); for the other suites the shortest collision-free grid
 path (:func:`wcnav_core.sim.worldgen.shortest_path_length`, 5 cm cells, the body's half width, no
 extra margin) at the chair's top speed (``wheelchair.max_wheel_speed`` of the world's parameters).
-The path ratio is a run's path length over that same shortest grid path, on every suite.
+The path ratio is a run's path length over that same shortest grid path less the target's tolerance
+(a run ends on entering the tolerance disc: 1 m in BARN), on every suite.
 
 Worlds run in a process pool (one task per world, all controllers in it), progress on stderr.
 """
@@ -117,6 +118,9 @@ def run_world(spec: WorldSpec, controllers: Sequence[str], base: Params, seed: i
     scenario = spec.scenario(base)
     params = scenario.params(base)
     shortest, ref_path, ref_speed = _reference(spec, scenario, params)
+    # A run ends on entering the target's tolerance disc, so it is compared with the shortest path to
+    # that disc: the shortest path to the target less the tolerance (exact when its last stretch is straight).
+    to_disc = shortest - scenario.target.tolerance_m
     out = []
     for name in controllers:
         t0 = time.perf_counter()
@@ -138,7 +142,7 @@ def run_world(spec: WorldSpec, controllers: Sequence[str], base: Params, seed: i
                 "time_s": time_s if math.isfinite(time_s) else None,
                 "path_length_m": path_m if math.isfinite(path_m) else None,
                 "shortest_m": shortest if math.isfinite(shortest) else None,
-                "path_ratio": path_m / shortest if success and math.isfinite(shortest) and shortest > 0 else None,
+                "path_ratio": path_m / to_disc if success and math.isfinite(to_disc) and to_disc > 0 else None,
                 "min_clearance_m": clearance,
                 "score": barn_score(success, time_s, ref_path, ref_speed),
                 "wall_s": time.perf_counter() - t0,
