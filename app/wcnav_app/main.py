@@ -559,6 +559,8 @@ class MainWindow(QMainWindow):
         app = QApplication.instance()
         if app is not None:
             app.removeEventFilter(self.key_filter)
+        if self.view3d is not None:
+            self.view3d.dispose()
         event.accept()
 
 

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 import pyqtgraph.opengl as gl
+import shiboken6
 from OpenGL import GL
 from pyqtgraph.opengl.GLViewWidget import GLViewMixin
 from PySide6.QtCore import Qt
@@ -33,6 +34,7 @@ from .scene import (
     frustum_lines,
     grid_extent,
     height_colors,
+    mount_coverage,
     obstacle_mesh,
     obstacle_z_range,
     segment_colors,
@@ -56,7 +58,6 @@ class GLViewWindow(GLViewMixin, QOpenGLWindow):
 def gl_available() -> bool:
     """True when this platform can show OpenGL widgets: not Qt's offscreen or minimal platforms (they may make
     a context, but QOpenGLWidget does not render there), and only where a context can be made current."""
-    import shiboken6
     from PySide6.QtGui import QGuiApplication
 
     if QGuiApplication.platformName() in ("offscreen", "minimal", "vnc", "linuxfb"):
@@ -134,12 +135,33 @@ class QtView3D(QWidget):
         self.speed = 0.0
         self.cloud_points = 0
 
-        model.scenarioChanged.connect(self._on_scenario)
-        model.paramsChanged.connect(self._on_params)
-        model.previewChanged.connect(self._on_preview)
-        model.scrubChanged.connect(self._on_scrub)
-        model.telemetryChanged.connect(self._on_telemetry)
+        self._disposed = False
+        self._links = [(model.scenarioChanged, self._on_scenario), (model.paramsChanged, self._on_params),
+                       (model.previewChanged, self._on_preview), (model.scrubChanged, self._on_scrub),
+                       (model.telemetryChanged, self._on_telemetry)]
+        for signal, slot in self._links:
+            signal.connect(slot)
         self._on_scenario(model.scenario)
+
+    def dispose(self) -> None:
+        """Delete the native 3D window now and stop listening to the model.
+
+        Qt crashes at exit when a window container is deleted later together with its top-level window
+        (``deleteLater``), so the owner calls this when it closes."""
+        if self._disposed:
+            return
+        self._disposed = True
+        for signal, slot in self._links:
+            try:
+                signal.disconnect(slot)
+            except (RuntimeError, TypeError):
+                pass
+        shiboken6.delete(self.container)
+
+    def closeEvent(self, event: Any) -> None:
+        if self.isWindow():  # standalone (tests, benchmarks); inside the main window, MainWindow disposes it
+            self.dispose()
+        super().closeEvent(event)
 
     # --- camera -----------------------------------------------------------------------------
     def top_view(self) -> None:
@@ -242,11 +264,20 @@ class QtView3D(QWidget):
         self.fov.setData(pos=frustum_lines(params, x, y, h))
         bv = blind_floor_polygon(params, x, y, h)
         self.blind.setMeshData(vertexes=bv, faces=np.array([[0, 1, 2], [0, 2, 3]], dtype=np.int32))
-        self.info.setText(f"V = {self.speed:.2f} m/s")
+        self.info.setText(f"V = {self.speed:.2f} m/s   {self._coverage_text(params)}")
         self._follow()
+
+    @staticmethod
+    def _coverage_text(params: Params) -> str:
+        """What the mount cannot see, in words (the red floor patch and the frustum show it in 3D)."""
+        cov = mount_coverage(params)
+        return (f"unseen: < {cov.blind_range:.1f} m from the sensor, floor < {cov.floor_near:.2f} m ahead, "
+                f"above {cov.height_at_max:.2f} m at {params.sensor.max_range:.0f} m")
 
     def set_cloud(self, points: np.ndarray | None) -> None:
         """Show a live cloud (N, 3) in the world frame, coloured by height; decimated to 30,000 points."""
+        if self._disposed:
+            return
         if points is None or len(points) == 0:
             self.cloud.setData(pos=np.zeros((0, 3), dtype=np.float32))
             self.cloud_points = 0
@@ -261,7 +292,7 @@ class QtView3D(QWidget):
     def render_image(self) -> QImage:
         """The 3D scene as an opaque image (the native window is not part of ``QWidget.grab``; translucent
         items leave alpha < 1 in the framebuffer, which the screen ignores and an image must too)."""
-        if not self.view.isExposed() or not self.view.isValid():
+        if self._disposed or not self.view.isExposed() or not self.view.isValid():
             return QImage()
         # draw the current scene into the back buffer and read it back (what the next swap would show)
         self.view.makeCurrent()

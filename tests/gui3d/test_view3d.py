@@ -75,6 +75,7 @@ def test_top_view_and_follow_chair(view: QtView3D) -> None:
     assert (c.x(), c.y()) == pytest.approx((1.0, 0.5))
     assert view.view.opts["azimuth"] == pytest.approx(np.degrees(0.3) + 180.0)
     assert "0.40 m/s" in view.info.text()  # the zone is drawn at the current speed
+    assert "unseen: < 0.5 m" in view.info.text()  # and what the mount cannot see is spelled out
 
 
 def test_the_zone_grows_with_speed(view: QtView3D) -> None:
