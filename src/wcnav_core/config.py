@@ -309,7 +309,9 @@ class SupervisorParams(_Section):
     # the free heading nearest the target: a straight run the body's width plus gap_margin wide that
     # is free for gap_lookahead (or up to the target). 0.12 m a side passes the paper's 1.2 m gaps.
     gap_margin: float = param(0.12, "m", "Clearance a side the heading selection keeps around the body's width", lo=0.0, hi=1.0)
+    gap_margin_wide: float = param(0.15, "m", "Clearance a side the heading selection prefers when the way is that wide (else gap_margin)", lo=0.0, hi=2.0)
     gap_lookahead: float = param(2.0, "m", "How far ahead a heading must be free for the FLC to aim along it", lo=0.3, hi=10.0)
+    subgoal_distance: float = param(1.2, "m", "Distance of the point along a free heading the FLC aims at (at most the target's)", lo=0.2, hi=10.0)
     gap_hysteresis: float = param(0.5, "", "Weight of staying near the last chosen heading against aiming at the target", lo=0.0, hi=10.0)
     # When the avoidance law or the swept-footprint check leave no motion, the chair used to stop
     # until "blocked" (15 s): it now tries creeping towards the free heading, then turning in place

@@ -47,11 +47,11 @@ class StepInfo:
 
 
 def free_distances(points_body: np.ndarray, directions: np.ndarray, wc: WheelchairParams, margin: float,
-                   reach: float, n_bins: int = 180) -> np.ndarray:
+                   reach: float, n_bins: int = 180, beside: float = 0.02) -> np.ndarray:
     """How far [m] the body's front could run straight along each direction (K,) [rad, wheelchair
     frame, from the axle] before a point (N, 3) comes within the body's half-width + ``margin`` of
     the run's centre line (inf: free up to ``reach``). Points beside the body (not ahead of its
-    front) count with the bare half-width: the chair is already beside them.
+    front) count with the half-width + ``beside`` (the chair may already be that close to them).
 
     The points are first reduced to a polar histogram about the axle (n_bins bins, nearest range
     each), so the cost is K x n_bins, not K x N."""
@@ -76,7 +76,7 @@ def free_distances(points_body: np.ndarray, directions: np.ndarray, wc: Wheelcha
     lat = rb * np.abs(np.sin(delta)) - 0.5 * width * rb  # the bin's own angular width, conservatively
     half = 0.5 * wc.width
     ahead = along > wc.front
-    block = (along > 0.0) & (lat <= np.where(ahead, half + margin, half + 0.02))
+    block = (along > 0.0) & (lat <= np.where(ahead, half + margin, half + beside))
     dist = np.where(block, np.maximum(along - wc.front, 0.0), np.inf).min(axis=1)
     # turning on the spot towards a direction sweeps the circle of the front corners: a point inside
     # it (beyond the body's own angular extent at its range) makes every direction past it unreachable
@@ -103,13 +103,17 @@ def free_heading(points_body: np.ndarray, phi_goal: float, d_goal: float, phi_pr
     pi (a turn on the spot, once begun, goes on the same way). Points are the obstacle points (N, 3)
     in the wheelchair frame."""
     need = min(spv.gap_lookahead, max(d_goal - 0.3, 0.2))
-    reach = need + wc.front + 0.5 * wc.width + spv.gap_margin + 0.5
-    goal = free_distances(points_body, np.array([phi_goal]), wc, spv.gap_margin, reach)[0]
-    if goal >= need:
-        return phi_goal
     dirs = -math.pi + np.arange(n_dirs) * (2.0 * math.pi / n_dirs)
-    free = free_distances(points_body, dirs, wc, spv.gap_margin, reach)
-    ok = free >= need
+    # the wide clearance first (a wide berth where there is room), then the narrow one (a gap)
+    wide = max(spv.gap_margin_wide, spv.gap_margin)
+    for margin, beside in ((wide, wide), (spv.gap_margin, 0.02)):
+        reach = need + wc.front + 0.5 * wc.width + margin + 0.5
+        if free_distances(points_body, np.array([phi_goal]), wc, margin, reach, beside=beside)[0] >= need:
+            return phi_goal
+        free = free_distances(points_body, dirs, wc, margin, reach, beside=beside)
+        ok = free >= need
+        if ok.any():
+            break
     wrong_side = (dirs * side < -0.05) if side else np.zeros(n_dirs, dtype=bool)
     if not ok.any():
         best = float(np.max(np.where(wrong_side, -1.0, free))) if not wrong_side.all() else float(np.max(free))
@@ -267,7 +271,9 @@ class Navigator:
             self._turn_side = 0  # driving on again: a later turn on the spot chooses afresh
         phi = free_heading(pts, phi_goal, d, prev, wc, spv, side=self._turn_side)
         self._heading_world = wrap_angle(pose.heading + phi)
-        vl_nom, vr_nom = self.flc.wheel_speeds(d, phi)
+        # a free heading other than the goal's is a tangent past an obstacle: the FLC aims at a point
+        # 1.2 m along it (its M distance), which turns it more firmly than the far target would
+        vl_nom, vr_nom = self.flc.wheel_speeds(d if phi == phi_goal else min(d, spv.subgoal_distance), phi)
         v_nom, w_nom = wheels_to_body(vl_nom, vr_nom, wc.wheelbase)
         reason = "goal seeking" if phi == phi_goal else "goal seeking (free heading)"
         if mode == Mode.FLC:
