@@ -55,3 +55,25 @@ def test_voxels_deduplicate_and_refresh():
     m.update(pts, Pose(0.0, 0.0, 0.0), 0.0, None)
     m.update(pts, Pose(0.0, 0.0, 0.0), 1.0, None)
     assert len(m) <= 8 and m.stamps.min() == 1.0
+
+
+def test_each_voxel_keeps_the_point_nearest_the_chair():
+    m = ObstacleMemory(DV)
+    # two points in one 5 cm voxel, 2 cm apart along the line of sight
+    m.update(np.array([[1.04, 0.01, 0.51], [1.01, 0.01, 0.51]]), Pose(0.0, 0.0, 0.0), 0.0, None)
+    assert len(m) == 1 and np.isclose(m.points[0, 0], 1.01)
+
+
+def test_seen_area_knows_the_view_and_the_body_but_not_the_sides():
+    from wcnav_core.memory import SeenArea
+
+    wc = WheelchairParams()
+    seen = SeenArea(SensorParams(), wc)
+    seen.update(Pose(0.0, 0.0, 0.0), new_frame=True)
+    assert seen.all_known(np.array([[2.5, 0.0], [3.5, 0.5], [0.0, 0.0]]))  # the view, the body
+    assert not seen.all_known(np.array([[0.5, 2.0]]))  # beside the chair, never in view
+    assert not seen.all_known(np.array([[-2.0, 0.0]]))  # behind it
+    # after turning 90° left and a new frame, the side is known too; it stays known
+    seen.update(Pose(0.0, 0.0, math.pi / 2), new_frame=True)
+    seen.update(Pose(0.0, 0.0, 0.0), new_frame=False)
+    assert seen.all_known(np.array([[0.5, 2.0], [2.5, 0.0]]))

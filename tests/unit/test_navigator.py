@@ -102,3 +102,38 @@ def test_non_finite_pose_stops_and_latches():
     nav = Navigator(Params())
     cmd = nav.step(Observation.empty(0.0), Pose(float("nan"), 0, 0), (3.0, 0.0), 0.0)
     assert cmd.is_stop and nav.last.fault
+
+
+def test_a_reused_observation_is_not_merged_again_at_the_new_pose():
+    nav = Navigator(Params())
+    pole = np.array([[2.0, 0.0, z] for z in np.linspace(0.1, 1.0, 10)])
+    obs = Observation(points=pole, stamp=0.0)
+    nav.step(obs, Pose(0.0, 0.0, 0.0), (5.0, 0.0), 0.0)
+    n = len(nav.memory)
+    # 50 ms later the chair has moved 0.3 m; the same frame (same stamp) comes again
+    nav.step(obs, Pose(0.3, 0.0, 0.0), (5.0, 0.0), 0.05)
+    assert len(nav.memory) == n
+    seen = nav.memory.points_in_body_frame(Pose(0.3, 0.0, 0.0), 0.05)
+    assert np.allclose(seen[:, 0], 1.7, atol=0.01)  # still where it was seen, 2.0 m in the world
+    # a new frame (new stamp) with the same points is merged at the new pose
+    nav.step(Observation(points=pole, stamp=0.1), Pose(0.3, 0.0, 0.0), (5.0, 0.0), 0.1)
+    assert np.isclose(nav.memory.points_in_body_frame(Pose(0.3, 0.0, 0.0), 0.1)[:, 0].max(), 2.0, atol=0.01)
+
+
+def test_staleness_counts_from_the_last_new_frame_not_from_the_last_call():
+    p = Params()
+    nav = Navigator(p)
+    same = Observation(points=np.zeros((0, 3)), stamp=0.0)
+    t = 0.0
+    while t < p.supervisor.sensor_timeout_s - 0.06:  # the same frame again within the timeout: fine
+        nav.step(same, Pose(0, 0, 0), (3.0, 0.0), t)
+        t += 0.05
+    assert not nav.last.fault
+    while t < p.supervisor.sensor_timeout_s + 0.1:  # ... and beyond it: stale, although never blind
+        cmd = nav.step(same, Pose(0, 0, 0), (3.0, 0.0), t)
+        t += 0.05
+    assert cmd.is_stop and "sensor stale" in nav.last.fault
+    fresh = Navigator(p)
+    for k in range(20):  # a new frame every other step (10 Hz frames, 20 Hz steps) never goes stale
+        fresh.step(Observation(points=np.zeros((0, 3)), stamp=0.1 * (k // 2)), Pose(0, 0, 0), (3.0, 0.0), 0.05 * k)
+    assert not fresh.last.fault

@@ -315,3 +315,16 @@ def bench_navigator_step_ms(params: Params | None = None, n_points: int = 30000,
     out["reused_median"] = statistics.median(t_reused) * 1e3
     out["breakdown_ms"] = breakdown
     return out
+
+
+def run_random_world(seed: int, params: Params | None = None) -> dict:
+    """Simulate the navigator in ``random_world(seed)`` (default seed 0, 160x120 @ 10 Hz): a plain
+    dict of the outcome, for a process pool (tests/integration/test_random_worlds.py, benchmarks)."""
+    from ..sim.loop import simulate
+    from ..sim.worldgen import random_world
+
+    p = params or Params()
+    world = random_world(seed, p)
+    r = simulate(world, world.params(p))
+    return {"seed": seed, "outcome": r.outcome, "reason": r.reason, "time_s": r.time_s, "collision_t": r.collision_t,
+            "min_clearance_m": r.min_clearance_m, "verdict": r.verdict()}
