@@ -357,8 +357,8 @@ class DwaParams:
     clearance_cap_m: float = 1.0  # [m] a free arc length beyond this scores the same
     margin_m: float = 0.05  # [m] an arc closer than this to an obstacle is a contact
     w_max: float = 1.0  # [rad/s]
-    v_reverse: float = 0.2  # [m/s] the slowest speed backwards the window may hold (ROS's min_vel_x = -0.2)
-    decel_fraction: float = 0.8  # the goal's braking law uses this fraction of max_decel
+    v_reverse: float = 0.2  # [m/s] the fastest backwards speed the window may hold (like ROS min_vel_x = -0.2)
+    decel_fraction: float = 0.8  # admissibility and the stop on the target brake at this fraction of max_decel
 
 
 class DwaController(BaselineController):
