@@ -117,8 +117,8 @@ class ObstacleMemory:
 
     def _cells(self, idx: np.ndarray, pose: Pose) -> tuple[np.ndarray, np.ndarray]:
         """Scratch-grid cell of voxel indices (N, 3) around ``pose`` and which lie inside it."""
-        bx = math.floor(pose.x / self.voxel) - self._half
-        by = math.floor(pose.y / self.voxel) - self._half
+        bx = math.floor(pose.x * (1.0 / self.voxel)) - self._half
+        by = math.floor(pose.y * (1.0 / self.voxel)) - self._half
         ix, iy, iz = idx[:, 0] - bx, idx[:, 1] - by, idx[:, 2]
         n = self._n_xy
         inside = (ix >= 0) & (ix < n) & (iy >= 0) & (iy < n) & (iz >= 0) & (iz < self._nz)
@@ -155,28 +155,42 @@ class ObstacleMemory:
                 self._keep(keep)
         if not pts.size:
             return
-        world = body_to_world(pts, pose)
-        fin = np.isfinite(world).all(axis=1)
-        if not fin.all():
-            world, lab = world[fin], lab[fin]
-        idx = np.floor(world * (1.0 / self.voxel)).astype(np.int64)
-        cell, inside = self._cells(idx, pose)
-        if not inside.all():
-            idx, world, cell, lab = idx[inside], world[inside], cell[inside], lab[inside]
+        if not np.isfinite(pts).all():
+            fin = np.isfinite(pts).all(axis=1)
+            pts, lab = pts[fin], lab[fin]
+        # world coordinates relative to the scratch grid's corner, in voxels (float32 is exact to
+        # well under a millimetre over the grid's 9 m): one pass per axis, no (N, 3) temporaries
+        c, s = math.cos(pose.heading), math.sin(pose.heading)
+        inv = 1.0 / self.voxel
+        bx = math.floor(pose.x * inv) - self._half
+        by = math.floor(pose.y * inv) - self._half
+        x, y, z = pts[:, 0], pts[:, 1], pts[:, 2]
+        gx = (x * c - y * s + (pose.x - bx * self.voxel)) * inv
+        gy = (x * s + y * c + (pose.y - by * self.voxel)) * inv
+        ix, iy, iz = gx.astype(np.int32), gy.astype(np.int32), (z * inv).astype(np.int32)  # >= 0 inside: truncation = floor
+        n, nz = self._n_xy, self._nz
+        inside = (gx >= 0) & (gx < n) & (gy >= 0) & (gy < n) & (z >= 0) & (iz < nz)
+        cell = (ix * n + iy) * nz + iz
         # one point per cell: the one nearest the chair (a corner stays where it was seen, not up to
         # a voxel diagonal away from it), then among equals the last writer (scatter, gather, compare)
+        r2 = (x * x + y * y).astype(np.float32)  # range from the axle, the same in any frame
+        if not inside.all():
+            cell, r2, lab, sel = cell[inside], r2[inside], lab[inside], np.flatnonzero(inside)
+        else:
+            sel = None
         near = self._near
-        dx, dy = world[:, 0] - pose.x, world[:, 1] - pose.y
-        r2 = (dx * dx + dy * dy).astype(np.float32)
         np.minimum.at(near, cell, r2)
         nearest = r2 <= near[cell]
         near[cell] = np.inf
-        idx, world, cell, lab = idx[nearest], world[nearest], cell[nearest], lab[nearest]
         g = self._scratch
         order = np.arange(cell.size, dtype=np.int32)
-        g[cell] = order
+        g[cell[nearest]] = order[nearest]
         won = g[cell] == order
-        new_idx, new_pts, new_cells, new_lab = idx[won], world[won], cell[won], lab[won]
+        k = np.flatnonzero(won) if sel is None else sel[won]
+        new_cells, new_lab = cell[won], lab[won]
+        new_idx = np.column_stack([ix[k] + bx, iy[k] + by, iz[k]]).astype(np.int64)
+        new_pts = np.column_stack([(gx[k] * self.voxel + bx * self.voxel), (gy[k] * self.voxel + by * self.voxel),
+                                   z[k]]).astype(np.float64)
         if self.stamps.size:
             # an old voxel the frame saw again is replaced by the new one
             old_cell, old_in = self._cells(self.index, pose)

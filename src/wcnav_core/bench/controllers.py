@@ -291,14 +291,14 @@ def bench_navigator_step_ms(params: Params | None = None, n_points: int = 30000,
         ours()
     t_ours = _timed(ours, repeat)
     breakdown = dict(nav.timings_ms)
-    same = Observation(points=pts, stamp=t[0] + 0.05)
-
-    def reused() -> None:
+    t_reused = []
+    for _ in range(max(3, repeat // 4)):  # a new frame, then the same one again (timed), as at 20 Hz on 10 Hz frames
+        ours()
+        same = Observation(points=pts, stamp=t[0])
         t[0] += 0.05
+        t0 = time.perf_counter()
         nav.step(same, pose, target, t[0])
-
-    reused()
-    t_reused = _timed(reused, max(3, repeat // 4))
+        t_reused.append(time.perf_counter() - t0)
     ref_nav = Navigator(p)
     state: dict = {}
 
