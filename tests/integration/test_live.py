@@ -358,7 +358,10 @@ def test_real_perception_and_navigator_drive_to_a_target_in_an_empty_room():
         bounds = [-2.0, -3.0, 5.0, 3.0]
         height = 2.5
     """))
-    params = PARAMS
+    # this test is about the real navigator in the loop, not the watchdog: on a loaded shared
+    # machine 640x480 rendering plus perception can leave 200 ms between frames, so the sensor
+    # timeout is set to its hard cap here
+    params = PARAMS.with_value("supervisor.sensor_timeout_s", 0.5)
     kin = SimulatedKinect(World(sc), params.sensor, rng=np.random.default_rng(0))
     drive = SimDrive(params)
     holder = {}
