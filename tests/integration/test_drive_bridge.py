@@ -9,7 +9,7 @@ import sys
 import time
 
 import pytest
-from hypothesis import given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from wcnav_core.config import Params
@@ -133,7 +133,7 @@ def test_a_corrupted_byte_is_never_accepted_as_a_different_message(msg, pos, fli
 speeds = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.floats(-3.0, 3.0))
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(speeds, speeds)
 def test_no_command_over_the_limits_and_no_nan_on_the_wire(v_left, v_right):
     # loop:// gives back exactly the bytes the link wrote: what a board would receive
