@@ -275,6 +275,7 @@ def cmd_gui(args: argparse.Namespace, params: Params) -> int:
         preview=getattr(args, "preview", False),
         screenshot=getattr(args, "screenshot", None),
         params=params,
+        profile=getattr(args, "profile", None),
     )
 
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from wcnav_app.models import IDLE, LATCHED, RUNNING, Preview, SessionModel
-
 from wcnav_core.config import Params
 from wcnav_core.scenario import load_scenario
 from wcnav_core.sim.result import Sample, SimResult

@@ -6,9 +6,9 @@ from dataclasses import fields
 
 from PySide6.QtCore import Qt
 from PySide6.QtWidgets import QCheckBox, QComboBox, QLineEdit
+
 from wcnav_app.models import SessionModel
 from wcnav_app.panels import QtParamsPanel
-
 from wcnav_core.config import SECTIONS, Params, field_info
 
 

@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 from PySide6.QtCore import Qt
+
 from wcnav_app.models import IDLE, LATCHED, RUNNING
 from wcnav_app.workers import ExecutionWorker
-
 from wcnav_core.config import Params
 from wcnav_core.scenario import load_scenario
 

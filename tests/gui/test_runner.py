@@ -6,7 +6,6 @@ from pathlib import Path
 
 from wcnav_app.runner import RunSpec, Telemetry, execute_main
 from wcnav_app.workers import mp_context
-
 from wcnav_core.config import Params
 from wcnav_core.scenario import load_scenario
 

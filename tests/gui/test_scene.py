@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+
 from wcnav_app.scene import (
     Ellipsoid,
     body_corners,
@@ -16,7 +17,6 @@ from wcnav_app.scene import (
     mount_coverage,
     path_segments_by_mode,
 )
-
 from wcnav_core.config import Params
 from wcnav_core.geometry import camera_rotation
 
@@ -91,7 +91,6 @@ def test_ellipsoid_mesh_has_the_semi_axes() -> None:
 
 def test_the_drawn_zone_is_the_controllers_zone() -> None:
     from wcnav_app.scene import dvz_zone
-
     from wcnav_core.dvz import zone_geometry
 
     p = Params()

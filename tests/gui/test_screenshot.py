@@ -9,9 +9,9 @@ from pathlib import Path
 
 import numpy as np
 from PySide6.QtGui import QImage
+
 from wcnav_app.main import gui_main
 from wcnav_app.scene import MODE_COLORS
-
 from wcnav_core.config import Params
 
 

@@ -7,10 +7,10 @@ from pathlib import Path
 import pytest
 from PySide6.QtCore import QPoint, Qt
 from PySide6.QtWidgets import QDockWidget
+
 from wcnav_app.main import MainWindow
 from wcnav_app.models import LATCHED, SessionModel
 from wcnav_app.settings import AppSettings
-
 from wcnav_core.config import Params
 
 

@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 from PySide6.QtGui import QImage
+
 from wcnav_app.models import SessionModel, Telemetry
 from wcnav_app.view3d import MAX_CLOUD_POINTS, QtView3D, gl_available
-
 from wcnav_core.scenario import load_scenario
 
 
