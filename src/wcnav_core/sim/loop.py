@@ -17,7 +17,7 @@ import numpy as np
 from ..config import Params
 from ..kinematics import dead_reckon, limit_wheel_speeds
 from ..scenario import Scenario
-from ..types import Observation, Pose, WheelCommand
+from ..types import DepthFrame, Observation, Pose, WheelCommand
 from .collision import clearance, swept_collision
 from .kinect import SimulatedKinect
 from .result import Sample, SimResult
@@ -75,6 +75,8 @@ class SimSession:
         self.wheels = (0.0, 0.0)
         self.observation: Observation = Observation.empty(stamp=-math.inf)
         self.last_points_world: np.ndarray | None = None
+        self.last_frame: DepthFrame | None = None  # the newest simulated depth frame (for views)
+        self.last_frame_pose: Pose | None = None  # the chair's pose when it was taken
         self._next_frame_t = 0.0
         self._last_mode: str | None = None
         self.result = SimResult(scenario.name)
@@ -86,6 +88,8 @@ class SimSession:
 
     def _sense(self) -> None:
         frame = self.kinect.render(self.pose, self.t)
+        self.last_frame = frame
+        self.last_frame_pose = self.pose
         # with the pose, perception clusters and tracks too (Observation.tracks / labels), as on the
         # live chair (live.py): the navigator's moving-obstacle term G needs them
         self.observation = self.perception.fast(frame, self.pose)
