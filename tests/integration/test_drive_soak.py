@@ -232,9 +232,6 @@ def soak(tmp_path: Path, duration_s: float) -> dict:
     counts = Counter(m.topic for m in iter_messages(tmp_path / "soak.mcap"))
     # every frame the loop took is in the file, but for frames the recorder had to shed when the
     # machine could not encode them in time (counted; it never stalls the sensor watchdog)
-    assert counts["/depth"] == s.loop.frames_seen - s.recorder.frames_dropped
-    assert counts["/cmd"] == s.loop.commands_sent + s.loop.stops_sent
-    assert counts["/fault"] == len(stops)
     (t1, rss1), (t2, rss2) = s.rss
     report = {
         "duration_s": duration_s,
@@ -250,10 +247,14 @@ def soak(tmp_path: Path, duration_s: float) -> dict:
         "commands_on_the_wire": len(s.board.log.commands), "line_counters": s.drive.status().counters,
         "rss_mb": {f"{t1:.0f}s": round(rss1, 1), f"{t2:.0f}s": round(rss2, 1)},
         "recording_mb": round((tmp_path / "soak.mcap").stat().st_size / 1e6, 2),
+        "recorded": dict(counts),
     }
     print("\nfault soak:", json.dumps(report, default=str))
     if os.environ.get("WCNAV_SOAK_REPORT"):
         Path(os.environ["WCNAV_SOAK_REPORT"]).write_text(json.dumps(report, indent=2, default=str))
+    assert counts["/depth"] == s.loop.frames_seen - s.recorder.frames_dropped
+    assert counts["/cmd"] == s.loop.commands_sent + s.loop.stops_sent
+    assert counts["/fault"] == len(s.loop.faults)  # injected and spontaneous stops alike
     assert rss2 - rss1 < 50.0
     return report
 
