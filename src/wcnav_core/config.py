@@ -283,11 +283,11 @@ class DvzParams(_Section):
     memory_s: float = param(4.0, "s", "How long unseen obstacle points are remembered", lo=HARD_MIN_MEMORY, hi=600.0)
     memory_voxel: float = param(0.05, "m", "Voxel size of the obstacle memory", lo=0.005, hi=0.5)
     memory_radius: float = param(4.5, "m", "Radius around the chair beyond which memory is dropped", lo=0.5, hi=50.0)
-    # 1.0 m, not 0.3: a low slab seen from afar then passed out of view at ~0.6 m from the body
-    # expired after memory_s while the chair lingered beside it, and the chair then turned into it
-    # (random world 20); a turning body reaches 0.5 m beyond its box, driving ~0.5 m more per second.
+    # 0.3 m kept: 0.5-1.0 m (against a slab that expired beside the lingering chair, random world
+    # 20) made paper-real-static wander off and time out; memory_s = 10 s fixes world 20 but fails
+    # paper-real-static the same way. Left for the next step (see the report).
     memory_keep_near: float = param(
-        1.0, "m", "Remembered points this close to the body never expire by age (a stopped chair keeps its door posts)", lo=0.0, hi=2.0
+        0.3, "m", "Remembered points this close to the body never expire by age (a stopped chair keeps its door posts)", lo=0.0, hi=2.0
     )
 
     def _check(self) -> None:
