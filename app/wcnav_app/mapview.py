@@ -1,4 +1,5 @@
-"""The top-down map: room, obstacles, start, target, the previewed path coloured by mode, the chair.
+"""The top-down map: room, obstacles, start, target, the previewed path coloured by mode, the planned route
+(dashed teal), the chair.
 
 A left click on the map sets the target (the model validates and broadcasts it). Obstacles that are
 entirely above the chair body are drawn dashed: the chair may pass under them.
@@ -17,7 +18,16 @@ from PySide6.QtWidgets import QGraphicsPolygonItem, QWidget
 from wcnav_core.config import Params
 
 from .models import Preview, SessionModel, Telemetry
-from .scene import MODE_COLORS, body_corners, grid_extent, obstacle_footprint, obstacle_z_range, path_segments_by_mode
+from .scene import (
+    MODE_COLORS,
+    ROUTE_COLOR,
+    body_corners,
+    grid_extent,
+    obstacle_footprint,
+    obstacle_z_range,
+    path_segments_by_mode,
+    route_points,
+)
 
 
 def _pen(rgba: tuple[float, float, float, float], width: float = 2.0, style: Qt.PenStyle = Qt.PenStyle.SolidLine) -> Any:
@@ -45,6 +55,9 @@ class QtMapView(pg.PlotWidget):
         self.path_items = {m: pg.PlotDataItem(pen=_pen(c, 3), connect="finite") for m, c in MODE_COLORS.items()}
         for item in self.path_items.values():
             self.addItem(item)
+        # the last route the planner made (SimResult.route): dashed, so it reads as a plan, not as driven path
+        self.route_item = pg.PlotDataItem(pen=_pen(ROUTE_COLOR, 2.5, Qt.PenStyle.DashLine))
+        self.addItem(self.route_item)
         self.chair_item = pg.PlotDataItem(pen=_pen((0.1, 0.3, 0.8, 1.0), 2), fillLevel=None)
         self.addItem(self.chair_item)
         self.start_item = pg.ScatterPlotItem(symbol="s", size=10, brush=pg.mkBrush(40, 90, 220), pen=None)
@@ -56,6 +69,7 @@ class QtMapView(pg.PlotWidget):
         model.scenarioChanged.connect(self._on_scenario)
         model.targetChanged.connect(self._on_target)
         model.previewChanged.connect(self._on_preview)
+        model.previewStarted.connect(self.clear_route)
         model.paramsChanged.connect(lambda _p: self._redraw_obstacles())
         model.scrubChanged.connect(self._on_scrub)
         model.telemetryChanged.connect(self._on_telemetry)
@@ -97,6 +111,7 @@ class QtMapView(pg.PlotWidget):
         self._redraw_obstacles()
         for item in self.path_items.values():
             item.setData([], [])
+        self.clear_route()
         x0, y0, x1, y1 = grid_extent(scenario)
         self.getPlotItem().getViewBox().setRange(xRange=(x0, x1), yRange=(y0, y1), padding=0.02)
         self._on_target(*self.model.target)
@@ -121,13 +136,20 @@ class QtMapView(pg.PlotWidget):
         for item in self.obstacle_items[len(obstacles):]:
             item.setVisible(False)
 
+    def clear_route(self) -> None:
+        """No route drawn (a new preview began, or the world or the target changed: the old one is stale)."""
+        self.route_item.setData([], [])
+
     def _on_target(self, x: float, y: float) -> None:
+        self.clear_route()  # targetChanged comes only for a new target
         self.target_item.setData([x], [y])
         tol = float(getattr(getattr(self.model.scenario, "target", None), "tolerance_m", 0.15) or 0.15)
         a = np.linspace(0, 2 * np.pi, 40)
         self.tolerance_item.setData(x + tol * np.cos(a), y + tol * np.sin(a))
 
     def _on_preview(self, preview: Preview | None) -> None:
+        route = route_points(preview.result.route) if preview is not None else route_points([])
+        self.route_item.setData(route[:, 0], route[:, 1])
         if preview is None or not preview.result.samples:
             for item in self.path_items.values():
                 item.setData([], [])

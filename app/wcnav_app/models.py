@@ -55,6 +55,7 @@ class SessionModel(QObject):
     scenarioChanged = Signal(object)  # Scenario | None
     targetChanged = Signal(float, float)
     previewChanged = Signal(object)  # Preview | None
+    previewStarted = Signal()  # a new preview began: views drop what belonged to the last one (the route)
     gateChanged = Signal(bool, str)  # execute allowed, why not (for the tooltip)
     executionChanged = Signal(str, str)  # state, reason
     telemetryChanged = Signal(object)  # Telemetry
@@ -126,6 +127,10 @@ class SessionModel(QObject):
 
     def fingerprint(self) -> Fingerprint:
         return Fingerprint((self.world_source, self._world_rev), self.target, self.params, self.sensor_spec)
+
+    def preview_started(self) -> None:
+        """A new preview is being computed; the last one stays the gate's until the new one arrives."""
+        self.previewStarted.emit()
 
     def set_preview(self, preview: Preview | None) -> None:
         self.preview = preview

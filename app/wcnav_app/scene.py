@@ -23,6 +23,8 @@ MODE_COLORS: dict[str, tuple[float, float, float, float]] = {
     "DVZ": (1.00, 0.55, 0.10, 1.0),
     "STOP": (0.90, 0.15, 0.15, 1.0),
 }
+#: the planned route (``SimResult.route``): teal, unlike the mode colours, the blue chair and the magenta target
+ROUTE_COLOR: tuple[float, float, float, float] = (0.0, 0.6, 0.7, 1.0)
 BLIND_RANGE_M = 0.5  # the Kinect v1 sees nothing closer (DESIGN.md); the sensor's min_range is used when set
 
 
@@ -95,6 +97,15 @@ def path_segments_by_mode(xs: np.ndarray, ys: np.ndarray, modes: list[str]) -> d
             py.append(float(ys[k + 1]))
         out[mode] = (np.asarray(px, dtype=float), np.asarray(py, dtype=float))
     return out
+
+
+def route_points(route: Any, z: float | None = None) -> np.ndarray:
+    """The planned route (a list of world (x, y) points [m], ``SimResult.route``) as an (N, 2) float array,
+    or (N, 3) float32 lifted to height ``z`` [m] for the 3D view; empty arrays for no route."""
+    pts = np.asarray(list(route or []), dtype=np.float64).reshape(-1, 2)
+    if z is None:
+        return pts
+    return np.column_stack([pts, np.full(len(pts), z)]).astype(np.float32)
 
 
 def segment_colors(modes: list[str]) -> np.ndarray:

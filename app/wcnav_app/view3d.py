@@ -1,5 +1,5 @@
-"""The 3D view (pyqtgraph.opengl): floor grid, obstacles, the chair, the DVZ zone, the path, the live cloud,
-and what the sensor mount sees and cannot see.
+"""The 3D view (pyqtgraph.opengl): floor grid, obstacles, the chair, the DVZ zone, the path, the planned route,
+the live cloud, and what the sensor mount sees and cannot see.
 
 Shapes come from :mod:`wcnav_app.scene` (pure numpy); this module only owns GL items and updates each with
 one ``setData``/``setMeshData`` call per tick. Orbit (left drag), pan (middle drag or shift+left) and zoom
@@ -26,6 +26,7 @@ from wcnav_core.config import Params
 from .models import Preview, SessionModel, Telemetry
 from .scene import (
     MODE_COLORS,
+    ROUTE_COLOR,
     blind_floor_polygon,
     chair_mesh,
     decimate,
@@ -37,10 +38,12 @@ from .scene import (
     mount_coverage,
     obstacle_mesh,
     obstacle_z_range,
+    route_points,
     segment_colors,
 )
 
 MAX_CLOUD_POINTS = 30_000
+ROUTE_Z_M = 0.05  # the route floats just above the driven path (0.02 m) so the two never z-fight
 
 
 class GLViewWindow(GLViewMixin, QOpenGLWindow):
@@ -126,10 +129,13 @@ class QtView3D(QWidget):
         self.zone = gl.GLMeshItem(color=(1.0, 0.6, 0.1, 0.22), smooth=False, shader=None, glOptions=zone_gl)
         # lines blend "translucent": pyqtgraph's default "additive" turns them white on a light background
         self.path = gl.GLLinePlotItem(width=3, antialias=True, mode="line_strip", glOptions="translucent")
+        # the planner's last route (SimResult.route): one colour of its own (GL lines have no dash pattern)
+        self.route = gl.GLLinePlotItem(width=2.5, antialias=True, mode="line_strip", color=ROUTE_COLOR,
+                                       glOptions="translucent")
         self.cloud = gl.GLScatterPlotItem(size=3.0, pxMode=True, glOptions="opaque")  # additive blending washes out on a light background
         self.fov = gl.GLLinePlotItem(width=1.5, mode="lines", color=(0.45, 0.1, 0.6, 0.9), glOptions="translucent")
         self.blind = gl.GLMeshItem(color=(0.9, 0.1, 0.1, 0.25), glOptions="translucent", shader=None)
-        for item in (self.chair, self.zone, self.path, self.cloud, self.fov, self.blind):
+        for item in (self.chair, self.zone, self.path, self.route, self.cloud, self.fov, self.blind):
             self.view.addItem(item)
         self.pose = (0.0, 0.0, 0.0)
         self.speed = 0.0
@@ -137,7 +143,8 @@ class QtView3D(QWidget):
 
         self._disposed = False
         self._links = [(model.scenarioChanged, self._on_scenario), (model.paramsChanged, self._on_params),
-                       (model.previewChanged, self._on_preview), (model.scrubChanged, self._on_scrub),
+                       (model.previewChanged, self._on_preview), (model.previewStarted, self.clear_route),
+                       (model.targetChanged, self._on_target), (model.scrubChanged, self._on_scrub),
                        (model.telemetryChanged, self._on_telemetry)]
         for signal, slot in self._links:
             signal.connect(slot)
@@ -209,6 +216,7 @@ class QtView3D(QWidget):
         if scenario is not None:
             self.pose = (float(scenario.start.x), float(scenario.start.y), float(scenario.start.heading))
         self.path.setData(pos=np.zeros((0, 3)))
+        self.clear_route()
         self.set_cloud(None)
         self.perspective_view()
         self._draw_chair()
@@ -220,7 +228,16 @@ class QtView3D(QWidget):
         self.fov.setVisible(on)
         self.blind.setVisible(on)
 
+    def clear_route(self) -> None:
+        """No route drawn (a new preview began, or the world or the target changed: the old one is stale)."""
+        if not self._disposed:
+            self.route.setData(pos=np.zeros((0, 3), dtype=np.float32))
+
+    def _on_target(self, _x: float, _y: float) -> None:
+        self.clear_route()
+
     def _on_preview(self, preview: Preview | None) -> None:
+        self.route.setData(pos=route_points(preview.result.route if preview is not None else [], ROUTE_Z_M))
         if preview is None or not preview.result.samples:
             self.path.setData(pos=np.zeros((0, 3)))
             return
