@@ -9,6 +9,7 @@ Re-arm.
 
 from __future__ import annotations
 
+import html
 import logging
 import math
 import sys
@@ -81,6 +82,15 @@ def load_world(source: str) -> Any:
     from wcnav_core.scenario import load_scenario
 
     return load_scenario(source)
+
+
+def verdict_text(result: Any) -> str:
+    """The verdict line of a preview. A preview with no route says so first, in plain words: the chair
+    would not move, and Execute stays disabled (``Preview.safe`` needs "reached")."""
+    if result.outcome == "no_route":
+        return (f"No route to the target: the planner finds no way there ({result.scenario}, "
+                f"stopped after {result.time_s:.1f} s). Move the target or change the world, then preview again.")
+    return str(result.verdict())
 
 
 def blind_drive_reason(sensor: str, drive: str) -> str:
@@ -375,6 +385,7 @@ class MainWindow(QMainWindow):
         self.cancel_btn.setEnabled(True)
         self.progress.setValue(0)
         self.verdict.setText("Previewing…")
+        self.model.preview_started()
         w.start()
         return w
 
@@ -402,7 +413,7 @@ class MainWindow(QMainWindow):
             return
         r = preview.result
         color = "#1b7a2b" if preview.safe else "#c62828"
-        self.verdict.setText(f"<span style='color:{color}'><b>{r.verdict()}</b></span>")
+        self.verdict.setText(f"<span style='color:{color}'><b>{html.escape(verdict_text(r), quote=False)}</b></span>")
         self.progress.setValue(100)
         n = len(r.samples)
         self.slider.blockSignals(True)
