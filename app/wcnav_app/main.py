@@ -378,7 +378,7 @@ class MainWindow(QMainWindow):
             self.verdict.setText(f"Looking at what {spec} sees…")
         w.done.connect(self._on_preview_done)
         w.failed.connect(lambda msg: self._error(f"Preview failed: {msg}"))
-        w.cancelled.connect(lambda: self.model.message.emit("Preview cancelled"))
+        w.cancelled.connect(self._on_preview_cancelled)
         w.finished.connect(self._on_preview_finished)
         self.preview_worker = w
         self.preview_btn.setEnabled(False)
@@ -392,6 +392,11 @@ class MainWindow(QMainWindow):
     def cancel_preview(self) -> None:
         if self.preview_worker is not None:
             self.preview_worker.cancel()
+
+    def _on_preview_cancelled(self) -> None:
+        self.model.message.emit("Preview cancelled")
+        if self.model.preview is not None:  # the last preview still holds: show it again (its verdict, its route)
+            self.model.set_preview(self.model.preview)
 
     def _on_preview_done(self, preview: Preview) -> None:
         self.model.set_preview(preview)

@@ -146,6 +146,8 @@ class SessionModel(QObject):
             return False, f"stopped ({self.reason}): press Re-arm first" if self.reason else "stopped: press Re-arm first"
         if self.preview is None:
             return False, "preview the path first"
+        if self.preview.result.outcome == "no_route":
+            return False, "no route to the target: move the target or change the world, then preview again"
         if not self.preview.safe:
             return False, "the preview did not reach the target safely"
         if self.preview.fingerprint != self.fingerprint():

@@ -88,8 +88,12 @@ def test_the_route_is_cleared_by_a_new_preview_and_a_new_target(window, qtbot) -
         w = window.start_preview()
     assert w is not None
     assert len(_route_on_map(window)) == 0  # the new preview's route, or none, comes with its result
-    window.cancel_preview()
+    with qtbot.waitSignal(w.cancelled, timeout=PREVIEW_TIMEOUT_MS):
+        window.cancel_preview()
     qtbot.waitUntil(lambda: window.preview_worker is None, timeout=PREVIEW_TIMEOUT_MS)
+    # cancelled: the last preview still holds, so its route and its verdict are shown again
+    np.testing.assert_allclose(_route_on_map(window), np.asarray(window.model.preview.result.route, dtype=float))
+    assert "reached the target" in window.verdict.text()
 
 
 def test_a_walled_in_target_is_no_route_and_execute_stays_disabled(window, qtbot, tmp_path: Path) -> None:
@@ -101,7 +105,7 @@ def test_a_walled_in_target_is_no_route_and_execute_stays_disabled(window, qtbot
     assert r.outcome == "no_route", r.verdict()
     assert "no route to the target" in window.verdict.text().lower()
     assert not window.execute_btn.isEnabled()
-    assert "did not reach the target safely" in window.execute_btn.toolTip()
+    assert "no route to the target" in window.execute_btn.toolTip()
     assert len(_route_on_map(window)) == 0
     assert window.execute() is None  # refused even when called directly
     assert window.exec_worker is None
