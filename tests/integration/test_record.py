@@ -72,14 +72,15 @@ def test_png16_round_trip():
 def test_write_and_read_back(tmp_path):
     frames = sim_depth(10)
     path = tmp_path / "s.mcap"
+    base = time.monotonic()  # stamps are the loop's monotonic clock
     with Recorder(path) as rec:
         for i, f in enumerate(frames):
-            rec.depth(DepthFrame(f.depth, 100.0 + i / 30, f.intrinsics, i), 0.9)
-            rec.pose(100.0 + i / 30, Pose(0.1 * i, 0.0, 0.05 * i))
-            rec.command(100.0 + i / 30, WheelCommand(0.2, 0.3, Mode.DVZ, "avoid"))
-            rec.state(100.0 + i / 30, "DVZ", 0.5 * i)
-        rec.command(101.0, WheelCommand(float("nan"), 0.0))  # JSON has no NaN: written as null
-        rec.fault(101.0, "sensor stale", "sensor")
+            rec.depth(DepthFrame(f.depth, base + i / 30, f.intrinsics, i), 0.9)
+            rec.pose(base + i / 30, Pose(0.1 * i, 0.0, 0.05 * i))
+            rec.command(base + i / 30, WheelCommand(0.2, 0.3, Mode.DVZ, "avoid"))
+            rec.state(base + i / 30, "DVZ", 0.5 * i)
+        rec.command(base + 1.0, WheelCommand(float("nan"), 0.0))  # JSON has no NaN: written as null
+        rec.fault(base + 1.0, "sensor stale", "sensor")
     msgs = list(iter_messages(path))
     counts = Counter(m.topic for m in msgs)
     assert counts == {"/depth": 10, "/pose": 10, "/cmd": 11, "/state": 10, "/fault": 1}
@@ -95,12 +96,12 @@ def test_write_and_read_back(tmp_path):
     poses = [m.data for m in msgs if m.topic == "/pose"]
     assert poses[3]["heading"] == pytest.approx(0.15) and poses[3]["pose"]["position"]["x"] == pytest.approx(0.3)
     cmds = [m.data for m in msgs if m.topic == "/cmd"]
-    assert cmds[0] == {"v_left": 0.2, "v_right": 0.3, "mode": "DVZ", "reason": "avoid", "stamp": 100.0}
+    assert cmds[0] == {"v_left": 0.2, "v_right": 0.3, "mode": "DVZ", "reason": "avoid", "stamp": base}
     assert cmds[-1]["v_left"] is None
     assert [m.data["reason"] for m in msgs if m.topic == "/fault"] == ["sensor stale"]
     # log times are wall-clock nanoseconds, in order per topic
     t = [m.log_time_ns for m in depth]
-    assert t == sorted(t) and abs(t[0] / 1e9 - time.time()) < 3600
+    assert t == sorted(t) and abs(t[0] / 1e9 - time.time()) < 60
 
 
 def test_size_per_recorded_second_is_under_a_megabyte(tmp_path):
