@@ -88,6 +88,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--sensor-hz", type=float, default=10.0, help="simulated frame rate [Hz] (default 10)")
     p.add_argument("--quiet", action="store_true", help="print only the verdict")
+    p.add_argument(
+        "--reactive",
+        action="store_true",
+        help="the paper's reactive FLC + DVZ alone, without the route planner (for comparison)",
+    )
     _add_common(p)
 
     p = sub.add_parser(
@@ -134,7 +139,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--json", metavar="FILE", help="write the results as JSON")
     p.add_argument("--all", dest="all_worlds", action="store_true", help="barn: all 300 worlds, not the 50 test ones")
-    p.add_argument("--runs", type=int, default=None, help="random: number of worlds (default 100)")
+    p.add_argument(
+        "--runs", type=int, default=None, help="random: number of worlds (default 100); barn: the first N test worlds"
+    )
     p.add_argument("--jobs", type=int, default=None, help="worker processes (default: the number of cores)")
     p.add_argument("--controllers", default=None, help="comma-separated controllers (default: all)")
     _add_common(p)
@@ -192,7 +199,7 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
 
 def cmd_simulate(args: argparse.Namespace, params: Params) -> int:
     from .scenario import load_scenario
-    from .sim.loop import simulate
+    from .sim.loop import reactive_controller, simulate
     from .sim.progress import ConsoleProgress
 
     scenario = load_scenario(args.scenario)
@@ -202,7 +209,7 @@ def cmd_simulate(args: argparse.Namespace, params: Params) -> int:
     progress = None if args.quiet else ConsoleProgress(f"simulating {scenario.name}")
     result = simulate(
         scenario, scenario.params(params), seed=args.seed, resolution=resolution, sensor_hz=args.sensor_hz,
-        progress=progress,
+        progress=progress, controller_factory=reactive_controller if args.reactive else None,
     )
     if progress is not None:
         progress.done()

@@ -38,7 +38,9 @@ from .barn import barn_scenario, barn_score, barn_worlds, official_path_length
 from .baselines import BASELINES, BaselineFactory
 
 SUITES = ("paper", "random", "barn")
-CONTROLLERS = ("wcnav", *BASELINES)
+# "wcnav" is the product's default (route planner over the reactive FLC + DVZ); "wcnav-reactive" the
+# paper's reactive system alone, so the planner's contribution shows in the same table.
+CONTROLLERS = ("wcnav", "wcnav-reactive", *BASELINES)
 RANDOM_SEED0 = 1000  # first seed of the random suite
 RANDOM_RUNS = 100
 SIM_SEED = 0  # the simulated Kinect's noise seed of every run
@@ -96,7 +98,13 @@ def check_controllers(names: Sequence[str] | None) -> tuple[str, ...]:
 
 
 def _factory(name: str) -> Callable[[Params], Any] | None:
-    return None if name == "wcnav" else BaselineFactory(name)
+    if name == "wcnav":
+        return None  # the simulator's default controller
+    if name == "wcnav-reactive":
+        from ..sim.loop import reactive_controller
+
+        return reactive_controller
+    return BaselineFactory(name)
 
 
 def _reference(spec: WorldSpec, scenario: Scenario, params: Params) -> tuple[float, float, float]:

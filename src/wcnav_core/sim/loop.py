@@ -34,6 +34,16 @@ ControllerFactory = Callable[[Params], Controller]
 
 
 def _default_controller(params: Params) -> Controller:
+    # The route planner on top of the reactive FLC + DVZ (issue 9): it reaches targets the reactive
+    # layer cannot (U-shaped walls, dead ends, doors off the line), says "no route" when there is
+    # none, and its map does not forget what left the Kinect's narrow view.
+    from ..planner import PlanningNavigator
+
+    return PlanningNavigator(params)
+
+
+def reactive_controller(params: Params) -> Controller:
+    """The paper's reactive FLC + DVZ alone, without the route planner."""
     from ..navigator import Navigator
 
     return Navigator(params)
@@ -80,6 +90,7 @@ class SimSession:
         self._next_frame_t = 0.0
         self._last_mode: str | None = None
         self.result = SimResult(scenario.name)
+        self._last_route: list[tuple[float, float]] | None = None
         self.finished = False
 
     @property
@@ -111,10 +122,18 @@ class SimSession:
         # the final pose, reached by the last applied speeds; the chair stands still from here
         last_i = self.result.samples[-1].intrusion if self.result.samples else 0.0
         self.result.samples.append(Sample(self.t, self.pose.x, self.pose.y, self.pose.heading, 0.0, 0.0, "STOP", last_i))
-        route = getattr(self.controller, "route", None)
-        if route:
-            self.result.route = [(float(x), float(y)) for x, y in route]
+        self._note_route()
         self.finished = True
+
+    def _note_route(self) -> None:
+        # The JSON's `route` is the first complete plan, made from the start: what the operator
+        # previews. Replans along the way are counted, not kept.
+        route = getattr(self.controller, "route", None)
+        if route and route != self._last_route:
+            self._last_route = list(route)
+            self.result.replans += 1
+            if not self.result.route:
+                self.result.route = [(float(x), float(y)) for x, y in route]
 
     def step(self) -> Sample:
         """Advance one control tick and return its sample (pose at t, wheel speeds applied from t)."""
@@ -132,6 +151,7 @@ class SimSession:
         applied = limit_wheel_speeds(
             self.wheels, (cmd.v_left, cmd.v_right), wc.max_wheel_speed, wc.max_accel, wc.max_decel, self.dt
         )
+        self._note_route()
         info = getattr(self.controller, "last", None)
         intrusion = float(getattr(info, "intrusion", 0.0) or 0.0)
         mode = cmd.mode.value if hasattr(cmd.mode, "value") else str(cmd.mode)

@@ -46,7 +46,8 @@ class SimResult:
     max_intrusion: float = 0.0
     collision_t: float | None = None
     samples: list[Sample] = field(default_factory=list)
-    route: list[tuple[float, float]] = field(default_factory=list)
+    route: list[tuple[float, float]] = field(default_factory=list)  # the first plan, from the start
+    replans: int = 0  # how many different routes the planner produced during the run
 
     @property
     def reached(self) -> bool:
@@ -85,5 +86,6 @@ class SimResult:
             "mode_switches": self.mode_switches,
             "max_intrusion": self.max_intrusion,
             "route": [list(p) for p in self.route],
+            "replans": self.replans,
             "trajectory": [s.to_dict() for s in self.samples],
         }
