@@ -512,9 +512,11 @@ class LiveLoop:
 
 # ----- wcnav run -------------------------------------------------------------------------
 def _default_step_fn(params: Params) -> StepFn:
-    from .navigator import Navigator  # the lead's module; imported only for a real run
+    # the same controller as the preview: the route planner over the reactive FLC + DVZ, so a
+    # target with no way to it ends as "no route to the target" (exit 4) instead of wandering
+    from .planner import PlanningNavigator
 
-    return Navigator(params).step
+    return PlanningNavigator(params).step
 
 
 def _default_observe_fn(params: Params) -> ObserveFn:
@@ -599,6 +601,9 @@ def run_main(*, sensor: str, drive: str, target: tuple[float, float], params: Pa
             for sig in (signal.SIGINT, signal.SIGTERM):
                 old_handlers[sig] = signal.signal(sig, on_signal)
         result = loop.run(target, duration)
+        p = result.pose
+        print(f"wcnav run: {result.outcome} after {result.time_s:.1f} s ({result.ticks} control ticks), "
+              f"the chair at x {p.x:.2f} m, y {p.y:.2f} m, heading {math.degrees(p.heading):.0f}°")
         if result.exit_code == EXIT_FAULT:
             print(f"wcnav run: stopped: {result.reason}", file=err)
         elif result.exit_code == EXIT_STOPPED:
