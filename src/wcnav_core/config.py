@@ -386,19 +386,25 @@ def apply_sets(params: Params, exprs: list[str] | tuple[str, ...]) -> Params:
     return params
 
 
+def read_user_text(path: str | Path, expected: str, error: type[ConfigError] = ConfigError) -> str:
+    """Read a user's UTF-8 text file; every failure is one ``error`` line naming the file."""
+    p = Path(path)
+    try:
+        return p.read_bytes().decode("utf-8")
+    except FileNotFoundError:
+        raise error(f"{p}: no such file") from None
+    except IsADirectoryError:
+        raise error(f"{p}: is a directory, expected {expected}") from None
+    except UnicodeDecodeError:
+        raise error(f"{p}: not a text file (expected {expected})") from None
+    except OSError as e:
+        raise error(f"{p}: cannot read ({e.strerror})") from None
+
+
 def read_toml(path: str | Path) -> dict[str, Any]:
     """Read a TOML file, turning every failure into one ConfigError line naming the file."""
     p = Path(path)
-    try:
-        text = p.read_bytes().decode("utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"{p}: no such file") from None
-    except IsADirectoryError:
-        raise ConfigError(f"{p}: is a directory, expected a TOML file") from None
-    except UnicodeDecodeError:
-        raise ConfigError(f"{p}: not a text file (not UTF-8)") from None
-    except OSError as e:
-        raise ConfigError(f"{p}: cannot read ({e.strerror})") from None
+    text = read_user_text(p, "a TOML file")
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:

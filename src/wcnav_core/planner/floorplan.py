@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from ..config import ConfigError
+from ..config import ConfigError, read_user_text
 from .local_map import LocalMap
 
 _REQUIRED = ("image", "resolution", "origin", "occupied_thresh", "free_thresh", "negate")
@@ -167,16 +167,7 @@ def read_pgm(path: Path) -> tuple[np.ndarray, int]:
 def load_floor_plan(yaml_path: str | Path) -> FloorPlan:
     """Load a ROS map_server map (YAML + PGM); every problem is one FloorPlanError line."""
     p = Path(yaml_path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise FloorPlanError(f"{p}: no such file") from None
-    except IsADirectoryError:
-        raise FloorPlanError(f"{p}: is a directory, expected a map YAML file") from None
-    except UnicodeDecodeError:
-        raise FloorPlanError(f"{p}: not a text file (expected a map_server YAML)") from None
-    except OSError as e:
-        raise FloorPlanError(f"{p}: cannot read ({e.strerror})") from None
+    text = read_user_text(p, "a map_server YAML file", FloorPlanError)
     data = parse_map_yaml(text, str(p))
     for key in _REQUIRED:
         if key not in data:
