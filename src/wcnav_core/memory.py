@@ -255,7 +255,18 @@ class SeenArea:
         r = math.hypot(max(wheelchair.front, wheelchair.axle_from_rear), 0.5 * wheelchair.width) + 0.1
         cx, cy = np.meshgrid(np.arange(-r, r, 0.5 * cell), np.arange(-r, r, 0.5 * cell))
         disc = np.stack([cx.ravel(), cy.ravel()], axis=1)
-        self._disc = disc[np.hypot(disc[:, 0], disc[:, 1]) <= r]
+        disc = disc[np.hypot(disc[:, 0], disc[:, 1]) <= r]
+        # The band between the front of the body and the nearest floor the mount sees is never in
+        # view from the start pose (the 0.5 m blind zone, below the lower edge). The start is checked
+        # clear like the turning circle; without this a small body under a high Kinect (a Jackal)
+        # could never move, since its first metre ahead is known only once it has driven there.
+        half = 0.5 * wheelchair.width
+        ahead = self._view[(np.abs(self._view[:, 1]) <= half) & (self._view[:, 0] >= wheelchair.front)]
+        if len(ahead):
+            near = float(ahead[:, 0].min()) + cell
+            bx2, by2 = np.meshgrid(np.arange(wheelchair.front, near, 0.5 * cell), by)
+            disc = np.concatenate([disc, np.stack([bx2.ravel(), by2.ravel()], axis=1)])
+        self._disc = disc
 
     def clear(self) -> None:
         self.known[:] = False

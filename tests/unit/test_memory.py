@@ -77,3 +77,22 @@ def test_seen_area_knows_the_view_and_the_body_but_not_the_sides():
     seen.update(Pose(0.0, 0.0, math.pi / 2), new_frame=True)
     seen.update(Pose(0.0, 0.0, 0.0), new_frame=False)
     assert seen.all_known(np.array([[0.5, 2.0], [2.5, 0.0]]))
+
+
+def test_a_small_body_under_a_high_kinect_may_drive_off_from_its_start():
+    # A Jackal-sized body (front 0.25 m ahead of the axle) under the default 0.9 m mount: the floor
+    # between its front and the nearest floor in view is never seen from the start pose; the start
+    # is clear, so straight ahead must be known ground, or the chair could never move.
+    from wcnav_core.config import Params
+    from wcnav_core.memory import SeenArea
+    from wcnav_core.types import Pose
+
+    p = Params().with_sections({"wheelchair": {"length": 0.508, "width": 0.43, "height": 0.5,
+                                               "axle_from_rear": 0.254, "wheelbase": 0.376}})
+    area = SeenArea(p.sensor, p.wheelchair)
+    area.update(Pose(0.0, 0.0, 0.0), new_frame=True)
+    xs = np.arange(p.wheelchair.front, 1.5, 0.02)
+    ahead = np.column_stack([xs, np.zeros_like(xs)])
+    assert area.all_known(ahead)
+    # what lies beside the body, out of the view and outside its turning circle, is still unknown
+    assert not area.all_known(np.array([[0.2, 1.2]]))
