@@ -152,8 +152,8 @@ def run_stalled(points: np.ndarray, target: tuple[float, float], seconds: float)
     return out
 
 
-def test_stuck_with_the_route_behind_turns_on_the_spot_towards_it() -> None:
-    cmds = run_stalled(wall(1.2, -1.5, 1.5), (-3.0, 1.0), 5.0)  # a wall ahead, the target behind on the left
+def test_stuck_with_the_route_off_to_the_side_turns_on_the_spot_towards_it() -> None:
+    cmds = run_stalled(wall(1.2, -1.5, 1.5), (0.5, 3.0), 5.0)  # a wall ahead, the target 80° to the left
     stuck_ticks = int(PlanningNavigator(PARAMS).planner.stuck_s / DT)
     assert all(c.is_stop for c in cmds[: stuck_ticks - 1])  # the inner navigator's stop, untouched at first
     turns = [c for c in cmds if c.reason == RECOVERY_REASON]
@@ -162,6 +162,15 @@ def test_stuck_with_the_route_behind_turns_on_the_spot_towards_it() -> None:
     wc = PARAMS.wheelchair
     for a, b in zip(turns, turns[1:]):  # within the acceleration limit
         assert abs(b.v_right - a.v_right) <= wc.max_accel * DT + 1e-9
+
+
+def test_route_behind_turns_on_the_spot_at_once() -> None:
+    """The route's next point more than turn_back_deg behind: no waiting for stuck_s (the FLC's forward arc
+    towards it would take the chair deeper into a dead end)."""
+    cmds = run_stalled(wall(1.2, -1.5, 1.5), (-3.0, 1.0), 1.0)  # a wall ahead, the target behind on the left
+    turns = [i for i, c in enumerate(cmds) if c.reason == RECOVERY_REASON]
+    assert turns and turns[0] <= 2
+    assert all(cmds[i].v_right > 0 > cmds[i].v_left for i in turns)
 
 
 def test_no_recovery_turn_when_the_turn_would_touch_something() -> None:

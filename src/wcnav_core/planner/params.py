@@ -31,6 +31,7 @@ _RANGES: dict[str, tuple[float, float]] = {
     "goal_tolerance_m": (0.0, 5.0),
     "stuck_s": (0.5, 600.0),
     "recovery_turn_rate": (0.05, 2.0),
+    "turn_back_deg": (45.0, 180.0),
 }
 
 
@@ -65,6 +66,10 @@ class PlannerParams:
     # the heading, the chair turns on the spot towards it (when the swept footprint check allows).
     stuck_s: float = 3.0  # [s]
     recovery_turn_rate: float = 0.4  # [rad/s]
+    # With the route's next point this far behind the heading the chair turns towards it at once, moving or
+    # not: the FLC would drive a wide forward arc towards it (a dead end's turn-back ran it into a corner too
+    # tight to turn in), where a turn on the spot from the corridor's middle has the room.
+    turn_back_deg: float = 100.0  # [deg]
     goal_tolerance_m: float = 0.15  # [m] the search may end in any cell this close to the target (DESIGN.md's default)
 
     def __post_init__(self) -> None:

@@ -24,7 +24,7 @@ import numpy as np
 from scipy import ndimage
 
 from ..config import Params
-from ..kinematics import body_to_wheels, wrap_angle
+from ..kinematics import body_to_wheels, wheels_to_body, wrap_angle
 from ..supervisor import swept_footprint_blocked
 from ..types import Mode, Observation, Pose, WheelCommand
 from .floorplan import FloorPlan, load_floor_plan
@@ -89,6 +89,8 @@ class PlanningNavigator:
         self.plans = 0  # how many searches ran (for benchmarks and tests)
         self._anchor: tuple[float, Pose] = (-math.inf, Pose(math.inf, math.inf, 0.0))
         self._recovering: float | None = None  # since when the rotate-to-route recovery runs [s]
+        self._recovery_side = 0  # the side of that turn once begun (+1 left, -1 right)
+        self._turn_back_held = False  # a turn back was boxed in here: none at once again before moving
 
     # --- the Navigator interface ---------------------------------------------------------------------------
     @property
@@ -144,11 +146,15 @@ class PlanningNavigator:
         sup = getattr(self.inner, "supervisor", None)
         prev_sent = getattr(sup, "prev", None)
         cmd = self.inner.step(observation, pose, target, t)
+        inner_sent = getattr(sup, "prev", None)
+        if sup is not None and prev_sent is not None:
+            sup.prev = prev_sent  # the recovery's checks limit its turn from what was really sent last tick
         turn = self._recovery_turn(observation, pose, target, t)
         if turn is None or sup is None or prev_sent is None or getattr(self.last, "fault", ""):
+            if sup is not None and inner_sent is not None:
+                sup.prev = inner_sent
             return cmd
         # the turn replaces the inner command: limit it from what was really sent last tick
-        sup.prev = prev_sent
         wl, wr = body_to_wheels(0.0, turn, self.params.wheelchair.wheelbase)
         out_l, out_r = sup.output((wl, wr), 1.0 / self.params.supervisor.control_hz)
         return WheelCommand(out_l, out_r, Mode.FLC, RECOVERY_REASON)
@@ -165,6 +171,7 @@ class PlanningNavigator:
         moved = math.hypot(pose.x - anchor.x, pose.y - anchor.y) > 0.15 or abs(wrap_angle(pose.heading - anchor.heading)) > math.radians(15)
         if moved or not self._route:
             self._anchor = (t, pose)
+            self._turn_back_held = False
             if moved and self._recovering is not None and t - self._recovering > 1.0:
                 self._recovering = None
             if self._recovering is None:
@@ -175,20 +182,36 @@ class PlanningNavigator:
             goal = remaining[0]
         phi = wrap_angle(math.atan2(goal[1] - pose.y, goal[0] - pose.x) - pose.heading)
         if self._recovering is None:
-            if t - anchor_t < p.stuck_s or abs(phi) < math.radians(45):
+            # a point just behind is an overshoot the FLC's arc makes up for; one far behind is the way back
+            behind = abs(phi) >= math.radians(p.turn_back_deg) and math.dist(goal, (pose.x, pose.y)) > 1.0 \
+                and not self._turn_back_held
+            if not behind and (t - anchor_t < p.stuck_s or abs(phi) < math.radians(45)):
                 return None
             self._recovering = t
+            self._recovery_side = 0
         if abs(phi) < math.radians(20) or t - self._recovering > 2 * math.pi / p.recovery_turn_rate + 2.0:
             self._recovering = None
             self._anchor = (t, pose)
             return None
         pts = self._obstacle_points(observation, pose, t)
-        side = 1.0 if phi > 0 else -1.0
-        for w in (side * p.recovery_turn_rate, -side * p.recovery_turn_rate):
-            if not swept_footprint_blocked(0.0, w, pts, self.params.wheelchair, self.params.supervisor.check_horizon_s,
-                                           self.params.supervisor.safety_margin):
+        side = float(self._recovery_side) or (1.0 if phi > 0 else -1.0)
+        # once begun, a turn keeps its side: switching each tick as the two checks flicker holds the chair
+        sides = (side,) if self._recovery_side else (side, -side)
+        wc, spv = self.params.wheelchair, self.params.supervisor
+        sup = getattr(self.inner, "supervisor", None)
+        dt = 1.0 / spv.control_hz
+        for w in (sd * p.recovery_turn_rate for sd in sides):
+            # check what would really be sent: a chair still moving brakes along an arc into the turn
+            v_l, w_l = 0.0, w
+            if sup is not None:
+                v_l, w_l = wheels_to_body(*sup.limited(body_to_wheels(0.0, w, wc.wheelbase), dt), wc.wheelbase)
+            horizon = max(spv.check_horizon_s, max(v_l, 0.0) / wc.max_decel + dt)
+            if not swept_footprint_blocked(v_l, w_l, pts, wc, horizon, spv.safety_margin) and \
+                    not swept_footprint_blocked(0.0, w, pts, wc, spv.check_horizon_s, spv.safety_margin):
+                self._recovery_side = 1 if w > 0 else -1
                 return w
-        self._recovering = None  # boxed in both ways: leave it to the inner navigator (its blocked timeout)
+        self._recovering = None  # boxed in: leave it to the inner navigator (its blocked timeout)
+        self._turn_back_held = True  # and no at-once turn back again before the chair has moved
         self._anchor = (t, pose)
         return None
 
