@@ -7,14 +7,11 @@ from __future__ import annotations
 import multiprocessing
 from concurrent.futures import ProcessPoolExecutor
 
-import pytest
-
 from wcnav_core.bench.controllers import run_random_world
 
 SEEDS = range(50)
 
 
-@pytest.mark.slow
 def test_random_worlds_success_at_least_95_percent_and_no_collision():
     with ProcessPoolExecutor(max_workers=2, mp_context=multiprocessing.get_context("spawn")) as pool:
         results = list(pool.map(run_random_world, SEEDS))
