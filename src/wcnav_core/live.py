@@ -32,7 +32,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, TextIO
 
 from .config import Params
@@ -453,6 +453,10 @@ class LiveLoop:
         if self.observe_fn is None or frame is None:
             return self._obs if self._obs is not None else Observation.empty(now)
         if new or self._obs is None:
+            # The controller's t is loop time (now - t0); the frame's stamp is the source's clock.
+            # Rebase it, so that the controllers can find the pose a frame was taken from by its stamp.
+            if self.clock is time.monotonic and frame.stamp > self._t0:
+                frame = replace(frame, stamp=frame.stamp - self._t0)
             self._obs = self.observe_fn(frame, pose) if self._observe_with_pose else self.observe_fn(frame)
         return self._obs
 
