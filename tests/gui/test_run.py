@@ -14,6 +14,9 @@ from wcnav_core.config import Params
 from wcnav_core.scenario import load_scenario
 
 PREVIEW_TIMEOUT_MS = 120_000
+# The worker finishes when its child process has sent the stop and exited; on a loaded machine the
+# exit alone can take seconds. That Stop acts within one tick is asserted on the tick counters.
+FINISH_TIMEOUT_MS = 60_000
 
 
 def _preview(window, qtbot) -> None:
@@ -110,7 +113,7 @@ def test_stop_reaches_the_loop_within_one_tick_and_latches(window, qtbot) -> Non
     assert isinstance(worker, ExecutionWorker)
     qtbot.waitSignal(window.model.telemetryChanged, timeout=PREVIEW_TIMEOUT_MS).wait()
     assert window.stop_btn.isEnabled()
-    with qtbot.waitSignal(worker.finished, timeout=10_000):
+    with qtbot.waitSignal(worker.finished, timeout=FINISH_TIMEOUT_MS):
         qtbot.mouseClick(window.stop_btn, Qt.MouseButton.LeftButton)
         assert window.model.state == LATCHED  # the GUI shows the stop at once
     # the loop's tick counter when Stop was pressed, and when the loop sent the stop: at most the tick
@@ -131,7 +134,7 @@ def test_space_stops_an_execution_even_from_a_text_field(window, qtbot) -> None:
     worker = window.execute()
     qtbot.waitSignal(window.model.telemetryChanged, timeout=PREVIEW_TIMEOUT_MS).wait()
     edit = window.params_panel.fields["wheelchair.width"].editor
-    with qtbot.waitSignal(worker.finished, timeout=10_000):
+    with qtbot.waitSignal(worker.finished, timeout=FINISH_TIMEOUT_MS):
         qtbot.keyClick(edit, Qt.Key.Key_Space)
     assert window.model.state == LATCHED
     assert worker.stop_reason.startswith("Stop pressed")
