@@ -11,6 +11,7 @@ import time
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from waiting import wait_until
 
 from wcnav_core.config import Params
 from wcnav_core.drive import DriveError, PortBusyError, open_drive
@@ -30,22 +31,6 @@ from wcnav_core.drive.bridge import (
 PARAMS = Params()
 # Scheduling slack on a loaded 2-core machine on top of a timeout the protocol fixes.
 SLACK_S = 0.15
-
-
-def wait_until(pred, timeout=2.0, step=0.002):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(step)
-    return pred()
-
-
-@pytest.fixture
-def board():
-    b = BridgeBoard()
-    yield b
-    b.close()
 
 
 @pytest.fixture

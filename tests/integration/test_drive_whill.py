@@ -8,6 +8,7 @@ import time
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from waiting import wait_until
 
 from wcnav_core.config import Params
 from wcnav_core.drive import open_drive
@@ -27,15 +28,6 @@ from wcnav_core.drive.whill import (
 PARAMS = Params()
 SLACK_S = 0.15
 PROFILE = JoystickProfile(forward_mps=1.0, reverse_mps=0.5, turn_mps=0.5)
-
-
-def wait_until(pred, timeout=2.0, step=0.002):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(step)
-    return pred()
 
 
 @pytest.fixture

@@ -19,10 +19,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from waiting import wait_until
 
 from wcnav_core.config import Params
 from wcnav_core.drive import open_drive
-from wcnav_core.drive.boards import BridgeBoard
 from wcnav_core.drive.sim import SimDrive
 from wcnav_core.live import LiveLoop, run_main
 from wcnav_core.sensors import SourceContext, SyntheticSource
@@ -31,15 +31,6 @@ from wcnav_core.types import FILE_INTRINSICS, WheelCommand
 PARAMS = Params()
 SUP = PARAMS.supervisor
 SLACK_S = 0.15  # scheduling slack on a loaded 2-core machine, on top of the timeouts themselves
-
-
-def wait_until(pred, timeout=2.0, step=0.002):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(step)
-    return pred()
 
 
 class Scene:
@@ -60,13 +51,6 @@ class Scene:
 
 def forward(v=0.4):
     return lambda obs, pose, target, t: WheelCommand(v, v)
-
-
-@pytest.fixture
-def board():
-    b = BridgeBoard()
-    yield b
-    b.close()
 
 
 @pytest.fixture
