@@ -67,3 +67,22 @@ def world_file(tmp_path: Path) -> Path:
     p = tmp_path / "corridor.toml"
     p.write_text(SMALL_WORLD.read_text(encoding="utf-8"), encoding="utf-8")
     return p
+
+
+@pytest.fixture
+def view(qtbot, world_file: Path):
+    """The 3D view of the small world, shown and exposed (it is a native window of its own)."""
+    from wcnav_app.models import SessionModel
+    from wcnav_app.view3d import QtView3D
+    from wcnav_core.scenario import load_scenario
+
+    m = SessionModel()
+    s = load_scenario(world_file)
+    m.set_scenario(str(world_file), s, s.params())
+    v = QtView3D(m)
+    qtbot.addWidget(v)
+    v.resize(640, 480)
+    v.show()
+    qtbot.waitExposed(v)
+    qtbot.waitUntil(v.view.isExposed)
+    return v

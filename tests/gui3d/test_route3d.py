@@ -2,39 +2,14 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
-import pytest
-from PySide6.QtGui import QImage
+from glview import pixels
 
-from wcnav_app.models import Preview, SessionModel
+from wcnav_app.models import Preview
 from wcnav_app.view3d import ROUTE_Z_M, QtView3D
-from wcnav_core.scenario import load_scenario
 from wcnav_core.sim.result import SimResult
 
 ROUTE = [(0.0, 0.0), (0.8, -0.9), (1.8, -0.9), (2.0, 0.0)]
-
-
-def _pixels(img: QImage) -> np.ndarray:
-    img = img.convertToFormat(QImage.Format.Format_RGBA8888)
-    arr = np.frombuffer(img.constBits(), dtype=np.uint8, count=img.sizeInBytes())
-    return arr.reshape(img.height(), img.bytesPerLine() // 4, 4)[:, : img.width(), :3].astype(int)
-
-
-@pytest.fixture
-def view(qtbot, world_file: Path) -> QtView3D:
-    m = SessionModel()
-    s = load_scenario(world_file)
-    m.set_scenario(str(world_file), s, s.params())
-    v = QtView3D(m)
-    qtbot.addWidget(v)
-    v.resize(480, 360)
-    v.show()
-    qtbot.waitExposed(v)
-    qtbot.waitUntil(v.view.isExposed)
-    v.top_view()
-    return v
 
 
 def _teal(px: np.ndarray) -> int:
@@ -44,14 +19,15 @@ def _teal(px: np.ndarray) -> int:
 
 
 def test_the_route_is_drawn_and_cleared(view: QtView3D, qtbot) -> None:
+    view.top_view()
     m = view.model
-    before = _teal(_pixels(view.render_image()))
+    before = _teal(pixels(view.render_image()))
     m.set_preview(Preview(SimResult("w", outcome="reached", route=list(ROUTE)), m.fingerprint()))
     pos = view.route.pos
     assert pos is not None and pos.shape == (len(ROUTE), 3)
     np.testing.assert_allclose(pos[:, :2], np.asarray(ROUTE), atol=1e-6)
     assert np.all(pos[:, 2] == np.float32(ROUTE_Z_M))
-    drawn = _teal(_pixels(view.render_image()))
+    drawn = _teal(pixels(view.render_image()))
     assert drawn > before + 50  # it is on screen, not only in the item
     with qtbot.waitSignal(m.targetChanged):
         m.set_target(1.0, 1.0)

@@ -2,35 +2,12 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
-from PySide6.QtGui import QImage
+from glview import pixels
 
-from wcnav_app.models import SessionModel, Telemetry
+from wcnav_app.models import Telemetry
 from wcnav_app.view3d import MAX_CLOUD_POINTS, QtView3D, gl_available
-from wcnav_core.scenario import load_scenario
-
-
-def _pixels(img: QImage) -> np.ndarray:
-    img = img.convertToFormat(QImage.Format.Format_RGBA8888)
-    arr = np.frombuffer(img.constBits(), dtype=np.uint8, count=img.sizeInBytes())
-    return arr.reshape(img.height(), img.bytesPerLine() // 4, 4)[:, : img.width(), :3].copy()
-
-
-@pytest.fixture
-def view(qtbot, world_file: Path) -> QtView3D:
-    m = SessionModel()
-    s = load_scenario(world_file)
-    m.set_scenario(str(world_file), s, s.params())
-    v = QtView3D(m)
-    qtbot.addWidget(v)
-    v.resize(640, 480)
-    v.show()
-    qtbot.waitExposed(v)
-    qtbot.waitUntil(v.view.isExposed)  # the 3D view is a native window of its own
-    return v
 
 
 def test_opengl_is_available_under_xvfb(qapp) -> None:
@@ -38,7 +15,7 @@ def test_opengl_is_available_under_xvfb(qapp) -> None:
 
 
 def test_the_scene_renders(view: QtView3D) -> None:
-    px = _pixels(view.render_image())
+    px = pixels(view.render_image())
     assert px.shape[0] > 100 and px.shape[1] > 100
     colours = np.unique(px.reshape(-1, 3) // 8, axis=0)
     assert len(colours) > 20  # grid, obstacles, chair, zone: not a blank picture
@@ -55,12 +32,12 @@ def test_obstacles_and_the_field_of_view_are_items(view: QtView3D) -> None:
 
 
 def test_a_large_cloud_is_decimated_and_drawn(view: QtView3D) -> None:
-    before = _pixels(view.render_image())
+    before = pixels(view.render_image())
     rng = np.random.default_rng(1)
     pts = np.column_stack([rng.uniform(-1, 3, 95_000), rng.uniform(-2, 2, 95_000), rng.uniform(0, 2, 95_000)])
     view.set_cloud(pts)
     assert 0 < view.cloud_points <= MAX_CLOUD_POINTS
-    after = _pixels(view.render_image())
+    after = pixels(view.render_image())
     assert (np.abs(after.astype(int) - before.astype(int)).sum(axis=2) > 30).sum() > 1000
     view.set_cloud(None)
     assert view.cloud_points == 0
