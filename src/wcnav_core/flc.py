@@ -87,7 +87,13 @@ def angle_memberships(params: FlcParams, phi_deg: np.ndarray) -> np.ndarray:
 
 
 def _sparse_rows(table: np.ndarray) -> list[tuple[tuple[int, float], ...]]:
-    return [tuple((int(k), float(row[k])) for k in np.flatnonzero(row > 0.0)) for row in table]
+    # one nonzero() over the whole table: per-row numpy calls made a tracker's start cost ~60 ms
+    rows, cols = np.nonzero(table > 0.0)
+    vals = table[rows, cols]
+    out: list[list[tuple[int, float]]] = [[] for _ in range(table.shape[0])]
+    for r, c, v in zip(rows.tolist(), cols.tolist(), vals.tolist()):
+        out[r].append((c, v))
+    return [tuple(row) for row in out]
 
 
 class FuzzyGoalTracker:
