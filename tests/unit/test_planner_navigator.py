@@ -182,3 +182,35 @@ def test_no_recovery_turn_when_the_turn_would_touch_something() -> None:
     ])
     cmds = run_stalled(pts, (-3.0, 0.5), 5.0)
     assert all(c.reason != RECOVERY_REASON and c.is_stop for c in cmds)
+
+
+def test_route_blocked_is_any_occupied_cell_within_the_hard_radius_of_the_rest_of_the_route() -> None:
+    from wcnav_core.planner.grid_search import segment_cells
+    from wcnav_core.planner.local_map import LocalMap
+
+    nav = PlanningNavigator(Params())
+    r = hard_radius(nav.params, nav.planner)
+    rng = np.random.default_rng(4)
+    answers = []
+    for trial in range(300):
+        if trial % 30 == 0:  # a new map and route now and then; the map changes on every trial
+            lm = LocalMap(nav.planner, (-1.0, -1.0, 9.0, 9.0))
+            nav.local_map = lm
+            nav._route = [tuple(rng.uniform(0.0, 8.0, 2)) for _ in range(int(rng.integers(2, 6)))]
+        for _ in range(int(rng.integers(0, 3))):
+            lm.log_odds[rng.integers(0, lm.shape[0]), rng.integers(0, lm.shape[1])] = rng.choice([10.0, -10.0])
+        pose = Pose(*rng.uniform(0.0, 8.0, 2), 0.0)
+        # the definition, by brute force over every occupied cell and every cell the segments cross
+        pts = np.array([(pose.x, pose.y), *nav._remaining_waypoints(pose)])
+        rows, cols = lm.cell_of(pts)
+        crossed = [segment_cells((int(a), int(b)), (int(c), int(d)))
+                   for a, b, c, d in zip(rows, cols, rows[1:], cols[1:])]
+        occ_r, occ_c = np.nonzero(lm.occupied)
+        expected = any(
+            len(occ_r) and (((occ_r[None] - sr[:, None]) ** 2 + (occ_c[None] - sc[:, None]) ** 2).min()
+                            * lm.resolution**2 < r * r)
+            for sr, sc in crossed
+        )
+        answers.append(expected)
+        assert nav._route_blocked(pose) == expected
+    assert 30 < sum(answers) < 270  # both answers were exercised

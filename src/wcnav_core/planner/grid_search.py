@@ -103,7 +103,7 @@ def cheapest_path(
 def segment_cells(a: tuple[int, int], b: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
     """Cells a straight segment between two cell centres passes, sampled every quarter cell."""
     n = max(2, math.ceil(4 * math.hypot(b[0] - a[0], b[1] - a[1])) + 1)
-    t = np.linspace(0.0, 1.0, n)
+    t = np.arange(n) / (n - 1.0)  # linspace's checks cost more than the arithmetic at this size
     rows = np.rint(a[0] + (b[0] - a[0]) * t).astype(np.int64)
     cols = np.rint(a[1] + (b[1] - a[1]) * t).astype(np.int64)
     return rows, cols

@@ -16,6 +16,7 @@ with r the resolution and (ox, oy) the map origin (its lower-left corner) [m].
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -230,7 +231,15 @@ class LocalMap:
     ) -> tuple[np.ndarray, np.ndarray]:
         """Cells whose floor the camera sees, in front of the nearest return in their direction."""
         r = self.resolution
-        rows, cols = self.cell_of(np.array([sensor_xy - reach, sensor_xy + reach]))
+        # only the cells around the floor patch the camera can see at all (a few times fewer than the
+        # square around the sensor): its chair-frame box, turned into the world, then the square's rule
+        x0, y0, x1, y1 = _visible_floor_box(params.sensor, round(reach, 6), r)
+        box = chair_to_world(np.array([[x0, y0], [x0, y1], [x1, y0], [x1, y1]]), pose)
+        lo = np.maximum(box.min(axis=0), sensor_xy - reach)
+        hi = np.minimum(box.max(axis=0), sensor_xy + reach)
+        if np.any(lo > hi):
+            return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        rows, cols = self.cell_of(np.array([lo, hi]))
         rr, cc = np.mgrid[max(rows[0], 0) : min(rows[1] + 1, self.shape[0]), max(cols[0], 0) : min(cols[1] + 1, self.shape[1])]
         rr, cc = rr.ravel(), cc.ravel()
         centers = self.cell_center(rr, cc)
@@ -271,6 +280,21 @@ class LocalMap:
         inside = (along <= wheelchair.front - m) & (along >= -wheelchair.axle_from_rear + m) & (np.abs(across) <= wheelchair.width / 2 - m)
         empty = np.zeros(0, np.int64)
         return self.update_cells((empty, empty), (rr[inside], cc[inside]), force_free=True)
+
+
+@functools.lru_cache(maxsize=16)
+def _visible_floor_box(sensor: SensorParams, reach: float, resolution: float) -> tuple[float, float, float, float]:
+    """Chair-frame box (xmin, ymin, xmax, ymax) [m] holding every floor point the camera sees within
+    ``reach`` of the chair, padded by a cell: found once by sampling the floor at a quarter cell."""
+    step = resolution / 4.0
+    g = np.arange(-reach - 1.0, reach + 1.0 + step, step)
+    xx, yy = np.meshgrid(g, g)
+    pts = np.stack([xx.ravel(), yy.ravel()], -1)
+    vis = floor_visible(pts, Pose(0.0, 0.0, 0.0), sensor)
+    if not vis.any():
+        return (0.0, 0.0, -1.0, -1.0)  # an empty box
+    lo, hi = pts[vis].min(axis=0) - resolution, pts[vis].max(axis=0) + resolution
+    return (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
 
 
 def floor_visible(points_xy: np.ndarray, pose: Pose, sensor: SensorParams) -> np.ndarray:

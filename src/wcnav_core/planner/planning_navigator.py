@@ -79,6 +79,8 @@ class PlanningNavigator:
         self.inner = inner
         self.local_map: LocalMap | None = None
         self._route: list[tuple[float, float]] = []
+        self._swath_key: tuple | None = None  # what _swaths were computed for
+        self._swaths: dict[tuple[tuple[int, int], tuple[int, int]], np.ndarray] = {}
         self._no_route = False
         self._target: tuple[float, float] | None = None
         self._fail_since: float | None = None
@@ -129,12 +131,17 @@ class PlanningNavigator:
                 self._set_target(target, pose)
         self._ensure_map(pose, target)
         assert self.local_map is not None
+        integrated = False
         if observation is not None and not observation.blind and observation.stamp != self._last_frame_stamp:
             if math.isfinite(observation.stamp):
                 self.local_map.integrate(observation.points, self._pose_at(observation.stamp, pose), self.params,
                                          self._remembered_xy(pose, t))
                 self._last_frame_stamp = observation.stamp
-        self.local_map.clear_footprint(pose, self.params.wheelchair)
+                integrated = True
+        # only a frame changes the map, and a plan starts from the chair's cells: the footprint is cleared
+        # then (and before each plan), not on every control tick in between
+        if integrated or self.plans == 0:
+            self.local_map.clear_footprint(pose, self.params.wheelchair)
         if target is None:
             return self.inner.step(observation, pose, target, t)
         if self._no_route:
@@ -301,22 +308,38 @@ class PlanningNavigator:
         lm = self.local_map
         assert lm is not None
         pts = [(pose.x, pose.y), *self._remaining_waypoints(pose)]
+        if len(pts) < 2:
+            return False
         r = hard_radius(self.params, self.planner)
-        occ = lm.occupied
+        # the cells near a segment depend only on its end cells: they are kept until the route or the grid
+        # changes (the chair's own cell changes every few ticks), so a check is one lookup of the map's cells
+        key = (tuple(self._route), lm.origin, lm.shape, r)
+        if key != self._swath_key or len(self._swaths) > 512:
+            self._swath_key, self._swaths = key, {}
         rows, cols = lm.cell_of(np.array(pts))
-        k = math.ceil(r / lm.resolution)
-        for (r0, c0), (r1, c1) in zip(zip(rows, cols), zip(rows[1:], cols[1:])):
-            sr, sc = segment_cells((int(r0), int(c0)), (int(r1), int(c1)))
-            lo_r, hi_r = max(min(sr.min(), sr.max()) - k, 0), min(sr.max() + k + 1, occ.shape[0])
-            lo_c, hi_c = max(sc.min() - k, 0), min(sc.max() + k + 1, occ.shape[1])
-            orr, occ_c = np.nonzero(occ[lo_r:hi_r, lo_c:hi_c])
-            if not len(orr):
-                continue
-            orr, occ_c = orr + lo_r, occ_c + lo_c
-            d2 = (orr[None, :] - sr[:, None]) ** 2 + (occ_c[None, :] - sc[:, None]) ** 2
-            if d2.min() * lm.resolution**2 < r * r:
-                return True
-        return False
+        cells = [(int(a), int(b)) for a, b in zip(rows, cols)]
+        parts = []
+        for a, b in zip(cells, cells[1:]):
+            if (a, b) not in self._swaths:
+                self._swaths[(a, b)] = self._swath(a, b, r)
+            parts.append(self._swaths[(a, b)])
+        idx = np.concatenate(parts)
+        occupied = lm.log_odds.reshape(-1)[idx] >= lm.planner.l_occupied
+        return bool(occupied.any() or lm.static_occupied.reshape(-1)[idx].any())
+
+    def _swath(self, a: tuple[int, int], b: tuple[int, int], radius: float) -> np.ndarray:
+        """Flat indices of the map cells whose centre lies within ``radius`` [m] of a cell the segment
+        between the cells a and b crosses."""
+        lm = self.local_map
+        assert lm is not None
+        sr, sc = segment_cells(a, b)
+        k = math.ceil(radius / lm.resolution)
+        dr, dc = np.mgrid[-k : k + 1, -k : k + 1]
+        disc = (dr * dr + dc * dc) * lm.resolution**2 < radius * radius
+        rr = (sr[:, None] + dr[disc][None, :]).ravel()
+        cc = (sc[:, None] + dc[disc][None, :]).ravel()
+        ok = lm.inside(rr, cc)
+        return np.unique(np.ravel_multi_index((rr[ok], cc[ok]), lm.shape))
 
     def _remaining_waypoints(self, pose: Pose) -> list[tuple[float, float]]:
         """The route's points after the one nearest the chair."""
@@ -329,6 +352,7 @@ class PlanningNavigator:
     def _plan(self, pose: Pose, target: tuple[float, float], t: float) -> None:
         lm = self.local_map
         assert lm is not None
+        lm.clear_footprint(pose, self.params.wheelchair)
         self.plans += 1
         self._last_plan_t = t
         self._planned_version = lm.version
