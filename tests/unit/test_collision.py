@@ -17,6 +17,7 @@ from wcnav_core.sim.collision import (
     collides,
     inscribed_radius,
     swept_collision,
+    swept_collision_and_clearance,
 )
 from wcnav_core.sim.world import World
 from wcnav_core.types import Pose
@@ -204,3 +205,29 @@ def test_collides_agrees_with_clearance_on_random_poses() -> None:
         assert collides(p, w, 0.0, WC) == (c == 0.0)
         d = body_solid_distances(p, w.scenario.solids(0.0), WC)
         assert c == pytest.approx(float(d.min()))
+
+
+def test_the_one_pass_sweep_agrees_with_the_sweep_and_the_clearance() -> None:
+    person = Obstacle("cylinder", (1.5, 0.0, 0.85), radius=0.25, height=1.7, velocity=(-0.4, 0.0, 0.0))
+    w = world_of(
+        box(0.5, 1.5, 0.4, 0.6, yaw=30),
+        cyl(-1.2, 0.4, 0.3),
+        Obstacle("sphere", (0.3, -1.4, 0.3), radius=0.3),
+        box(-0.5, -1.2, 0.5, 0.5, z0=0.6, sz=0.3),
+        person,
+        room=Room((-3.0, -3.0, 3.0, 3.0)),
+    )
+    rng = np.random.default_rng(11)
+    hits = 0
+    for _ in range(300):
+        a = Pose(*rng.uniform(-2.5, 2.5, 2), float(rng.uniform(-math.pi, math.pi)))
+        b = Pose(a.x + rng.normal(0, 0.1), a.y + rng.normal(0, 0.1), a.heading + rng.normal(0, 0.2))
+        t = float(rng.uniform(0.0, 4.0))
+        hit, clear = swept_collision_and_clearance(a, b, w, t, t + 0.1, WC)
+        assert hit == swept_collision(a, b, w, t, t + 0.1, WC)
+        if hit is None:
+            assert clear == pytest.approx(clearance(b, w, t + 0.1, WC), abs=1e-12)
+        else:
+            hits += 1
+            assert clear == 0.0
+    assert 10 < hits < 290  # both branches were exercised

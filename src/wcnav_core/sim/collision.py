@@ -229,6 +229,17 @@ def _collides_many(px, py, heading, times, world: World, wc: WheelchairParams) -
     return np.any(d <= 0.0, axis=1)
 
 
+def _min_distances_many(px, py, heading, times, world: World, wc: WheelchairParams) -> np.ndarray:
+    """Each pose's smallest distance [m] to the solids at its time (K,); inf in an empty world."""
+    solids = world.solids_at(0.0)
+    if len(solids) == 0:
+        return np.full(px.shape[0], np.inf)
+    centers = (
+        world.centers_at(times) if world.has_moving else np.broadcast_to(solids.center, (px.shape[0], len(solids), 3))
+    )
+    return _distance_matrix(px, py, heading, solids, centers, wc, "min").min(axis=1)
+
+
 def clearance(pose: Pose, world: World, t: float, wc: WheelchairParams) -> float:
     """Smallest 3D distance [m] between the body and any solid reaching below its top, or a wall;
     0 on contact, inf in an empty world."""
@@ -258,6 +269,27 @@ def swept_collision(
     between two checks (a 4 cm table leg needs a step under 4 cm). The time of contact is refined by
     bisection to within 1/64 of a step.
     """
+    return _sweep(pose_a, pose_b, world, t_a, t_b, wc, step_m, with_clearance=False)[0]
+
+
+def swept_collision_and_clearance(
+    pose_a: Pose,
+    pose_b: Pose,
+    world: World,
+    t_a: float,
+    t_b: float,
+    wc: WheelchairParams,
+    step_m: float = DEFAULT_SWEEP_STEP_M,
+) -> tuple[float | None, float]:
+    """:func:`swept_collision` and the :func:`clearance` at ``pose_b`` (time ``t_b``) in one pass over
+    the solids (the simulator needs both on every tick). The clearance is 0 after a contact."""
+    return _sweep(pose_a, pose_b, world, t_a, t_b, wc, step_m, with_clearance=True)
+
+
+def _sweep(
+    pose_a: Pose, pose_b: Pose, world: World, t_a: float, t_b: float, wc: WheelchairParams, step_m: float,
+    *, with_clearance: bool,
+) -> tuple[float | None, float]:
     dth = math.remainder(pose_b.heading - pose_a.heading, 2.0 * math.pi)
     travel = math.hypot(pose_b.x - pose_a.x, pose_b.y - pose_a.y) + abs(dth) * circumscribed_radius(wc)
     travel += world.max_obstacle_speed * abs(t_b - t_a)
@@ -272,12 +304,19 @@ def swept_collision(
         )
 
     fr = np.linspace(0.0, 1.0, n + 1)
-    hits = _collides_many(*poses_at(fr), world, wc)
+    if with_clearance:
+        # each sample's smallest distance: a contact is one of 0, and the last sample's is the clearance
+        d_min = _min_distances_many(*poses_at(fr), world, wc)
+        hits = d_min <= 0.0
+        clear = float(d_min[-1])
+    else:
+        hits = _collides_many(*poses_at(fr), world, wc)
+        clear = math.inf
     if not np.any(hits):
-        return None
+        return None, clear
     k = int(np.argmax(hits))
     if k == 0:
-        return t_a
+        return t_a, 0.0
     lo, hi = fr[k - 1], fr[k]
     for _ in range(6):  # bisection: the contact lies between a free and a touching sample
         mid = np.array([(lo + hi) / 2.0])
@@ -285,4 +324,4 @@ def swept_collision(
             hi = mid[0]
         else:
             lo = mid[0]
-    return float(t_a + hi * (t_b - t_a))
+    return float(t_a + hi * (t_b - t_a)), 0.0

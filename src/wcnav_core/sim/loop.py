@@ -18,7 +18,7 @@ from ..config import Params
 from ..kinematics import dead_reckon, limit_wheel_speeds
 from ..scenario import Scenario
 from ..types import DepthFrame, Observation, Pose, WheelCommand
-from .collision import clearance, swept_collision
+from .collision import swept_collision_and_clearance
 from .kinect import SimulatedKinect
 from .result import Sample, SimResult
 from .world import World
@@ -164,7 +164,7 @@ class SimSession:
 
         new_pose = dead_reckon(self.pose, applied[0], applied[1], wc.wheelbase, self.dt)
         self.result.path_length_m += math.hypot(new_pose.x - self.pose.x, new_pose.y - self.pose.y)
-        hit_t = swept_collision(self.pose, new_pose, self.world, self.t, self.t + self.dt, wc)
+        hit_t, clear_m = swept_collision_and_clearance(self.pose, new_pose, self.world, self.t, self.t + self.dt, wc)
         self.wheels = applied
         self.tick += 1
         if hit_t is not None:
@@ -176,9 +176,7 @@ class SimSession:
             return sample
         self.pose = new_pose
         self.t = self.tick * self.dt
-        self.result.min_clearance_m = min(
-            self.result.min_clearance_m, clearance(self.pose, self.world, self.t, wc)
-        )
+        self.result.min_clearance_m = min(self.result.min_clearance_m, clear_m)
         if math.hypot(self.pose.x - self.target[0], self.pose.y - self.target[1]) <= self.tolerance:
             self._finish("reached")
         elif getattr(self.controller, "no_route", False):
