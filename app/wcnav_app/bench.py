@@ -35,13 +35,14 @@ class BlockMeter:
     """Measures how late a 5 ms timer fires on the GUI thread: the GUI thread's longest block."""
 
     def __init__(self, interval_ms: int = 5) -> None:
-        from PySide6.QtCore import QTimer
+        from PySide6.QtCore import Qt, QTimer
 
         self.interval = interval_ms / 1000.0
         self.gaps: list[float] = []
         self._last = time.perf_counter()
         self.timer = QTimer()
         self.timer.setInterval(interval_ms)
+        self.timer.setTimerType(Qt.TimerType.PreciseTimer)  # a coarse timer may fire up to 5 % late by design
         self.timer.timeout.connect(self._tick)
 
     def _tick(self) -> None:
@@ -60,15 +61,43 @@ class BlockMeter:
         return {"max": 1e3 * g[-1], "p99": 1e3 * g[int(0.99 * (len(g) - 1))], "samples": float(len(g))}
 
 
-def _spin(app: Any, predicate: Any, timeout_s: float) -> bool:
-    from PySide6.QtCore import QEventLoop
+def _spin(app: Any, predicate: Any, timeout_s: float, wake: Any = None) -> bool:
+    """Run the event loop until ``predicate()`` holds (checked every 10 ms, and at once when the signal
+    ``wake`` fires), or ``timeout_s`` passes.
 
+    The loop blocks in Qt's event dispatcher between events, as ``app.exec()`` does in the application.
+    (A loop of ``processEvents`` calls would keep the GUI thread busy at 100 % of a core: the kernel then
+    treats it as a CPU hog and, on a loaded machine, leaves it waiting for a core for 100-200 ms at a time,
+    which the meter would count as the GUI's own blocking.)
+    """
+    from PySide6.QtCore import QEventLoop, QTimer
+
+    if predicate():
+        return True
     t_end = time.monotonic() + timeout_s
-    while not predicate():
-        if time.monotonic() > t_end:
-            return False
-        app.processEvents(QEventLoop.ProcessEventsFlag.AllEvents, 20)
-    return True
+    loop = QEventLoop()
+    done = [False]
+
+    def check() -> None:
+        if predicate():
+            done[0] = True
+            loop.quit()
+        elif time.monotonic() > t_end:
+            loop.quit()
+
+    timer = QTimer()
+    timer.setInterval(10)
+    timer.timeout.connect(check)
+    if wake is not None:
+        wake.connect(check)
+    timer.start()
+    try:
+        loop.exec()
+    finally:
+        timer.stop()
+        if wake is not None:
+            wake.disconnect(check)
+    return done[0]
 
 
 def bench_blocking(app: Any, scenario: str, execute_s: float) -> dict[str, Any]:
@@ -133,7 +162,7 @@ def bench_fps(app: Any, points: int = 30_000, seconds: float = 4.0) -> dict[str,
         v.set_cloud(clouds[k % len(clouds)])
         k += 1
         v.view.update()
-        _spin(app, lambda before=before: frames[0] > before, 5.0)
+        _spin(app, lambda before=before: frames[0] > before, 5.0, wake=v.view.frameSwapped)
     dt = time.perf_counter() - t0
     v.close()
     return {"view3d_fps_30k": round(frames[0] / dt, 1), "view3d_points": int(v.cloud_points or points)}
