@@ -93,6 +93,11 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="the paper's reactive FLC + DVZ alone, without the route planner (for comparison)",
     )
+    p.add_argument(
+        "--floor-plan",
+        metavar="MAP.yaml",
+        help="a floor plan (ROS map_server YAML + PGM, in the scenario's frame) the planner uses from the start",
+    )
     _add_common(p)
 
     p = sub.add_parser(
@@ -206,10 +211,21 @@ def cmd_simulate(args: argparse.Namespace, params: Params) -> int:
     resolution = parse_resolution(args.resolution)
     if not (0.5 <= args.sensor_hz <= 120):
         raise UsageError(f"--sensor-hz {args.sensor_hz}: must be between 0.5 and 120 Hz")
+    factory = reactive_controller if args.reactive else None
+    if args.floor_plan:
+        if args.reactive:
+            raise UsageError("--floor-plan: the reactive controller has no planner to use it (drop --reactive)")
+        from .planner import PlanningNavigator, load_floor_plan
+
+        plan = load_floor_plan(args.floor_plan)  # before the run: a bad file is one line, nothing simulated
+
+        def factory(p: Params) -> PlanningNavigator:
+            return PlanningNavigator(p, floor_plan=plan)
+
     progress = None if args.quiet else ConsoleProgress(f"simulating {scenario.name}")
     result = simulate(
         scenario, scenario.params(params), seed=args.seed, resolution=resolution, sensor_hz=args.sensor_hz,
-        progress=progress, controller_factory=reactive_controller if args.reactive else None,
+        progress=progress, controller_factory=factory,
     )
     if progress is not None:
         progress.done()

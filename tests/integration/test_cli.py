@@ -41,6 +41,8 @@ def test_help_lists_every_subcommand():
         ("simulate", "paper-static", "--set", "wheelchair.max_wheel_speed=5"),
         ("simulate", "paper-static", "--resolution", "big"),
         ("simulate", "no-such-scenario"),
+        ("simulate", "paper-static", "--floor-plan", "/nonexistent/map.yaml"),
+        ("simulate", "paper-static", "--floor-plan", "/etc/hostname"),
         ("--profile", "/nonexistent/profile.toml", "scenarios"),
         ("run", "--sensor", "sim", "--drive", "sim", "--target", "one,two"),
         ("frobnicate",),
@@ -91,3 +93,24 @@ def test_simulate_writes_the_design_json_and_a_figure(tmp_path: Path):
         assert math.hypot(p.x - b["x"], p.y - b["y"]) < 0.01
     assert png.stat().st_size > 10_000
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_simulate_with_a_floor_plan_plans_through_the_gap_from_the_start(tmp_path: Path):
+    """The wall-gap trap with its walls drawn in a map_server floor plan: the first route already goes
+    through the far gap (sensing alone first tries the straight line) and the chair gets there."""
+    import numpy as np
+
+    trap = Path(__file__).parent / "traps" / "wall_gap.toml"
+    img = np.full((80, 80), 254, np.uint8)  # 8 x 8 m at 0.1 m, origin (-4, -4); image row 0 is y = +4
+    img[int((4 - 1.8) * 10) :, 39:42] = 0  # the long wall, x = 0, y from -4 to 1.8
+    img[: int((4 - 3.1) * 10), 39:42] = 0  # the short wall, y from 3.1 to 4
+    (tmp_path / "plan.pgm").write_bytes(b"P5\n80 80\n255\n" + img.tobytes())
+    (tmp_path / "plan.yaml").write_text("image: plan.pgm\nresolution: 0.1\norigin: [-4.0, -4.0, 0.0]\n"
+                                        "negate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n")
+    js = tmp_path / "run.json"
+    out = wcnav("simulate", str(trap), "--floor-plan", str(tmp_path / "plan.yaml"), "--json", str(js), "--quiet")
+    assert out.returncode == 0, out.stderr
+    data = json.loads(js.read_text())
+    assert data["outcome"] == "reached", data["reason"]
+    route = data["route"]
+    assert max(y for _, y in route) > 1.9  # through the gap (y 1.8 to 3.1), not along y = -1
