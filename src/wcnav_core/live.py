@@ -35,6 +35,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any, TextIO
 
+import numpy as np
+
 from .config import Params
 from .drive.base import DriveError, DriveLink, drive_names, is_real_drive, open_drive
 from .kinematics import limit_wheel_speeds, wrap_angle
@@ -97,6 +99,19 @@ class LiveStatus:
     link: str  # "ok" or the drive link's latched fault
     fault: str  # the loop's latched fault, '' when armed
     frames: int
+
+
+@dataclass(frozen=True)
+class LiveCloud:
+    """The obstacle points of the loop's newest observation (what the navigator saw), for a view."""
+
+    points: np.ndarray  # (N, 3) float32 [m] in ``frame``
+    stamp: float  # [s] the frame's stamp, in loop time (the controller's t) when the loop's clock is monotonic
+    seq: int  # 1, 2, ...: one more for every new observation
+    frame: str  # "world": the loop's origin frame, as ``pose()``; "chair": the wheelchair frame
+
+
+CLOUD_MAX_POINTS = 30_000  # what a view can draw per frame (and what crosses a process boundary: 360 kB)
 
 
 def compose(origin: Pose, local: Pose) -> Pose:
@@ -164,6 +179,9 @@ class LiveLoop:
         self._fault: FaultEvent | None = None
         self._sent: tuple[float, float] = (0.0, 0.0)
         self._obs: Observation | None = None
+        # the newest observation's points with the pose they were taken from (under _lock: read by views)
+        self._cloud: tuple[np.ndarray, Pose, float, int] | None = None
+        self._cloud_seq = 0
         self.faults: list[FaultEvent] = []
         self.frames_seen = 0
         self.frames_valid = 0
@@ -302,6 +320,31 @@ class LiveLoop:
     def pose(self) -> Pose:
         return compose(self.origin, self.drive.odometry())
 
+    def latest_cloud(self, max_points: int = CLOUD_MAX_POINTS, *, frame: str = "world",
+                     since: int = -1) -> LiveCloud | None:
+        """The newest observation's obstacle points, for a view; safe from any thread.
+
+        At most ``max_points`` points (an even stride over the cloud), float32, in the world frame (the
+        pose the frame was observed from) or the wheelchair frame (``frame="chair"``). None before the
+        first observation, or when there is none newer than ``since`` (a ``LiveCloud.seq``). The copy,
+        decimation and transform are done in the caller's thread, never in the control tick.
+        """
+        if frame not in ("world", "chair"):
+            raise ValueError(f"frame: expected 'world' or 'chair', got {frame!r}")
+        with self._lock:
+            latest = self._cloud
+        if latest is None or latest[3] <= since:
+            return None
+        points, pose, stamp, seq = latest
+        pts = np.asarray(points, dtype=np.float32).reshape(-1, 3)
+        if len(pts) > max_points:
+            pts = pts[:: math.ceil(len(pts) / max_points)][:max_points]
+        if frame == "world":
+            c, s = math.cos(pose.heading), math.sin(pose.heading)
+            rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]], dtype=np.float32)
+            pts = pts @ rot.T + np.array([pose.x, pose.y, 0.0], dtype=np.float32)
+        return LiveCloud(np.array(pts, dtype=np.float32, order="C"), float(stamp), seq, frame)
+
     @property
     def status(self) -> LiveStatus:
         """Health at a glance (for the GUI's status line)."""
@@ -330,8 +373,8 @@ class LiveLoop:
     def step(self) -> tuple[Sample, None, TickInfo]:
         """One control tick (no pacing: the caller calls it at ``control_hz``).
 
-        Returns the tick's sample (pose and the wheel speeds sent), no cloud (the GUI renders its
-        own), and the tick's info: ``outcome`` is '' while the run goes on, else one of reached,
+        Returns the tick's sample (pose and the wheel speeds sent), no cloud (a view reads
+        ``latest_cloud()`` at its own rate, from its own thread), and the tick's info: ``outcome`` is '' while the run goes on, else one of reached,
         duration, fault, blocked, no_route, interrupted - the chair has been stopped by then.
         """
         if not self._begun:
@@ -458,6 +501,9 @@ class LiveLoop:
             if self.clock is time.monotonic and frame.stamp > self._t0:
                 frame = replace(frame, stamp=frame.stamp - self._t0)
             self._obs = self.observe_fn(frame, pose) if self._observe_with_pose else self.observe_fn(frame)
+            with self._lock:
+                self._cloud_seq += 1
+                self._cloud = (self._obs.points, pose, float(self._obs.stamp), self._cloud_seq)
         return self._obs
 
     def _send(self, vl: float, vr: float, cmd: WheelCommand, now: float) -> None:

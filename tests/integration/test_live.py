@@ -390,3 +390,84 @@ def test_tick_api_with_the_simulated_kinect_source_as_the_gui_uses_it():
         assert info.outcome == "fault" and "re-arm" in info.reason
     finally:
         loop.close()
+
+
+# ----- the newest cloud, for a view (the GUI's 3D view during execution) ---------------------------
+def test_the_latest_cloud_is_the_observed_points_in_the_world_frame_decimated_and_stamped():
+    """A synthetic source through the loop: what perception handed the navigator comes out of
+    ``latest_cloud`` (from another thread), moved into the world by the pose it was seen from."""
+    from wcnav_core.types import Observation, Pose
+
+    chair_pts = np.column_stack([np.linspace(1.0, 2.0, 50_000), np.zeros(50_000), np.full(50_000, 0.5)])
+    seen = []
+
+    def observe(frame, pose):
+        seen.append(pose)
+        return Observation(points=chair_pts.astype(np.float32), stamp=frame.stamp)
+
+    scene = Scene()
+    origin = Pose(1.0, 2.0, math.pi / 2)  # the chair faces +y in the world
+    loop = LiveLoop(scene.source, SimDrive(PARAMS), lambda obs, pose, target, t: WheelCommand(0.0, 0.0),
+                    PARAMS, observe_fn=observe, origin=origin, target=(50.0, 0.0))
+    try:
+        assert loop.latest_cloud() is None  # nothing observed yet
+        loop.begin()
+        for _ in range(5):
+            _, cloud, info = loop.step()
+            assert cloud is None and info.outcome == ""
+            time.sleep(loop.period)
+        got = {}
+        reader = threading.Thread(target=lambda: got.update(world=loop.latest_cloud(),
+                                                            chair=loop.latest_cloud(frame="chair")))
+        reader.start()
+        reader.join(5)
+        world, chair = got["world"], got["chair"]
+        assert world is not None and chair is not None and world.seq == chair.seq >= 1
+        assert world.frame == "world" and chair.frame == "chair"
+        assert world.points.dtype == np.float32 and world.points.flags.c_contiguous
+        assert 0 < len(world.points) <= 30_000 and world.points.shape[1] == 3  # decimated from 50,000
+        assert 0.0 <= world.stamp <= loop.clock() - loop._t0 + 0.1  # in loop time
+        # chair frame x forward -> world +y from the origin (the pose it was seen from: the origin, standing)
+        assert seen[-1] == pytest.approx(origin)
+        np.testing.assert_allclose(world.points[:, 0], 1.0, atol=1e-5)
+        np.testing.assert_allclose(world.points[:, 1], 2.0 + chair.points[:, 0], atol=1e-5)
+        np.testing.assert_allclose(world.points[:, 2], 0.5, atol=1e-6)
+        assert loop.latest_cloud(since=world.seq) is None or loop.latest_cloud(since=world.seq).seq > world.seq
+        assert len(loop.latest_cloud(max_points=1000).points) <= 1000
+        with pytest.raises(ValueError):
+            loop.latest_cloud(frame="camera")
+    finally:
+        loop.close()
+
+
+def test_the_latest_cloud_with_the_real_perception_on_the_simulated_kinect():
+    from wcnav_core.sensors import open_source
+
+    drive = SimDrive(PARAMS)
+    holder = {}
+    source = open_source("sim:paper-static", PARAMS, SourceContext(pose_fn=lambda: holder["loop"].pose()))
+    loop = LiveLoop(source, drive, lambda obs, pose, target, t: WheelCommand(0.0, 0.0), PARAMS,
+                    observe_fn=_perception(), target=(2.5, -2.5))
+    holder["loop"] = loop
+    try:
+        loop.begin()
+        deadline = time.monotonic() + 30.0
+        cloud = None
+        while time.monotonic() < deadline:
+            loop.step()
+            cloud = loop.latest_cloud()
+            if cloud is not None and len(cloud.points):
+                break
+            time.sleep(loop.period)
+        assert cloud is not None and len(cloud.points) > 0, "perception saw no obstacle in paper-static"
+        assert np.all(np.isfinite(cloud.points))
+        assert cloud.points[:, 2].min() >= -0.01  # obstacle points and drop-off markers: never below the floor
+    finally:
+        loop.close()
+
+
+def _perception():
+    from wcnav_core.perception.pipeline import Perception
+
+    p = Perception(PARAMS)
+    return lambda frame, pose: p.fast(frame, pose)
