@@ -487,9 +487,9 @@ class MainWindow(QMainWindow):
         tel = w.mailbox.take()
         if tel is not None:
             self.model.set_telemetry(tel)
-        cloud = w.clouds.take()
+        cloud = w.clouds.take()  # a CloudFrame: decimated and coloured by the child
         if cloud is not None and self.view3d is not None:
-            self.view3d.set_cloud(cloud)
+            self.view3d.set_cloud(cloud.points, cloud.colors)
 
     def _on_exec_ended(self, outcome: str, reason: str, fault: bool) -> None:
         self._pull_frame()

@@ -6,8 +6,9 @@ thread (each OpenGL call of a frame releases it) wait up to the switch interval,
 for hundreds of milliseconds. In a process the loop keeps its own pace, and the GUI reads what it sends.
 
 Messages on the pipe (child -> GUI): ``("progress", f)``, ``("result", SimResult)``, ``("error", line)``,
-``("cancelled",)`` for a preview; ``("started",)``, ``("ticks", [Telemetry, ...])``, ``("cloud", (N, 3)
-float32)``, ``("ended", outcome, reason, fault, stop_tick)`` for an execution. The GUI -> child direction
+``("cancelled",)`` for a preview; ``("started",)``, ``("ticks", [Telemetry, ...])``, ``("cloud", CloudFrame)``,
+``("ended", outcome, reason, fault, stop_tick)`` for an execution. A cloud is decimated and coloured here,
+so the GUI thread only uploads it (at most ``scene.CLOUD_MAX_POINTS`` points, float32: under 1 MB). The GUI -> child direction
 is two shared flags (stop, hold) and a shared tick counter, so a Stop needs no message round trip.
 
 Safety: the execution child checks the stop flag before every control tick and sends the stop command
@@ -25,6 +26,8 @@ from typing import Any
 import numpy as np
 
 from wcnav_core.config import Params
+
+from .scene import cloud_for_view
 
 CLOUD_MIN_INTERVAL_S = 1.0 / 30.0  # the GUI shows at most this often: older clouds are not sent
 TICK_FLUSH_S = 1.0 / 50.0  # ticks are batched this long at most (the plots get every tick)
@@ -45,6 +48,20 @@ class Telemetry:
     sensor_hz: float = 0.0  # frames per second over the last second
     link: str = "—"  # drive link state
     latency_ms: float = math.nan  # compute time of the tick [ms]
+
+
+@dataclass(frozen=True)
+class CloudFrame:
+    """A live cloud ready for the 3D view: decimated, float32, with its height colours."""
+
+    points: np.ndarray  # (N, 3) float32 [m], world frame
+    colors: np.ndarray  # (N, 4) float32 RGBA
+    t: float = 0.0  # [s] when the frame was taken, in the run's time
+
+    @staticmethod
+    def of(points: np.ndarray, t: float = 0.0) -> CloudFrame:
+        pts, colors = cloud_for_view(points)
+        return CloudFrame(pts, colors, t)
 
 
 @dataclass(frozen=True)
@@ -225,9 +242,9 @@ class _Outbox:
     def cloud_due(self) -> bool:
         return time.monotonic() - self.last_cloud >= CLOUD_MIN_INTERVAL_S
 
-    def cloud(self, pts: np.ndarray) -> None:
+    def cloud(self, pts: np.ndarray, t: float = 0.0) -> None:
         self.last_cloud = time.monotonic()
-        self.conn.send(("cloud", pts))
+        self.conn.send(("cloud", CloudFrame.of(pts, t)))
 
     def end(self, outcome: str, reason: str, fault: bool, stop_tick: int | None) -> None:
         try:
@@ -297,7 +314,7 @@ def _execute_sim(out: _Outbox, stop: Any, hold: Any, ticks: Any, spec: RunSpec) 
                 if out.cloud_due():
                     cloud = tap.take_cloud()
                     if cloud is not None:
-                        out.cloud(cloud)
+                        out.cloud(cloud, session.t)
                 else:
                     tap.drop()  # the GUI would not show it in time: the next frame replaces it
             if session.finished:
@@ -345,6 +362,7 @@ def _execute_live(out: _Outbox, stop: Any, ticks: Any, spec: RunSpec) -> None:
         out.conn.send(("started",))
         dt = loop.period
         wall0 = time.monotonic()
+        cloud_seq = -1
         while True:
             if stop.is_set() or not out.gui_alive():
                 loop.stop()  # zero speed at once, latched in the loop too
@@ -358,6 +376,11 @@ def _execute_live(out: _Outbox, stop: Any, ticks: Any, spec: RunSpec) -> None:
             out.tick(Telemetry(sample.t, sample.x, sample.y, sample.heading_rad, sample.v_left, sample.v_right,
                                sample.mode, sample.intrusion, float(status.sensor_hz), str(status.link),
                                1e3 * (time.perf_counter() - t_start)))
+            if out.cloud_due():  # what perception saw last, for the 3D view (obstacle points, world frame)
+                cloud = loop.latest_cloud(since=cloud_seq)
+                if cloud is not None:
+                    cloud_seq = cloud.seq
+                    out.cloud(cloud.points, cloud.stamp)
             if info.outcome:
                 reached = info.outcome == "reached"
                 out.end(info.outcome, "Target reached" if reached else (info.reason or info.outcome),

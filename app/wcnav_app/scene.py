@@ -26,6 +26,10 @@ MODE_COLORS: dict[str, tuple[float, float, float, float]] = {
 #: the planned route (``SimResult.route``): teal, unlike the mode colours, the blue chair and the magenta target
 ROUTE_COLOR: tuple[float, float, float, float] = (0.0, 0.6, 0.7, 1.0)
 BLIND_RANGE_M = 0.5  # the Kinect v1 sees nothing closer (DESIGN.md); the sensor's min_range is used when set
+#: the most points of a live cloud the 3D view draws (and the execution child sends): with Mesa's software
+#: OpenGL each point costs the GUI thread about 0.5 us per frame, so 30,000 points are about 14 ms a frame
+CLOUD_MAX_POINTS = 30_000
+CLOUD_Z_RANGE_M = (0.0, 2.0)  # the height colour ramp of the live cloud: blue at the floor, red at 2 m
 
 
 def rot2(yaw: float) -> np.ndarray:
@@ -133,6 +137,14 @@ def decimate(points: np.ndarray, max_points: int, rng: np.random.Generator | Non
         return points
     step = math.ceil(n / max_points)
     return points[::step][:max_points]
+
+
+def cloud_for_view(points: np.ndarray, max_points: int = CLOUD_MAX_POINTS) -> tuple[np.ndarray, np.ndarray]:
+    """A live cloud (N, 3) [m] as the 3D view draws it: at most ``max_points`` points (float32, contiguous)
+    and their height colours (float32 RGBA). Built where the cloud is made (the execution child), so the
+    GUI thread only uploads it."""
+    pts = np.ascontiguousarray(decimate(np.asarray(points, dtype=np.float32).reshape(-1, 3), max_points))
+    return pts, height_colors(pts[:, 2], *CLOUD_Z_RANGE_M)
 
 
 @dataclass(frozen=True)

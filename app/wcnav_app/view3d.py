@@ -25,16 +25,16 @@ from wcnav_core.config import Params
 
 from .models import Preview, SessionModel, Telemetry
 from .scene import (
+    CLOUD_MAX_POINTS,
     MODE_COLORS,
     ROUTE_COLOR,
     blind_floor_polygon,
     chair_mesh,
-    decimate,
+    cloud_for_view,
     dvz_zone,
     ellipsoid_mesh,
     frustum_lines,
     grid_extent,
-    height_colors,
     mount_coverage,
     obstacle_mesh,
     obstacle_z_range,
@@ -42,7 +42,7 @@ from .scene import (
     segment_colors,
 )
 
-MAX_CLOUD_POINTS = 30_000
+MAX_CLOUD_POINTS = CLOUD_MAX_POINTS
 ROUTE_Z_M = 0.05  # the route floats just above the driven path (0.02 m) so the two never z-fight
 
 
@@ -291,17 +291,21 @@ class QtView3D(QWidget):
         return (f"unseen: < {cov.blind_range:.1f} m from the sensor, floor < {cov.floor_near:.2f} m ahead, "
                 f"above {cov.height_at_max:.2f} m at {params.sensor.max_range:.0f} m")
 
-    def set_cloud(self, points: np.ndarray | None) -> None:
-        """Show a live cloud (N, 3) in the world frame, coloured by height; decimated to 30,000 points."""
+    def set_cloud(self, points: np.ndarray | None, colors: np.ndarray | None = None) -> None:
+        """Show a live cloud (N, 3) in the world frame, coloured by height, at most 30,000 points.
+
+        ``colors`` (N, 4) float32, when given, are the points' colours already made (the execution child
+        decimates and colours its clouds, ``runner.CloudFrame``): then this only uploads."""
         if self._disposed:
             return
         if points is None or len(points) == 0:
             self.cloud.setData(pos=np.zeros((0, 3), dtype=np.float32))
             self.cloud_points = 0
             return
-        pts = decimate(np.asarray(points, dtype=np.float32), MAX_CLOUD_POINTS)
-        self.cloud.setData(pos=pts, color=height_colors(pts[:, 2], 0.0, 2.0))
-        self.cloud_points = int(pts.shape[0])
+        if colors is None or len(colors) != len(points) or len(points) > MAX_CLOUD_POINTS:
+            points, colors = cloud_for_view(points, MAX_CLOUD_POINTS)
+        self.cloud.setData(pos=points, color=colors)
+        self.cloud_points = int(points.shape[0])
 
     def mode_legend(self) -> str:
         return "  ".join(f"{m}" for m in MODE_COLORS)
