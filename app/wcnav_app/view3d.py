@@ -17,7 +17,7 @@ import shiboken6
 from OpenGL import GL
 from pyqtgraph.opengl.GLViewWidget import GLViewMixin
 from PySide6.QtCore import Qt
-from PySide6.QtGui import QImage, QOffscreenSurface, QOpenGLContext, QPainter, QVector3D
+from PySide6.QtGui import QImage, QMatrix4x4, QOffscreenSurface, QOpenGLContext, QPainter, QVector3D
 from PySide6.QtOpenGL import QOpenGLWindow
 from PySide6.QtWidgets import QCheckBox, QHBoxLayout, QLabel, QPushButton, QVBoxLayout, QWidget
 
@@ -43,6 +43,7 @@ from .scene import (
 )
 
 MAX_CLOUD_POINTS = CLOUD_MAX_POINTS
+ZONE_SPEED_STEP = 0.01  # [m/s] the drawn zone is rebuilt when the speed changes by this much (1 cm of c_x at most)
 ROUTE_Z_M = 0.05  # the route floats just above the driven path (0.02 m) so the two never z-fight
 
 
@@ -140,6 +141,11 @@ class QtView3D(QWidget):
         self.pose = (0.0, 0.0, 0.0)
         self.speed = 0.0
         self.cloud_points = 0
+        # The chair, its zone, the field of view and the blind floor patch are built once in the chair's
+        # frame and moved with the item's transform: a new pose re-uploads no vertices, only a matrix.
+        self._shapes_params: Params | None = None
+        self._zone_key: float | None = None
+        self._coverage = ""
 
         self._disposed = False
         self._links = [(model.scenarioChanged, self._on_scenario), (model.paramsChanged, self._on_params),
@@ -268,21 +274,38 @@ class QtView3D(QWidget):
 
     def _draw_chair(self) -> None:
         params = self.model.params
+        if params is not self._shapes_params:
+            self._build_chair_shapes(params)
+        zone_key = round(abs(self.speed) / ZONE_SPEED_STEP) * ZONE_SPEED_STEP
+        if zone_key != self._zone_key:
+            self._zone_key = zone_key
+            try:
+                e, top = dvz_zone(params, 0.0, 0.0, 0.0, zone_key)
+                ev, ef = ellipsoid_mesh(e, z_clip=(0.0, top))
+                self.zone.setMeshData(vertexes=ev, faces=ef)
+                self.zone.setVisible(True)
+            except Exception:  # the zone cannot be resolved for these parameters: draw none (the controller says why)
+                self.zone.setVisible(False)
         x, y, h = self.pose
-        v, f = chair_mesh(params, x, y, h)
-        self.chair.setMeshData(vertexes=v, faces=f)
-        try:
-            e, top = dvz_zone(params, x, y, h, abs(self.speed))
-            ev, ef = ellipsoid_mesh(e, z_clip=(0.0, top))
-            self.zone.setMeshData(vertexes=ev, faces=ef)
-            self.zone.setVisible(True)
-        except Exception:  # the zone cannot be resolved for these parameters: draw none (the controller says why)
-            self.zone.setVisible(False)
-        self.fov.setData(pos=frustum_lines(params, x, y, h))
-        bv = blind_floor_polygon(params, x, y, h)
-        self.blind.setMeshData(vertexes=bv, faces=np.array([[0, 1, 2], [0, 2, 3]], dtype=np.int32))
-        self.info.setText(f"V = {self.speed:.2f} m/s   {self._coverage_text(params)}")
+        c, s = math.cos(h), math.sin(h)
+        at_pose = QMatrix4x4(c, -s, 0.0, x, s, c, 0.0, y, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0)
+        for item in (self.chair, self.zone, self.fov, self.blind):
+            item.setTransform(at_pose)
+        text = f"V = {self.speed:.2f} m/s   {self._coverage}"
+        if text != self.info.text():
+            self.info.setText(text)
         self._follow()
+
+    def _build_chair_shapes(self, params: Params) -> None:
+        """The chair-frame shapes for these parameters (a new profile or a parameter edit rebuilds them)."""
+        self._shapes_params = params
+        self._zone_key = None
+        v, f = chair_mesh(params, 0.0, 0.0, 0.0)
+        self.chair.setMeshData(vertexes=v, faces=f)
+        self.fov.setData(pos=frustum_lines(params, 0.0, 0.0, 0.0))
+        bv = blind_floor_polygon(params, 0.0, 0.0, 0.0)
+        self.blind.setMeshData(vertexes=bv, faces=np.array([[0, 1, 2], [0, 2, 3]], dtype=np.int32))
+        self._coverage = self._coverage_text(params)
 
     @staticmethod
     def _coverage_text(params: Params) -> str:
