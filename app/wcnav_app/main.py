@@ -9,6 +9,7 @@ Re-arm.
 
 from __future__ import annotations
 
+import gc
 import html
 import logging
 import math
@@ -230,6 +231,10 @@ class MainWindow(QMainWindow):
         self.frame_timer.timeout.connect(self._pull_frame)
         self._on_gate(*model.execute_allowed())
         self._on_execution(model.state, "")
+        # What exists now (modules, Qt wrappers, the window) lives as long as the window: keep it out of the
+        # cyclic collector's full passes. Each full pass otherwise walks ~100,000 objects on the GUI thread
+        # at a random moment of a run: 37 ms measured, over 100 ms on a loaded machine.
+        gc.freeze()
 
     # --- construction helpers -----------------------------------------------------------------
     def _build_controls(self) -> QHBoxLayout:
@@ -577,6 +582,7 @@ class MainWindow(QMainWindow):
             app.removeEventFilter(self.key_filter)
         if self.view3d is not None:
             self.view3d.dispose()
+        gc.unfreeze()  # what this window held may now be collected
         event.accept()
 
 
