@@ -501,9 +501,10 @@ class LiveLoop:
             if self.clock is time.monotonic and frame.stamp > self._t0:
                 frame = replace(frame, stamp=frame.stamp - self._t0)
             self._obs = self.observe_fn(frame, pose) if self._observe_with_pose else self.observe_fn(frame)
-            with self._lock:
-                self._cloud_seq += 1
-                self._cloud = (self._obs.points, pose, float(self._obs.stamp), self._cloud_seq)
+            if self._obs is not None:  # a step function that takes raw frames may observe nothing
+                with self._lock:
+                    self._cloud_seq += 1
+                    self._cloud = (self._obs.points, pose, float(self._obs.stamp), self._cloud_seq)
         return self._obs
 
     def _send(self, vl: float, vr: float, cmd: WheelCommand, now: float) -> None:
