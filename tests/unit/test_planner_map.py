@@ -118,3 +118,19 @@ def test_bad_planner_parameters_are_one_line_errors() -> None:
         PlannerParams(l_free=0.0, l_occupied=0.0)
     with pytest.raises(ConfigError, match=r"planner\.unknown_cost"):
         PlannerParams(unknown_cost=float("nan"))
+
+
+@pytest.mark.parametrize("heading_deg", [0.0, 30.0, 90.0, 135.0, -160.0])
+def test_with_no_returns_every_cell_whose_floor_the_camera_sees_is_seen_free(heading_deg: float) -> None:
+    """The search window is cropped to the camera's visible floor: no visible cell may be lost to it."""
+    lm = LocalMap(PlannerParams(), (-6.0, -6.0, 6.0, 6.0))
+    pose = Pose(0.3, -0.2, math.radians(heading_deg))
+    reach = 4.0
+    sensor_xy = np.array([pose.x, pose.y]) + 0.2 * np.array([math.cos(pose.heading), math.sin(pose.heading)])
+    rows, cols = lm._seen_floor_cells(np.zeros((0, 2)), sensor_xy, pose, PARAMS, reach)
+    rr, cc = np.mgrid[0 : lm.shape[0], 0 : lm.shape[1]]
+    rr, cc = rr.ravel(), cc.ravel()
+    centers = lm.cell_center(rr, cc)
+    keep = (np.hypot(*(centers - sensor_xy).T) <= reach) & floor_visible(centers, pose, PARAMS.sensor)
+    assert len(rows) > 100
+    assert set(zip(rows.tolist(), cols.tolist())) == set(zip(rr[keep].tolist(), cc[keep].tolist()))
