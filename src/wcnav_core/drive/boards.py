@@ -55,7 +55,11 @@ class _PtyBoard:
         self.link_path = Path(link_path) if link_path else None
         self.rng = random.Random(rng_seed)
         self.log = BoardLog()
-        self._lock = threading.Lock()
+        self._lock = threading.Lock()  # the pty's fds: writes from other threads, and their closing
+        # The pty goes away and comes back only on the board's own thread (vanish() and come_back() ask
+        # it and wait): bytes read from a pty are then always handled before its reset, and a closed fd's
+        # number, which the next openpty() reuses, is never read by mistake.
+        self._requests: list[tuple[str, threading.Event]] = []
         self._silent = False
         self._stop = threading.Event()
         self._master: int | None = None
@@ -85,6 +89,28 @@ class _PtyBoard:
 
     def vanish(self) -> None:
         """The device goes away: both ends of the pty closed (the host reads EIO or hangs up)."""
+        self._lifecycle("vanish")
+
+    def come_back(self) -> None:
+        """The device returns on a new pty, reachable at the same ``link_path``."""
+        self._lifecycle("come_back")
+
+    def _lifecycle(self, what: str) -> None:
+        if not self._thread.is_alive():  # closed: nobody else touches the pty
+            self._do(what)
+            return
+        done = threading.Event()
+        with self._lock:
+            self._requests.append((what, done))
+        if not done.wait(5.0):
+            raise RuntimeError(f"{type(self).__name__}: its thread did not {what}")
+
+    def _do(self, what: str) -> None:
+        self._close_pty()
+        if what == "come_back":
+            self._open_pty()
+
+    def _close_pty(self) -> None:
         with self._lock:
             for fd in (self._master, self._slave):
                 if fd is not None:
@@ -99,11 +125,6 @@ class _PtyBoard:
                 except FileNotFoundError:
                     pass
 
-    def come_back(self) -> None:
-        """The device returns on a new pty, reachable at the same ``link_path``."""
-        self.vanish()
-        self._open_pty()
-
     @property
     def present(self) -> bool:
         return self._master is not None
@@ -111,7 +132,7 @@ class _PtyBoard:
     def close(self) -> None:
         self._stop.set()
         self._thread.join(timeout=1.0)
-        self.vanish()
+        self._close_pty()
 
     def __enter__(self) -> _PtyBoard:
         return self
@@ -124,6 +145,8 @@ class _PtyBoard:
         master, slave = os.openpty()
         # raw from the start: no echo, no line discipline, before the host configures it
         tty.setraw(slave)
+        # a UART drops what nobody reads; a blocking write here would hang the injecting thread
+        os.set_blocking(master, False)
         with self._lock:
             self._master, self._slave = master, slave
             self.slave_name = os.ttyname(slave)
@@ -139,18 +162,21 @@ class _PtyBoard:
 
     def _write(self, data: bytes) -> None:
         with self._lock:
-            fd = self._master
-        if fd is None:
-            return
-        try:
-            os.write(fd, data)
-        except OSError:
-            pass
+            if self._master is None:
+                return
+            try:
+                os.write(self._master, data)
+            except OSError:  # the host is gone or its buffer is full: the bytes are lost
+                pass
 
     def _run(self) -> None:
         while not self._stop.is_set():
             with self._lock:
-                fd = self._master
+                requests, self._requests = self._requests, []
+            for what, done in requests:
+                self._do(what)
+                done.set()
+            fd = self._master  # only this thread changes it
             if fd is None:
                 time.sleep(0.005)
                 self._tick(time.monotonic())
