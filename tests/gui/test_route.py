@@ -88,9 +88,10 @@ def test_the_route_is_cleared_by_a_new_preview_and_a_new_target(window, qtbot) -
         w = window.start_preview()
     assert w is not None
     assert len(_route_on_map(window)) == 0  # the new preview's route, or none, comes with its result
-    with qtbot.waitSignal(w.cancelled, timeout=PREVIEW_TIMEOUT_MS):
-        window.cancel_preview()
-    qtbot.waitUntil(lambda: window.preview_worker is None, timeout=PREVIEW_TIMEOUT_MS)
+    cancelled: list[bool] = []
+    w.cancelled.connect(lambda: cancelled.append(True))  # from the worker's thread: collected, then polled
+    window.cancel_preview()
+    qtbot.waitUntil(lambda: window.preview_worker is None and bool(cancelled), timeout=PREVIEW_TIMEOUT_MS)
     # cancelled: the last preview still holds, so its route and its verdict are shown again
     np.testing.assert_allclose(_route_on_map(window), np.asarray(window.model.preview.result.route, dtype=float))
     assert "reached the target" in window.verdict.text()

@@ -19,6 +19,13 @@ PREVIEW_TIMEOUT_MS = 120_000
 FINISH_TIMEOUT_MS = 60_000
 
 
+def _wait_until_the_window_let_go(window, qtbot) -> None:
+    """The window's own slot for the worker's QThread.finished ran (on the GUI thread). Not
+    ``waitSignal(worker.finished)``: that signal comes from the worker's thread, and pytest-qt's blocker,
+    called there, can miss stopping its own loop (it timed out now and then on a loaded machine)."""
+    qtbot.waitUntil(lambda: window.exec_worker is None, timeout=FINISH_TIMEOUT_MS)
+
+
 def _preview(window, qtbot) -> None:
     with qtbot.waitSignal(window.model.previewChanged, timeout=PREVIEW_TIMEOUT_MS,
                           check_params_cb=lambda p: p is not None):
@@ -81,9 +88,10 @@ def test_a_failed_preview_does_not_allow_execute(window, qtbot, world_file: Path
 def test_cancel_stops_the_preview(window, qtbot) -> None:
     w = window.start_preview()
     assert w is not None and window.cancel_btn.isEnabled()
-    with qtbot.waitSignal(w.cancelled, timeout=PREVIEW_TIMEOUT_MS):
-        qtbot.mouseClick(window.cancel_btn, Qt.MouseButton.LeftButton)
-    qtbot.waitUntil(lambda: window.preview_worker is None, timeout=PREVIEW_TIMEOUT_MS)
+    cancelled: list[bool] = []
+    w.cancelled.connect(lambda: cancelled.append(True))  # from the worker's thread: collected, then polled
+    qtbot.mouseClick(window.cancel_btn, Qt.MouseButton.LeftButton)
+    qtbot.waitUntil(lambda: window.preview_worker is None and bool(cancelled), timeout=PREVIEW_TIMEOUT_MS)
     assert window.model.preview is None
     assert not window.execute_btn.isEnabled()
     assert window.preview_btn.isEnabled()
@@ -111,11 +119,15 @@ def test_stop_reaches_the_loop_within_one_tick_and_latches(window, qtbot) -> Non
     _preview(window, qtbot)
     worker = window.execute()
     assert isinstance(worker, ExecutionWorker)
+    ended: list[tuple] = []
+    worker.ended.connect(lambda *a: ended.append(a))
     qtbot.waitSignal(window.model.telemetryChanged, timeout=PREVIEW_TIMEOUT_MS).wait()
     assert window.stop_btn.isEnabled()
-    with qtbot.waitSignal(worker.finished, timeout=FINISH_TIMEOUT_MS):
-        qtbot.mouseClick(window.stop_btn, Qt.MouseButton.LeftButton)
-        assert window.model.state == LATCHED  # the GUI shows the stop at once
+    assert not ended and not worker.isFinished(), ended  # the run is still going when Stop comes
+    qtbot.mouseClick(window.stop_btn, Qt.MouseButton.LeftButton)
+    assert window.model.state == LATCHED  # the GUI shows the stop at once
+    _wait_until_the_window_let_go(window, qtbot)
+    assert ended and ended[0][0] == "stopped"  # the worker said why it ended
     # the loop's tick counter when Stop was pressed, and when the loop sent the stop: at most the tick
     # already under way ran to its end
     assert worker.ticks_at_stop is not None and worker.stop_sent_tick is not None
@@ -134,8 +146,8 @@ def test_space_stops_an_execution_even_from_a_text_field(window, qtbot) -> None:
     worker = window.execute()
     qtbot.waitSignal(window.model.telemetryChanged, timeout=PREVIEW_TIMEOUT_MS).wait()
     edit = window.params_panel.fields["wheelchair.width"].editor
-    with qtbot.waitSignal(worker.finished, timeout=FINISH_TIMEOUT_MS):
-        qtbot.keyClick(edit, Qt.Key.Key_Space)
+    qtbot.keyClick(edit, Qt.Key.Key_Space)
+    _wait_until_the_window_let_go(window, qtbot)
     assert window.model.state == LATCHED
     assert worker.stop_reason.startswith("Stop pressed")
 
@@ -154,10 +166,11 @@ def test_closing_the_window_stops_the_chair_first(window, qtbot) -> None:
 def test_a_source_that_cannot_start_is_a_fault_message(qtbot, world_file: Path) -> None:
     s = load_scenario(world_file)
     w = ExecutionWorker(s, s.params(Params()), (2.0, 0.0), sensor="replay:/nonexistent/recording", drive="sim")
-    with qtbot.waitSignal(w.ended, timeout=30_000) as sig:
-        w.start()
-    w.wait()
-    outcome, reason, fault = sig.args
+    got: list[tuple] = []
+    w.ended.connect(lambda *a: got.append(a))  # from the worker's thread: collected, then polled
+    w.start()
+    qtbot.waitUntil(lambda: bool(got) and w.isFinished(), timeout=30_000)
+    outcome, reason, fault = got[0]
     assert outcome == "stopped" and fault
     assert "\n" not in reason and reason
 
