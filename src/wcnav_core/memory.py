@@ -49,6 +49,26 @@ def sensor_view(sensor: SensorParams) -> VisibleFn:
     return visible
 
 
+def sensor_blind_cone(sensor: SensorParams, beyond_m: float = 0.0) -> VisibleFn:
+    """A function telling which wheelchair-frame points (N, 3) stand right in front of the sensor: within
+    its horizontal field of view and nearer than its minimum range plus ``beyond_m``, horizontally (the
+    obstacle is taken as a column: a small body's remembered points lie below a high camera's lower image
+    edge, while the obstacle's upper part fills the image). A frame (almost) without valid pixels while
+    such points are remembered is explained: the view is filled by something too near to measure, not a
+    dead sensor."""
+    half_fov = math.atan2(0.5 * sensor.width_px, sensor.fx)  # [rad] horizontal half field of view
+    yaw = math.radians(sensor.yaw_deg)
+    reach = sensor.min_range + beyond_m
+
+    def inside(points_body: np.ndarray) -> np.ndarray:
+        p = np.asarray(points_body, dtype=float).reshape(-1, 3)
+        dx, dy = p[:, 0] - sensor.mount_x, p[:, 1] - sensor.mount_y
+        bearing = np.abs(np.angle(np.exp(1j * (np.arctan2(dy, dx) - yaw))))
+        return (np.hypot(dx, dy) < reach) & (bearing <= half_fov)
+
+    return inside
+
+
 def unique_first(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Sorted unique keys and the index of each one's first occurrence (a stable sort; numpy 2's
     ``np.unique(..., return_index=True)`` measured ~3 ms for 30k keys here, this ~0.5 ms)."""
@@ -257,15 +277,20 @@ class SeenArea:
         disc = np.stack([cx.ravel(), cy.ravel()], axis=1)
         disc = disc[np.hypot(disc[:, 0], disc[:, 1]) <= r]
         # The band between the front of the body and the nearest floor the mount sees is never in
-        # view from the start pose (the 0.5 m blind zone, below the lower edge). The start is checked
-        # clear like the turning circle; without this a small body under a high Kinect (a Jackal)
-        # could never move, since its first metre ahead is known only once it has driven there.
+        # view from the start pose (the 0.5 m blind zone, below the lower edge), whatever the heading
+        # the chair turns to first: the start is taken as clear out to that band all round, like the
+        # turning circle (a body turning on the spot at the start and then driving off would otherwise
+        # find its first metre unknown in every new heading and never move: a small body under a high
+        # Kinect, a Jackal). For a body whose front reaches the nearest seen floor this adds nothing.
         half = 0.5 * wheelchair.width
         ahead = self._view[(np.abs(self._view[:, 1]) <= half) & (self._view[:, 0] >= wheelchair.front)]
         if len(ahead):
-            near = float(ahead[:, 0].min()) + cell
-            bx2, by2 = np.meshgrid(np.arange(wheelchair.front, near, 0.5 * cell), by)
-            disc = np.concatenate([disc, np.stack([bx2.ravel(), by2.ravel()], axis=1)])
+            near = float(ahead[:, 0].min()) + 0.5 * cell  # half a cell: the view's own cells reach that far
+            r_band = math.hypot(near, half)
+            if r_band > r:
+                cx, cy = np.meshgrid(np.arange(-r_band, r_band, 0.5 * cell), np.arange(-r_band, r_band, 0.5 * cell))
+                disc = np.stack([cx.ravel(), cy.ravel()], axis=1)
+                disc = disc[np.hypot(disc[:, 0], disc[:, 1]) <= r_band]
         self._disc = disc
 
     def clear(self) -> None:

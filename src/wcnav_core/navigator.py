@@ -18,7 +18,7 @@ from . import dvz
 from .config import Params, SupervisorParams, WheelchairParams
 from .flc import FuzzyGoalTracker
 from .kinematics import body_to_wheels, wheels_to_body, wrap_angle
-from .memory import ObstacleMemory, SeenArea, sensor_view
+from .memory import ObstacleMemory, SeenArea, sensor_blind_cone, sensor_view
 from .supervisor import Supervisor, swept_footprint_blocked, turn_room_blocked
 from .types import Mode, Observation, Pose, Track, WheelCommand
 
@@ -138,6 +138,11 @@ class Navigator:
         self.flc = FuzzyGoalTracker(params.flc)
         self.memory = ObstacleMemory(params.dvz, params.wheelchair)
         self.visible = sensor_view(params.sensor)
+        # An obstacle at the edge of the blind range fills the view: with its nearer part unmeasurable and
+        # the floor hidden behind it, the valid pixels fall below sensor.min_valid_fraction (a frame is
+        # then blind) while the chair is still 0.1-0.2 m off; remembered points up to 0.25 m beyond the
+        # minimum range explain such a frame.
+        self.blind_cone = sensor_blind_cone(params.sensor, beyond_m=0.25)
         self.seen = SeenArea(params.sensor, params.wheelchair)
         wc = params.wheelchair
         xs = np.arange(-wc.axle_from_rear, wc.front + 1e-9, 0.05)
@@ -148,6 +153,7 @@ class Navigator:
         self.supervisor = Supervisor(params)
         self.keep_arrays = keep_arrays
         self.route: list[tuple[float, float]] = []
+        self._map_points = np.zeros((0, 3))  # a longer-lived map's obstacle points for the next step (body frame)
         self.timings_ms: dict[str, float] = {}
         self._last_stamp = -math.inf  # the stamp of the last observation merged into the memory
         self._tracks: tuple[Track, ...] = ()  # the tracks of that observation (its labels are in the memory)
@@ -162,6 +168,7 @@ class Navigator:
         self._blocked_since: float | None = None
         self._heading_world: float | None = None
         self._turn_side = 0  # the side of a turn on the spot in progress (+1 left, -1 right)
+        self._too_near_since: float | None = None  # since when blind frames are explained by a near obstacle [s]
         self.last = StepInfo(Mode.STOP, 0.0, self.geometry.c_xmin, 0.0, 0.0, 0.0, "", "not started")
 
     # -- operator actions ----------------------------------------------------------------------
@@ -177,6 +184,15 @@ class Navigator:
     def set_route(self, waypoints: list[tuple[float, float]]) -> None:
         """Waypoints the FLC follows before the target (each dropped once within 0.4 m)."""
         self.route = [(float(x), float(y)) for x, y in waypoints]
+
+    def set_map_points(self, points_body: np.ndarray) -> None:
+        """Obstacle points (N, 3) [m] in the wheelchair frame of the next step's pose that the next step
+        guards against besides its own memory: a map's occupied cells near the chair (the route planner's
+        local map). The memory forgets what left the view after ``memory_s``; a pole that slipped into the
+        0.5 m blind zone ahead of a slow chair expired there and its corner was driven onto it. Used by the
+        free heading and the swept-footprint checks (not the zone: a map cell is coarser than a point);
+        they hold for one step."""
+        self._map_points = np.asarray(points_body, dtype=float).reshape(-1, 3)
 
     # -- the loop step ------------------------------------------------------------------------
     def _stop(self, t: float, reason: str, intrusion: float = 0.0, c_x: float | None = None, mode: Mode = Mode.STOP,
@@ -215,12 +231,24 @@ class Navigator:
         tick = time.perf_counter
         t0 = tick()
         sup = self.supervisor
+        map_pts, self._map_points = self._map_points, np.zeros((0, 3))  # they hold for this step only
         dt_nom = 1.0 / p.supervisor.control_hz
         dt = dt_nom if self._t_prev is None else min(max(t - self._t_prev, 0.0), 4.0 * dt_nom)
         self._t_prev = t
         new_frame = obs.stamp != self._last_stamp
         if self._last_valid is None or (new_frame and not obs.blind):
             self._last_valid = t
+        if new_frame and not obs.blind:
+            self._too_near_since = None
+        elif new_frame and self._blind_explained(pose, t, map_pts):
+            # A frame with (almost) no valid pixel while the memory holds an obstacle inside the view cone
+            # nearer than the 0.5 m minimum range: the sensor works and sees something too near to measure.
+            # Not a stale sensor: no forward motion, but turns the swept footprint allows (below). For at
+            # most blocked_timeout_s in a row; a sensor blind longer, or blind with nothing near, latches.
+            if self._too_near_since is None:
+                self._too_near_since = t
+            if t - self._too_near_since <= p.supervisor.blocked_timeout_s:
+                self._last_valid = t
         if sup.faulted:
             return self._stop(t, sup.fault_reason)
         if not all(math.isfinite(v) for v in (pose.x, pose.y, pose.heading, t)):
@@ -269,7 +297,8 @@ class Navigator:
         prev = None if self._heading_world is None else wrap_angle(self._heading_world - pose.heading)
         if v_prev > 0.1:
             self._turn_side = 0  # driving on again: a later turn on the spot chooses afresh
-        phi = free_heading(pts, phi_goal, d, prev, wc, spv, side=self._turn_side)
+        solid = np.concatenate([pts, map_pts]) if len(map_pts) else pts
+        phi = free_heading(solid, phi_goal, d, prev, wc, spv, side=self._turn_side)
         self._heading_world = wrap_angle(pose.heading + phi)
         # a free heading other than the goal's is a tangent past an obstacle: the FLC aims at a point
         # 1.2 m along it (its M distance), which turns it more firmly than the far target would
@@ -294,6 +323,8 @@ class Navigator:
         #    allowed on the same turn; turning in place; creeping towards the free heading; turning in
         #    place towards it. A stop is always allowed at once.
         guard = self._with_motion(pts, lab, spv.check_horizon_s)
+        if len(map_pts):
+            guard = np.concatenate([guard, map_pts])
         turn_dir = 1.0 if phi >= 0.0 else -1.0
         creep = (min(max(v_nom, 0.0), spv.creep_speed), w_nom, "creeping towards the free heading")
         turn = (0.0, turn_dir * spv.turn_rate, "turning in place towards the free heading")
@@ -308,6 +339,9 @@ class Navigator:
             candidates.append(creep)
         candidates.append(turn)
         candidates.append((0.0, -turn_dir * spv.turn_rate, "turning in place away from a blocked turn"))
+        if self._too_near_since is not None:
+            # the view is filled by something too near to measure: turn (or stop), never drive on into it
+            candidates = [(0.0, w_c, f"too near to see: {why}") for v_c, w_c, why in candidates if v_c <= 0.0]
         chosen: tuple[float, float, str] | None = None
         for v_c, w_c, why in candidates:
             if v_c < _V_STOPPED and abs(w_c) < 0.05 and not (v_c == v_cmd and w_c == w_cmd and mode == Mode.FLC):
@@ -341,6 +375,15 @@ class Navigator:
                              terms.d if self.keep_arrays else None)
         self._record_times(t0, t1, t2, t3, t4)
         return WheelCommand(out_l, out_r, mode, reason)
+
+    def _blind_explained(self, pose: Pose, t: float, map_pts: np.ndarray, min_points: int = 3) -> bool:
+        """Whether at least ``min_points`` remembered obstacle points (the memory's and the map's, above the
+        floor) lie in the sensor's view cone nearer than its minimum range (:func:`sensor_blind_cone`)."""
+        pts = self.memory.points_in_body_frame(pose, t)
+        if len(map_pts):
+            pts = np.concatenate([pts, map_pts])
+        pts = pts[pts[:, 2] > 0.0]
+        return bool(len(pts) >= min_points and np.count_nonzero(self.blind_cone(pts)) >= min_points)
 
     def _over_known_floor(self, v: float, w: float, pose: Pose, horizon_s: float, n_steps: int = 5) -> bool:
         """Whether the body's outline stays over known floor (:class:`SeenArea`) while driving at

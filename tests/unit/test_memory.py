@@ -96,3 +96,50 @@ def test_a_small_body_under_a_high_kinect_may_drive_off_from_its_start():
     assert area.all_known(ahead)
     # what lies beside the body, out of the view and outside its turning circle, is still unknown
     assert not area.all_known(np.array([[0.2, 1.2]]))
+
+
+def test_a_small_body_may_drive_off_in_any_heading_it_turns_to_at_its_start():
+    # The Jackal's blind band (front 0.25 m .. nearest floor in view ~0.7 m) is unseen in every heading,
+    # not only the start's: turning on the spot at the start and then driving off must find it known.
+    from wcnav_core.config import Params
+    from wcnav_core.memory import SeenArea
+
+    p = Params().with_sections({"wheelchair": {"length": 0.508, "width": 0.43, "height": 0.5,
+                                               "axle_from_rear": 0.254, "wheelbase": 0.376}})
+    wc = p.wheelchair
+    area = SeenArea(p.sensor, wc)
+    area.update(Pose(0.0, 0.0, 0.0), new_frame=True)
+    for heading in np.radians([40.0, 90.0, 180.0, -120.0]):
+        xs = np.arange(wc.front, 0.7, 0.02)
+        c, s = math.cos(heading), math.sin(heading)
+        for y in (-0.5 * wc.width, 0.0, 0.5 * wc.width):  # the body's width along that heading
+            assert area.all_known(np.column_stack([c * xs - s * y, s * xs + c * y]))
+    assert not area.all_known(np.array([[0.0, 1.2]]))  # farther off beside the start: still unknown
+
+
+def test_the_start_disc_of_a_chair_whose_front_reaches_the_seen_floor_is_its_turning_circle():
+    from wcnav_core.config import Params
+    from wcnav_core.memory import SeenArea
+
+    p = Params()
+    wc = p.wheelchair
+    area = SeenArea(p.sensor, wc)
+    r_turn = math.hypot(max(wc.front, wc.axle_from_rear), 0.5 * wc.width) + 0.1
+    assert np.hypot(area._disc[:, 0], area._disc[:, 1]).max() <= r_turn + 1e-9
+
+
+def test_the_blind_cone_is_what_stands_in_front_of_the_sensor_nearer_than_its_minimum_range():
+    from wcnav_core.memory import sensor_blind_cone
+
+    s = SensorParams()
+    cone = sensor_blind_cone(s, beyond_m=0.25)
+    mx = s.mount_x
+    pts = np.array([
+        [mx + 0.3, 0.0, 0.4],  # 0.3 m straight ahead: in
+        [mx + 0.6, 0.1, 0.2],  # 0.61 m ahead, within min range + 0.25: in
+        [mx + 1.0, 0.0, 0.4],  # 1 m ahead: measurable, out
+        [mx + 0.05, 0.3, 0.4],  # near but beside (80° off the axis): out of the view, out
+        [mx - 0.3, 0.0, 0.4],  # behind the sensor: out
+    ])
+    assert cone(pts).tolist() == [True, True, False, False, False]
+    assert sensor_blind_cone(s)(pts[1:2]).tolist() == [False]  # without the extra reach, 0.61 m is measurable

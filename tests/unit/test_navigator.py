@@ -137,3 +137,66 @@ def test_staleness_counts_from_the_last_new_frame_not_from_the_last_call():
     for k in range(20):  # a new frame every other step (10 Hz frames, 20 Hz steps) never goes stale
         fresh.step(Observation(points=np.zeros((0, 3)), stamp=0.1 * (k // 2)), Pose(0, 0, 0), (3.0, 0.0), 0.05 * k)
     assert not fresh.last.fault
+
+
+JACKAL = Params().with_sections({"wheelchair": {"length": 0.508, "width": 0.43, "height": 0.5,
+                                                "axle_from_rear": 0.254, "wheelbase": 0.376}})
+
+
+def _pole(x: float, y: float, r: float = 0.075) -> np.ndarray:
+    a = np.linspace(-np.pi / 2, np.pi / 2, 20)  # the half facing the chair
+    zs = np.linspace(0.05, 0.45, 5)
+    aa, zz = np.meshgrid(a, zs)
+    return np.stack([x - r * np.cos(aa.ravel()), y + r * np.sin(aa.ravel()), zz.ravel()], 1)
+
+
+def _blind_run(params: Params, seconds: float) -> tuple[Navigator, list]:
+    """A valid frame with a pole 0.45 m ahead of the sensor (the chair at rest: no target yet), then only
+    blind frames (new stamps), the target 3 m ahead."""
+    nav = Navigator(params)
+    pose = Pose(0.0, 0.0, 0.0)
+    nav.step(Observation(points=_pole(params.sensor.mount_x + 0.45, 0.0), stamp=0.0), pose, None, 0.0)
+    cmds, t = [], 0.0
+    while t < seconds:
+        t += 0.05
+        obs = Observation(points=np.zeros((0, 3)), stamp=round(t, 2), blind=True)
+        cmds.append(nav.step(obs, pose, (3.0, 0.0), t))
+    return nav, cmds
+
+
+def test_blind_frames_with_an_obstacle_just_ahead_are_too_near_not_stale_and_never_drive_on():
+    nav, cmds = _blind_run(JACKAL, 1.0)  # 5 x the 0.2 s sensor timeout
+    assert not nav.last.fault
+    wb = JACKAL.wheelchair.wheelbase
+    from wcnav_core.kinematics import wheels_to_body
+
+    assert all(wheels_to_body(c.v_left, c.v_right, wb)[0] <= 1e-9 for c in cmds)  # no forward motion
+    # with nothing remembered in front the same blind frames are a stale sensor (the existing rule)
+    nav2 = Navigator(JACKAL)
+    nav2.step(Observation.empty(0.0), Pose(0, 0, 0), (3.0, 0.0), 0.0)
+    for k in range(1, 8):
+        nav2.step(Observation(points=np.zeros((0, 3)), stamp=0.05 * k, blind=True), Pose(0, 0, 0), (3.0, 0.0), 0.05 * k)
+    assert "sensor stale" in nav2.last.fault
+
+
+def test_too_near_blind_frames_latch_a_stale_fault_after_the_blocked_timeout():
+    p = JACKAL.with_sections({"supervisor": {"blocked_timeout_s": 1.0}})
+    nav, cmds = _blind_run(p, 1.5)
+    assert cmds[-1].is_stop and "sensor stale" in nav.last.fault
+
+
+def test_map_points_guard_the_next_step_only():
+    p = Params()
+    nav = Navigator(p)
+    pose = Pose(0.0, 0.0, 0.0)
+    nav.step(Observation.empty(0.0), pose, (3.0, 0.0), 0.0)
+    # a map's wall 5 cm ahead of the bumper, which the memory does not hold: no forward motion
+    ys = np.linspace(-0.6, 0.6, 25)
+    wall = np.stack([np.full(25, p.wheelchair.front + 0.05), ys, np.full(25, 0.5)], 1)
+    from wcnav_core.kinematics import wheels_to_body
+
+    nav.set_map_points(wall)
+    c = nav.step(Observation.empty(0.05), pose, (3.0, 0.0), 0.05)
+    assert wheels_to_body(c.v_left, c.v_right, p.wheelchair.wheelbase)[0] <= 1e-9
+    c = nav.step(Observation.empty(0.1), pose, (3.0, 0.0), 0.1)  # not set again: gone
+    assert wheels_to_body(c.v_left, c.v_right, p.wheelchair.wheelbase)[0] > 0.0

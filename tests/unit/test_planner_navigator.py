@@ -214,3 +214,68 @@ def test_route_blocked_is_any_occupied_cell_within_the_hard_radius_of_the_rest_o
         answers.append(expected)
         assert nav._route_blocked(pose) == expected
     assert 30 < sum(answers) < 270  # both answers were exercised
+
+
+JACKAL = Params().with_sections({"wheelchair": {"length": 0.508, "width": 0.43, "height": 0.5,
+                                                "axle_from_rear": 0.254, "wheelbase": 0.376}})
+
+
+def test_standing_before_unseen_floor_it_backs_off_over_its_trail_then_drives_on() -> None:
+    """A small body under a high Kinect whose floor just ahead is unknown (the blind band between its front
+    and the nearest floor in view: here the chair's odometry puts it 2 m on from where the last view
+    covered, as after a turn on the spot): it cannot drive on, so after stuck_s it backs straight off, slowly
+    and at most backoff_m, until the band has come into view; then it drives forward again."""
+    from wcnav_core.kinematics import wheels_to_body
+    from wcnav_core.planner.planning_navigator import BACKOFF_REASON
+
+    nav = PlanningNavigator(JACKAL)
+    wb = JACKAL.wheelchair.wheelbase
+    pose = Pose(0.0, 0.0, 0.0)
+    nav.step(Observation.empty(0.0), pose, None, 0.0)  # the start: its disc and view are known
+    # now 2 m to the left, facing the target 3 m ahead; the band ahead of the body was never in view
+    pose = Pose(0.0, 2.0, 0.0)
+    target = (3.0, 2.0)
+    nav.inner.seen.update(Pose(-0.6, 2.0, 0.0), new_frame=False)  # the trail it came along (the body was there)
+    nav.inner.seen.update(Pose(-0.3, 2.0, 0.0), new_frame=False)
+    t, speeds, reasons = 0.0, [], []
+    for _ in range(int(12.0 / DT)):
+        t += DT
+        cmd = nav.step(Observation.empty(round(t, 2)), pose, target, t)
+        v, w = wheels_to_body(cmd.v_left, cmd.v_right, wb)
+        speeds.append(v)
+        reasons.append(cmd.reason)
+        pose = Pose(pose.x + v * DT * math.cos(pose.heading), pose.y + v * DT * math.sin(pose.heading),
+                    pose.heading + w * DT)
+    first_back = reasons.index(BACKOFF_REASON)
+    stuck_ticks = int(nav.planner.stuck_s / DT)
+    assert first_back >= stuck_ticks - 1  # only after standing still for stuck_s
+    assert sum(speeds[:first_back]) * DT < 0.05  # it could not drive on before (a first tick's start at most)
+    backing = [s for s, r in zip(speeds, reasons) if r == BACKOFF_REASON]
+    assert min(backing) >= -nav.planner.backoff_speed - 1e-9 and min(backing) < 0.0
+    back_m = -sum(s for s in backing if s < 0) * DT
+    assert back_m <= nav.planner.backoff_m + 0.05
+    assert max(speeds[first_back + len(backing):]) > 0.1  # the band seen, it drives on
+
+
+def test_map_cells_guard_only_where_the_memory_holds_nothing_and_no_moving_track_passed() -> None:
+    from wcnav_core.types import Track
+
+    nav = PlanningNavigator(PARAMS)
+    pose = Pose(0.0, 0.0, 0.0)
+    nav.step(Observation.empty(0.0), pose, (4.0, 0.0), 0.0)
+    lm = nav.local_map
+    cells = np.array([[0.8, 0.55], [0.8, -0.55], [-0.3, 0.6]])  # three occupied cells near the chair
+    r, c = lm.cell_of(cells)
+    lm.log_odds[r, c] = lm.planner.l_max
+
+    def guarded(exclude: np.ndarray | None) -> set[int]:
+        pts = nav._map_points_near(pose, 1.5, exclude)
+        return {i for i, (x, y) in enumerate(cells) if np.any(np.hypot(pts[:, 0] - x, pts[:, 1] - y) < 0.08)}
+
+    assert guarded(None) == {0, 1, 2}
+    assert guarded(np.array([[0.82, 0.52]])) == {1, 2}  # a remembered point there: the memory's exact one guards
+    # a person walking by left the third cell behind
+    track = Track(0, (-0.3, 0.6, 0.8), (0.4, 0.0, 0.0), (0.4, 0.4, 1.6))
+    walker = Observation(points=np.array([[-0.3, 0.6, 0.8]]), stamp=0.1, tracks=(track,), labels=np.array([0]))
+    nav._note_moving(walker, pose, 0.1)
+    assert guarded(np.array([[0.82, 0.52]])) == {1}

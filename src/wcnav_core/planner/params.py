@@ -32,6 +32,8 @@ _RANGES: dict[str, tuple[float, float]] = {
     "stuck_s": (0.5, 600.0),
     "recovery_turn_rate": (0.05, 2.0),
     "turn_back_deg": (45.0, 180.0),
+    "backoff_m": (0.0, 2.0),
+    "backoff_speed": (0.02, 0.5),
 }
 
 
@@ -70,6 +72,12 @@ class PlannerParams:
     # not: the FLC would drive a wide forward arc towards it (a dead end's turn-back ran it into a corner too
     # tight to turn in), where a turn on the spot from the corridor's middle has the room.
     turn_back_deg: float = 100.0  # [deg]
+    # Back-off recovery: standing still stuck_s facing the route with unknown floor just ahead (the blind
+    # band between the front and the nearest floor in view, or floor poles hid), back straight off over
+    # known floor this far, slowly, so the band comes into view: 0.45 m is the Jackal's blind band
+    # (front 0.25 m, nearest seen floor 0.7 m ahead of the axle).
+    backoff_m: float = 0.45  # [m]
+    backoff_speed: float = 0.1  # [m/s]
     goal_tolerance_m: float = 0.15  # [m] the search may end in any cell this close to the target (DESIGN.md's default)
 
     def __post_init__(self) -> None:

@@ -34,6 +34,7 @@ from .params import PlannerParams
 
 NO_ROUTE_REASON = "no route to the target"
 RECOVERY_REASON = "turning towards the route"
+BACKOFF_REASON = "backing off to see the floor ahead"
 _ESCAPE_COST = 50.0  # per metre: leaving the inflation is allowed, never preferred
 _TARGET_MOVED_M = 1e-6
 
@@ -93,6 +94,8 @@ class PlanningNavigator:
         self._recovering: float | None = None  # since when the rotate-to-route recovery runs [s]
         self._recovery_side = 0  # the side of that turn once begun (+1 left, -1 right)
         self._turn_back_held = False  # a turn back was boxed in here: none at once again before moving
+        self._backing: tuple[float, Pose] | None = None  # since when and from where the back-off runs
+        self._moving_cells: dict[tuple[int, int], float] = {}  # world cell -> when a moving track last hit it [s]
 
     # --- the Navigator interface ---------------------------------------------------------------------------
     @property
@@ -134,8 +137,9 @@ class PlanningNavigator:
         integrated = False
         if observation is not None and not observation.blind and observation.stamp != self._last_frame_stamp:
             if math.isfinite(observation.stamp):
-                self.local_map.integrate(observation.points, self._pose_at(observation.stamp, pose), self.params,
-                                         self._remembered_xy(pose, t))
+                frame_pose = self._pose_at(observation.stamp, pose)
+                self.local_map.integrate(observation.points, frame_pose, self.params, self._remembered_xy(pose, t))
+                self._note_moving(observation, frame_pose, t)
                 self._last_frame_stamp = observation.stamp
                 integrated = True
         # only a frame changes the map, and a plan starts from the chair's cells: the footprint is cleared
@@ -152,19 +156,31 @@ class PlanningNavigator:
                 return WheelCommand.stop(NO_ROUTE_REASON)
         sup = getattr(self.inner, "supervisor", None)
         prev_sent = getattr(sup, "prev", None)
+        if hasattr(self.inner, "set_map_points"):
+            # the map remembers beyond the inner memory's few seconds: a pole that slipped into the blind
+            # zone ahead of a slow chair still guards its swept footprint
+            # (only cells with no remembered point in or next to them: where the memory holds the obstacle its
+            # points are exact, a 0.1 m cell's corners would stand up to 7 cm off it and close gaps that are there)
+            self.inner.set_map_points(self._map_points_near(pose, circumscribed_radius(self.params.wheelchair) + 0.5,
+                                                            self._remembered_xy(pose, t)))
         cmd = self.inner.step(observation, pose, target, t)
         inner_sent = getattr(sup, "prev", None)
         if sup is not None and prev_sent is not None:
             sup.prev = prev_sent  # the recovery's checks limit its turn from what was really sent last tick
         turn = self._recovery_turn(observation, pose, target, t)
+        v_rec, why = 0.0, RECOVERY_REASON
+        if turn is None and not getattr(self.last, "fault", ""):
+            back = self._recovery_backoff(observation, pose, target, t)
+            if back is not None:
+                v_rec, turn, why = back, 0.0, BACKOFF_REASON
         if turn is None or sup is None or prev_sent is None or getattr(self.last, "fault", ""):
             if sup is not None and inner_sent is not None:
                 sup.prev = inner_sent
             return cmd
-        # the turn replaces the inner command: limit it from what was really sent last tick
-        wl, wr = body_to_wheels(0.0, turn, self.params.wheelchair.wheelbase)
+        # the recovery replaces the inner command: limit it from what was really sent last tick
+        wl, wr = body_to_wheels(v_rec, turn, self.params.wheelchair.wheelbase)
         out_l, out_r = sup.output((wl, wr), 1.0 / self.params.supervisor.control_hz)
-        return WheelCommand(out_l, out_r, Mode.FLC, RECOVERY_REASON)
+        return WheelCommand(out_l, out_r, Mode.FLC, why)
 
     # --- internals -------------------------------------------------------------------------------------------
     def _recovery_turn(self, observation: Observation | None, pose: Pose, target: tuple[float, float], t: float) -> float | None:
@@ -222,6 +238,52 @@ class PlanningNavigator:
         self._anchor = (t, pose)
         return None
 
+    def _recovery_backoff(self, observation: Observation | None, pose: Pose, target: tuple[float, float],
+                          t: float) -> float | None:
+        """Back-off recovery: when the chair has stood still for ``stuck_s`` facing its route (the turn
+        recovery does not apply) and the inner navigator holds it because the floor just ahead is unknown,
+        back straight off at ``backoff_speed`` [m/s] for up to ``backoff_m``: the floor between the body's
+        front and the nearest floor in view (the 0.5 m blind zone, and what poles hid) can only be seen
+        from farther back. Only over known floor (the body's own trail, what was in view) and where the
+        swept footprint check against this frame, the memory and the map says the way back is clear.
+        None: leave the inner navigator's command alone. Returns the (negative) speed to send."""
+        p = self.planner
+        if self._backing is not None:
+            since, start = self._backing
+            if math.hypot(pose.x - start.x, pose.y - start.y) >= p.backoff_m or t - since > p.backoff_m / p.backoff_speed + 2.0:
+                self._backing = None
+                self._anchor = (t, pose)
+                return None
+        else:
+            anchor_t, _ = self._anchor
+            last = self.last
+            if t - anchor_t < p.stuck_s or last is None or getattr(last, "v", 0.0) > 0.02:
+                return None
+            if not self._unknown_ahead(pose):
+                return None
+        v = -p.backoff_speed
+        inner = self.inner
+        wc, spv = self.params.wheelchair, self.params.supervisor
+        horizon = max(spv.check_horizon_s, p.backoff_speed / wc.max_decel + 1.0 / spv.control_hz)
+        pts = self._obstacle_points(observation, pose, t)
+        known = getattr(inner, "_over_known_floor", None)
+        if swept_footprint_blocked(v, 0.0, pts, wc, horizon, spv.safety_margin) or \
+                (known is not None and not known(v, 0.0, pose, horizon)):
+            self._backing = None
+            self._anchor = (t, pose)
+            return None
+        if self._backing is None:
+            self._backing = (t, pose)
+        return v
+
+    def _unknown_ahead(self, pose: Pose) -> bool:
+        """Whether driving straight on for a moment would take the body over floor the inner navigator
+        does not know (its :class:`SeenArea`), which holds it where it stands."""
+        known = getattr(self.inner, "_over_known_floor", None)
+        if known is None:
+            return False
+        return not known(0.1, 0.0, pose, self.params.supervisor.check_horizon_s)
+
     def _obstacle_points(self, observation: Observation | None, pose: Pose, t: float) -> np.ndarray:
         """What the swept-footprint check must see: this frame's points and the inner navigator's memory."""
         parts = []
@@ -233,9 +295,38 @@ class PlanningNavigator:
         parts.append(self._map_points_near(pose, circumscribed_radius(self.params.wheelchair) + 0.5))
         return np.concatenate(parts)
 
-    def _map_points_near(self, pose: Pose, reach: float) -> np.ndarray:
+    def _note_moving(self, observation: Observation, pose: Pose, t: float, speed_ms: float = 0.15,
+                     keep_s: float = 30.0) -> None:
+        """Remember the map cells (and their neighbours) that points of tracks moving faster than
+        ``speed_ms`` hit in this frame, for ``keep_s``: a walking person leaves occupied cells behind in the
+        map where the camera no longer looks, and those must not guard the chair's footprint as if solid."""
+        lm = self.local_map
+        if lm is None:
+            return
+        for key in [k for k, seen_t in self._moving_cells.items() if t - seen_t > keep_s]:
+            del self._moving_cells[key]
+        labels = observation.labels
+        if labels is None or not observation.tracks or len(labels) != len(observation.points):
+            return
+        speed = np.array([math.hypot(tr.velocity[0], tr.velocity[1]) for tr in observation.tracks])
+        lab = np.asarray(labels)
+        moving = lab >= 0
+        moving[moving] = speed[lab[moving]] > speed_ms
+        if not moving.any():
+            return
+        xy = chair_to_world(np.asarray(observation.points, dtype=float)[moving, :2], pose)
+        r = lm.resolution
+        keys = np.unique(np.floor(xy / r).astype(np.int64), axis=0)
+        for i, j in keys:
+            for di in (-1, 0, 1):
+                for dj in (-1, 0, 1):
+                    self._moving_cells[(int(i) + di, int(j) + dj)] = t
+
+    def _map_points_near(self, pose: Pose, reach: float, exclude_xy: np.ndarray | None = None) -> np.ndarray:
         """The local map's occupied cells around the chair as body-frame points (their corners and centres):
-        the map remembers beyond the DVZ memory's few seconds, which matters most while standing still."""
+        the map remembers beyond the DVZ memory's few seconds, which matters most while standing still.
+        ``exclude_xy`` (M, 2) world points [m], given for the inner navigator's guard: cells holding one of
+        them, or next to one, are left out, and so are cells a moving track hit lately (:meth:`_note_moving`)."""
         lm = self.local_map
         if lm is None:
             return np.zeros((0, 3))
@@ -244,7 +335,21 @@ class PlanningNavigator:
         c0, c1 = max(cols[0], 0), min(cols[1] + 1, lm.shape[1])
         if r0 >= r1 or c0 >= c1:
             return np.zeros((0, 3))
-        orr, occ_c = np.nonzero(lm.occupied[r0:r1, c0:c1])
+        occ = lm.occupied[r0:r1, c0:c1]
+        if exclude_xy is not None and len(exclude_xy) and occ.any():
+            er, ec = lm.cell_of(np.asarray(exclude_xy, dtype=float).reshape(-1, 2))
+            er, ec = er - r0, ec - c0
+            inside = (er >= 0) & (er < occ.shape[0]) & (ec >= 0) & (ec < occ.shape[1])
+            near = np.zeros_like(occ)
+            near[er[inside], ec[inside]] = True
+            occ = occ & ~ndimage.binary_dilation(near, structure=np.ones((3, 3), dtype=bool))
+        if exclude_xy is not None and self._moving_cells and occ.any():
+            # cells a moving track hit are not solid either (see _note_moving)
+            oi, oj = round(lm.origin[0] / lm.resolution), round(lm.origin[1] / lm.resolution)
+            for r_, c_ in zip(*np.nonzero(occ)):
+                if (int(c_) + c0 + oi, int(r_) + r0 + oj) in self._moving_cells:
+                    occ[r_, c_] = False
+        orr, occ_c = np.nonzero(occ)
         if not len(orr):
             return np.zeros((0, 3))
         centers = lm.cell_center(orr + r0, occ_c + c0)
