@@ -218,26 +218,27 @@ def collides(pose: Pose, world: World, t: float, wc: WheelchairParams) -> bool:
     )
 
 
-def _collides_many(px, py, heading, times, world: World, wc: WheelchairParams) -> np.ndarray:
+def _distances_many(px, py, heading, times, world: World, wc: WheelchairParams, mode: str) -> np.ndarray | None:
+    """(K, M) body-to-solid distances of K poses, each at its own time (see ``_distance_matrix`` for
+    ``mode``); None in an empty world."""
     solids = world.solids_at(0.0)
     if len(solids) == 0:
-        return np.zeros(px.shape[0], dtype=bool)
+        return None
     centers = (
         world.centers_at(times) if world.has_moving else np.broadcast_to(solids.center, (px.shape[0], len(solids), 3))
     )
-    d = _distance_matrix(px, py, heading, solids, centers, wc, "contact")
-    return np.any(d <= 0.0, axis=1)
+    return _distance_matrix(px, py, heading, solids, centers, wc, mode)
+
+
+def _collides_many(px, py, heading, times, world: World, wc: WheelchairParams) -> np.ndarray:
+    d = _distances_many(px, py, heading, times, world, wc, "contact")
+    return np.zeros(px.shape[0], dtype=bool) if d is None else np.any(d <= 0.0, axis=1)
 
 
 def _min_distances_many(px, py, heading, times, world: World, wc: WheelchairParams) -> np.ndarray:
     """Each pose's smallest distance [m] to the solids at its time (K,); inf in an empty world."""
-    solids = world.solids_at(0.0)
-    if len(solids) == 0:
-        return np.full(px.shape[0], np.inf)
-    centers = (
-        world.centers_at(times) if world.has_moving else np.broadcast_to(solids.center, (px.shape[0], len(solids), 3))
-    )
-    return _distance_matrix(px, py, heading, solids, centers, wc, "min").min(axis=1)
+    d = _distances_many(px, py, heading, times, world, wc, "min")
+    return np.full(px.shape[0], np.inf) if d is None else d.min(axis=1)
 
 
 def clearance(pose: Pose, world: World, t: float, wc: WheelchairParams) -> float:
