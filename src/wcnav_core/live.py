@@ -232,9 +232,11 @@ class LiveLoop:
                 self._frame_times.append(now)
                 if len(self._frame_times) > 31:
                     del self._frame_times[0]
+                # a blind frame goes to the controller too (marked blind by perception): one that fills
+                # the view with something too near to measure is the navigator's to judge, as in the preview
+                self._latest, self._latest_new = frame, True
                 if vf >= s.min_valid_fraction:
                     self.frames_valid += 1
-                    self._latest, self._latest_new = frame, True
                     self._last_valid_t = now
 
     # ----- operator ------------------------------------------------------------------------
@@ -297,6 +299,14 @@ class LiveLoop:
             if self.source.ended:
                 return "sensor", "sensor ended: the source has no more frames", onset
             if last_frame is not None and (last_valid is None or last_frame > last_valid):
+                # Frames arrive, all blind: a sensor facing something nearer than its minimum range sees
+                # that too. While the navigator says so (it then never drives on), it has the say, for at
+                # most blocked_timeout_s; a frame gap or a navigator without that judgement stops here.
+                near = bool(getattr(self._controller(), "too_near_to_see", False))
+                grace = self.params.supervisor.blocked_timeout_s + self.sensor_timeout_s
+                fresh = now - last_frame <= self.sensor_timeout_s
+                if near and fresh and last_valid is not None and now - last_valid <= grace:
+                    return None
                 return "sensor", (f"sensor stale: frames arrive but none valid for "
                                   f"{1000 * (now - onset):.0f} ms"), onset
             return "sensor", f"sensor stale: no frame for {1000 * (now - onset):.0f} ms", onset

@@ -185,6 +185,14 @@ class Navigator:
         """Waypoints the FLC follows before the target (each dropped once within 0.4 m)."""
         self.route = [(float(x), float(y)) for x, y in waypoints]
 
+    @property
+    def too_near_to_see(self) -> bool:
+        """Whether the newest blind frames are explained by an obstacle nearer than the sensor's minimum
+        range (the chair does not drive on, and turns only where that is safe; see ``_step``), within
+        ``blocked_timeout_s`` of the first such frame. The live loop's sensor watchdog defers to this."""
+        since, now = self._too_near_since, self._t_prev
+        return since is not None and now is not None and now - since <= self.params.supervisor.blocked_timeout_s
+
     def set_map_points(self, points_body: np.ndarray) -> None:
         """Obstacle points (N, 3) [m] in the wheelchair frame of the next step's pose that the next step
         guards against besides its own memory: a map's occupied cells near the chair (the route planner's

@@ -471,3 +471,31 @@ def _perception():
 
     p = Perception(PARAMS)
     return lambda frame, pose: p.fast(frame, pose)
+
+
+@pytest.mark.parametrize("near", [True, False])
+def test_blind_frames_are_the_navigators_call_only_when_something_is_too_near(near: bool):
+    """The real perception and navigator: a wall fills the view 0.6 m ahead, then every pixel reads
+    "no return" (what a Kinect gives nearer than 0.5 m). With the wall remembered in front, that is the
+    navigator's "too near to see" (it never drives on); the run ends as blocked, not as a stale sensor.
+    With nothing near (an open room at 2.5 m), the same blind frames are a stale sensor at once."""
+    params = Params().with_sections({"supervisor": {"blocked_timeout_s": 1.5}})
+    blind = threading.Event()
+    far = 0.62 if near else 2.5
+    source = SyntheticSource(lambda seq, t: np.full((480, 640), 0.0 if blind.is_set() else far, np.float32),
+                             FILE_INTRINSICS, 30.0)
+    drive = open_drive("sim", params)
+    loop = LiveLoop(source, drive, None, params)
+    threading.Timer(0.8, blind.set).start()
+    try:
+        res = loop.run((5.0, 0.0), duration_s=8.0)
+    finally:
+        loop.close()
+        drive.close()
+    assert loop.frames_seen > loop.frames_valid  # blind frames came
+    if near:
+        assert res.outcome == "blocked", res.reason
+        assert loop.max_abs_speed_sent == 0.0  # it never drove into what it could not see
+    else:
+        assert res.outcome == "fault" and "none valid" in res.reason
+        assert res.faults[-1].latency_s <= params.supervisor.sensor_timeout_s + SLACK_S

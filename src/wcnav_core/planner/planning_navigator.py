@@ -109,6 +109,11 @@ class PlanningNavigator:
         return list(self._route)
 
     @property
+    def too_near_to_see(self) -> bool:
+        """The inner navigator's :attr:`Navigator.too_near_to_see`."""
+        return bool(getattr(self.inner, "too_near_to_see", False))
+
+    @property
     def no_route(self) -> bool:
         """True once the search has failed for ``no_route_confirm_s``: the chair is stopped for good."""
         return self._no_route
