@@ -185,19 +185,19 @@ class LocalMap:
         cols = np.concatenate([hc, fc])
         r0, r1, c0, c1 = rows.min(), rows.max() + 1, cols.min(), cols.max() + 1
         before = self._class_window(r0, r1, c0, c1)
-        flat_shape = self.shape
-        hit_idx = np.unique(np.ravel_multi_index((hr, hc), flat_shape)) if len(hr) else np.zeros(0, np.int64)
-        free_idx = np.unique(np.ravel_multi_index((fr, fc), flat_shape)) if len(fr) else np.zeros(0, np.int64)
-        free_idx = np.setdiff1d(free_idx, hit_idx, assume_unique=True)
-        lo = self.log_odds.reshape(-1)
-        seen = self.seen.reshape(-1)
+        # masks over the touched window (each cell once, however many points fell in it)
+        hit_m = np.zeros((r1 - r0, c1 - c0), dtype=bool)
+        hit_m[hr - r0, hc - c0] = True
+        free_m = np.zeros_like(hit_m)
+        free_m[fr - r0, fc - c0] = True
+        free_m &= ~hit_m
+        lo = self.log_odds[r0:r1, c0:c1]  # views: the updates land in the map
         if force_free:
-            lo[free_idx] = p.l_min
+            lo[free_m] = p.l_min
         else:
-            lo[free_idx] = np.maximum(lo[free_idx] + p.l_miss, p.l_min)
-        lo[hit_idx] = np.minimum(lo[hit_idx] + p.l_hit, p.l_max)
-        seen[free_idx] = True
-        seen[hit_idx] = True
+            lo[free_m] = np.maximum(lo[free_m] + p.l_miss, p.l_min)
+        lo[hit_m] = np.minimum(lo[hit_m] + p.l_hit, p.l_max)
+        self.seen[r0:r1, c0:c1] |= free_m | hit_m
         changed = bool(np.any(before != self._class_window(r0, r1, c0, c1)))
         if changed:
             self.version += 1

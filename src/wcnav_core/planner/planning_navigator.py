@@ -140,10 +140,11 @@ class PlanningNavigator:
         self._ensure_map(pose, target)
         assert self.local_map is not None
         integrated = False
+        remembered = self._remembered_xy(pose, t)  # the inner memory as it stands before this step
         if observation is not None and not observation.blind and observation.stamp != self._last_frame_stamp:
             if math.isfinite(observation.stamp):
                 frame_pose = self._pose_at(observation.stamp, pose)
-                self.local_map.integrate(observation.points, frame_pose, self.params, self._remembered_xy(pose, t))
+                self.local_map.integrate(observation.points, frame_pose, self.params, remembered)
                 self._note_moving(observation, frame_pose, t)
                 self._last_frame_stamp = observation.stamp
                 integrated = True
@@ -167,7 +168,7 @@ class PlanningNavigator:
             # (only cells with no remembered point in or next to them: where the memory holds the obstacle its
             # points are exact, a 0.1 m cell's corners would stand up to 7 cm off it and close gaps that are there)
             self.inner.set_map_points(self._map_points_near(pose, circumscribed_radius(self.params.wheelchair) + 0.5,
-                                                            self._remembered_xy(pose, t)))
+                                                            remembered))
         cmd = self.inner.step(observation, pose, target, t)
         inner_sent = getattr(sup, "prev", None)
         if sup is not None and prev_sent is not None:
@@ -351,9 +352,9 @@ class PlanningNavigator:
         if exclude_xy is not None and self._moving_cells and occ.any():
             # cells a moving track hit are not solid either (see _note_moving)
             oi, oj = round(lm.origin[0] / lm.resolution), round(lm.origin[1] / lm.resolution)
-            for r_, c_ in zip(*np.nonzero(occ)):
-                if (int(c_) + c0 + oi, int(r_) + r0 + oj) in self._moving_cells:
-                    occ[r_, c_] = False
+            rr, cc = np.nonzero(occ)
+            trail = [(int(c_) + c0 + oi, int(r_) + r0 + oj) in self._moving_cells for r_, c_ in zip(rr.tolist(), cc.tolist())]
+            occ[rr[trail], cc[trail]] = False
         orr, occ_c = np.nonzero(occ)
         if not len(orr):
             return np.zeros((0, 3))
