@@ -53,6 +53,9 @@ def soft_radius(params: Params, planner: PlannerParams) -> float:
     return circumscribed_radius(params.wheelchair) + 0.3
 
 
+_NEIGHBOURS = np.array([(di, dj) for di in (-1, 0, 1) for dj in (-1, 0, 1)], dtype=np.int64)  # a cell and its 8
+
+
 class PlanningNavigator:
     """Same interface as :class:`wcnav_core.navigator.Navigator`: ``step``, ``rearm``, ``fault``, ``last``;
     plus ``route`` (the current plan, world (x, y) [m] from the chair to the target), ``no_route`` and
@@ -323,10 +326,8 @@ class PlanningNavigator:
         xy = chair_to_world(np.asarray(observation.points, dtype=float)[moving, :2], pose)
         r = lm.resolution
         keys = np.unique(np.floor(xy / r).astype(np.int64), axis=0)
-        for i, j in keys:
-            for di in (-1, 0, 1):
-                for dj in (-1, 0, 1):
-                    self._moving_cells[(int(i) + di, int(j) + dj)] = t
+        around = (keys[:, None, :] + _NEIGHBOURS[None, :, :]).reshape(-1, 2)
+        self._moving_cells.update(dict.fromkeys(map(tuple, np.unique(around, axis=0).tolist()), t))
 
     def _map_points_near(self, pose: Pose, reach: float, exclude_xy: np.ndarray | None = None) -> np.ndarray:
         """The local map's occupied cells around the chair as body-frame points (their corners and centres):
