@@ -171,6 +171,7 @@ class LiveLoop:
         self._latest: DepthFrame | None = None
         self._latest_new = False
         self._last_valid_t: float | None = None
+        self._last_any_valid_t: float | None = None  # the newest frame with at least one valid pixel
         self._last_frame_t: float | None = None
         self._sensor_error: str | None = None
         self._sensor_thread: threading.Thread | None = None
@@ -235,6 +236,8 @@ class LiveLoop:
                 # a blind frame goes to the controller too (marked blind by perception): one that fills
                 # the view with something too near to measure is the navigator's to judge, as in the preview
                 self._latest, self._latest_new = frame, True
+                if vf > 0.0:
+                    self._last_any_valid_t = now
                 if vf >= s.min_valid_fraction:
                     self.frames_valid += 1
                     self._last_valid_t = now
@@ -292,6 +295,7 @@ class LiveLoop:
             return "drive", f"drive link fault: {fault}", onset
         with self._lock:
             err, last_valid, last_frame = self._sensor_error, self._last_valid_t, self._last_frame_t
+            last_any = self._last_any_valid_t
         if err is not None:
             return "sensor", f"sensor failed: {err}", now
         if last_valid is None or now - last_valid > self.sensor_timeout_s:
@@ -299,13 +303,14 @@ class LiveLoop:
             if self.source.ended:
                 return "sensor", "sensor ended: the source has no more frames", onset
             if last_frame is not None and (last_valid is None or last_frame > last_valid):
-                # Frames arrive, all blind: a sensor facing something nearer than its minimum range sees
-                # that too. While the navigator says so (it then never drives on), it has the say, for at
-                # most blocked_timeout_s; a frame gap or a navigator without that judgement stops here.
+                # Frames arrive, all with too few valid pixels: a sensor facing something nearer than its
+                # minimum range sees that too. While the navigator says so (it then never drives on), it has
+                # the say, for at most blocked_timeout_s - but only while some pixels stay valid: none valid
+                # for sensor_timeout_s is a stale sensor (DESIGN.md, Safety rules), as is a frame gap.
                 near = bool(getattr(self._controller(), "too_near_to_see", False))
                 grace = self.params.supervisor.blocked_timeout_s + self.sensor_timeout_s
-                fresh = now - last_frame <= self.sensor_timeout_s
-                if near and fresh and last_valid is not None and now - last_valid <= grace:
+                some = last_any is not None and now - last_any <= self.sensor_timeout_s
+                if near and some and last_valid is not None and now - last_valid <= grace:
                     return None
                 return "sensor", (f"sensor stale: frames arrive but none valid for "
                                   f"{1000 * (now - onset):.0f} ms"), onset

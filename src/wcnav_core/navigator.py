@@ -248,11 +248,12 @@ class Navigator:
             self._last_valid = t
         if new_frame and not obs.blind:
             self._too_near_since = None
-        elif new_frame and self._blind_explained(pose, t, map_pts):
-            # A frame with (almost) no valid pixel while the memory holds an obstacle inside the view cone
-            # nearer than the 0.5 m minimum range: the sensor works and sees something too near to measure.
-            # Not a stale sensor: no forward motion, but turns the swept footprint allows (below). For at
-            # most blocked_timeout_s in a row; a sensor blind longer, or blind with nothing near, latches.
+        elif new_frame and obs.valid_fraction > 0.0 and self._blind_explained(pose, t, map_pts):
+            # A frame with too few valid pixels (but some) while the memory holds an obstacle inside the view
+            # cone nearer than the 0.5 m minimum range: the sensor works and sees something too near to
+            # measure. Not a stale sensor: no forward motion, but turns the swept footprint allows (below).
+            # For at most blocked_timeout_s in a row; a sensor blind longer, blind with nothing near, or with
+            # no valid pixel at all (DESIGN.md: "none valid for 200 ms" is a stale sensor) latches.
             if self._too_near_since is None:
                 self._too_near_since = t
             if t - self._too_near_since <= p.supervisor.blocked_timeout_s:

@@ -473,17 +473,27 @@ def _perception():
     return lambda frame, pose: p.fast(frame, pose)
 
 
-@pytest.mark.parametrize("near", [True, False])
-def test_blind_frames_are_the_navigators_call_only_when_something_is_too_near(near: bool):
-    """The real perception and navigator: a wall fills the view 0.6 m ahead, then every pixel reads
-    "no return" (what a Kinect gives nearer than 0.5 m). With the wall remembered in front, that is the
-    navigator's "too near to see" (it never drives on); the run ends as blocked, not as a stale sensor.
-    With nothing near (an open room at 2.5 m), the same blind frames are a stale sensor at once."""
+def _blind_frame(far: float, some_valid: bool) -> np.ndarray:
+    """No return anywhere (what a Kinect gives nearer than 0.5 m), but for a top band at ``far`` when
+    ``some_valid``: 5 % of the pixels, under the frame's 20 % validity threshold."""
+    d = np.zeros((480, 640), np.float32)
+    if some_valid:
+        d[:24] = far
+    return d
+
+
+@pytest.mark.parametrize(("near", "some_valid"), [(True, True), (True, False), (False, True)])
+def test_blind_frames_are_the_navigators_call_only_when_something_is_too_near(near: bool, some_valid: bool):
+    """The real perception and navigator: a wall fills the view 0.6 m ahead, then the frames turn blind
+    (too few valid pixels). With the wall remembered in front and a few pixels still valid, that is the
+    navigator's "too near to see" (it never drives on): the run ends as blocked, not as a stale sensor.
+    With no valid pixel at all, or with nothing near (an open room at 2.5 m), it is a stale sensor at once."""
     params = Params().with_sections({"supervisor": {"blocked_timeout_s": 1.5}})
     blind = threading.Event()
     far = 0.62 if near else 2.5
-    source = SyntheticSource(lambda seq, t: np.full((480, 640), 0.0 if blind.is_set() else far, np.float32),
-                             FILE_INTRINSICS, 30.0)
+    full = np.full((480, 640), far, np.float32)
+    dark = _blind_frame(far, some_valid)
+    source = SyntheticSource(lambda seq, t: dark if blind.is_set() else full, FILE_INTRINSICS, 30.0)
     drive = open_drive("sim", params)
     loop = LiveLoop(source, drive, None, params)
     threading.Timer(0.8, blind.set).start()
@@ -493,9 +503,9 @@ def test_blind_frames_are_the_navigators_call_only_when_something_is_too_near(ne
         loop.close()
         drive.close()
     assert loop.frames_seen > loop.frames_valid  # blind frames came
-    if near:
+    if near and some_valid:
         assert res.outcome == "blocked", res.reason
         assert loop.max_abs_speed_sent == 0.0  # it never drove into what it could not see
     else:
-        assert res.outcome == "fault" and "none valid" in res.reason
+        assert res.outcome == "fault" and "none valid" in res.reason, res.reason
         assert res.faults[-1].latency_s <= params.supervisor.sensor_timeout_s + SLACK_S

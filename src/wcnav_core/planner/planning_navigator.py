@@ -126,8 +126,18 @@ class PlanningNavigator:
         self._no_route = False
         self._fail_since = None
         self._route = []
-        self._recovering = None
+        self._reset_recovery()
+        # a new run may count its time from 0 again: nothing kept by time from the last one may match it
+        self._poses.clear()
+        self._moving_cells.clear()
         self.inner.rearm()
+
+    def _reset_recovery(self) -> None:
+        """Forget a recovery turn or back-off in progress: after Re-arm or for a new target each starts
+        from its own checks again (stood still for stuck_s, unknown floor ahead...)."""
+        self._recovering = None
+        self._backing = None
+        self._anchor = (-math.inf, Pose(math.inf, math.inf, 0.0))
 
     def fault(self, reason: str) -> None:
         """Latch a fault stop (passed to the inner navigator, which owns the fault latch)."""
@@ -176,9 +186,11 @@ class PlanningNavigator:
         inner_sent = getattr(sup, "prev", None)
         if sup is not None and prev_sent is not None:
             sup.prev = prev_sent  # the recovery's checks limit its turn from what was really sent last tick
-        turn = self._recovery_turn(observation, pose, target, t)
+        # while the view is filled by something too near to measure, the inner navigator alone decides
+        # (it only turns where the swept footprint is clear, or stops): no recovery on top of it
+        turn = None if self.too_near_to_see else self._recovery_turn(observation, pose, target, t)
         v_rec, why = 0.0, RECOVERY_REASON
-        if turn is None and not getattr(self.last, "fault", ""):
+        if turn is None and not self.too_near_to_see and not getattr(self.last, "fault", ""):
             back = self._recovery_backoff(observation, pose, target, t)
             if back is not None:
                 v_rec, turn, why = back, 0.0, BACKOFF_REASON
@@ -319,7 +331,7 @@ class PlanningNavigator:
             return
         speed = np.array([math.hypot(tr.velocity[0], tr.velocity[1]) for tr in observation.tracks])
         lab = np.asarray(labels)
-        moving = lab >= 0
+        moving = (lab >= 0) & (lab < len(speed))
         moving[moving] = speed[lab[moving]] > speed_ms
         if not moving.any():
             return
@@ -370,6 +382,7 @@ class PlanningNavigator:
 
     def _set_target(self, target: tuple[float, float], pose: Pose) -> None:
         self._target = target
+        self._reset_recovery()
         self._no_route = False
         self._fail_since = None
         self._route = []
