@@ -233,7 +233,9 @@ class MainWindow(QMainWindow):
         self._on_execution(model.state, "")
         # What exists now (modules, Qt wrappers, the window) lives as long as the window: keep it out of the
         # cyclic collector's full passes. Each full pass otherwise walks ~100,000 objects on the GUI thread
-        # at a random moment of a run: 37 ms measured, over 100 ms on a loaded machine.
+        # at a random moment of a run: 37 ms measured, over 100 ms on a loaded machine. Garbage that
+        # exists already is collected first, or freezing would keep it for good.
+        gc.collect()
         gc.freeze()
 
     # --- construction helpers -----------------------------------------------------------------

@@ -96,13 +96,12 @@ class _PtyBoard:
         self._lifecycle("come_back")
 
     def _lifecycle(self, what: str) -> None:
-        if not self._thread.is_alive():  # closed: nobody else touches the pty
-            self._do(what)
+        if self._stop.is_set():  # closed: a board that is gone does not come back
             return
         done = threading.Event()
         with self._lock:
             self._requests.append((what, done))
-        if not done.wait(5.0):
+        if not done.wait(5.0) and not self._stop.is_set():
             raise RuntimeError(f"{type(self).__name__}: its thread did not {what}")
 
     def _do(self, what: str) -> None:
@@ -132,6 +131,10 @@ class _PtyBoard:
     def close(self) -> None:
         self._stop.set()
         self._thread.join(timeout=1.0)
+        with self._lock:
+            requests, self._requests = self._requests, []
+        for _, done in requests:  # asked for as it closed: nothing to do, nobody left waiting
+            done.set()
         self._close_pty()
 
     def __enter__(self) -> _PtyBoard:
