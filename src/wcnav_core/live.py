@@ -40,6 +40,7 @@ import numpy as np
 from .config import Params
 from .drive.base import DriveError, DriveLink, drive_names, is_real_drive, open_drive
 from .kinematics import limit_wheel_speeds, wrap_angle
+from .perception.tracking import chair_to_world
 from .record import Recorder, RecordingError
 from .sensors.base import (
     FrameSource,
@@ -355,9 +356,7 @@ class LiveLoop:
         if len(pts) > max_points:
             pts = pts[:: math.ceil(len(pts) / max_points)][:max_points]
         if frame == "world":
-            c, s = math.cos(pose.heading), math.sin(pose.heading)
-            rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]], dtype=np.float32)
-            pts = pts @ rot.T + np.array([pose.x, pose.y, 0.0], dtype=np.float32)
+            pts = chair_to_world(pts, pose)
         return LiveCloud(np.array(pts, dtype=np.float32, order="C"), float(stamp), seq, frame)
 
     @property
