@@ -6,6 +6,27 @@
   timer's lateness) while a preview ran and while a simulated execution streamed clouds, poses and speeds
   at the real control rate. Target: ≤ 50 ms. ``gui_block_ms_idle`` is the same meter with nothing running:
   the machine's own scheduling noise (large on a loaded machine; compare against it).
+* The lateness mixes two things, so each phase (idle, preview, execute) also reports them apart:
+
+  - ``gui_dispatch_ms_*`` / ``gui_dispatch_p99_ms_*``: the longest single event dispatch on the GUI thread
+    (every event, timer and queued slot goes through ``QApplication.notify``, which the benchmark's own
+    application class times; nested dispatches count in the outermost one). ``gui_dispatch_longest_*``
+    names the longest ones: the event type, the receiver (class:objectName) and the first Python function
+    the dispatch entered (the slot or handler), each with the GUI thread's CPU time, run-queue wait and
+    cyclic-collector time inside it (``gui_gc_max_ms_*``: the longest collector pass on the GUI thread).
+    This is the time spent in the handlers: what our code controls. ``gui_dispatch_cpu_ms_*``: the same
+    per-dispatch figures in GUI-thread CPU time.
+  - ``gui_paintgl_ms_*``: the longest ``paintGL`` of the 3D view (part of an UpdateRequest dispatch,
+    which also swaps the buffers).
+  - ``gui_thread_cpu_s_*`` against ``gui_thread_wall_s_*``: the GUI thread's CPU time (``time.thread_time``)
+    over the phase's wall time; ``gui_runqueue_wait_s_*``: the time the kernel kept the runnable GUI thread
+    waiting for a CPU (``/proc/self/task/<tid>/schedstat``), and ``gui_worst_late_runqueue_ms_*`` that wait
+    inside the worst lateness, next to ``gui_worst_late_dispatch_ms_*``, the longest dispatch overlapping it.
+    ``machine_busy_pct_*`` / ``machine_steal_pct_*``: all CPUs' busy and hypervisor-steal share (``/proc/stat``).
+    A lateness made of run-queue wait, with short dispatches, is CPU contention, not a blocked GUI thread.
+  - ``machine_chunk_ms_*``: the same ~1 ms of pure Python run back to back before the phases: its median
+    and its longest wall and CPU time (a virtual machine's host may stop the guest's CPU, and the guest
+    counts that time as CPU time too): the floor under the per-dispatch figures.
 * ``view3d_fps_30k``: frames per second of the 3D view when every frame brings a new 30,000-point cloud
   (upload included), under Mesa's software OpenGL. Target: ≥ 15. Needs an X display (run it under
   ``xvfb-run``); skipped on the offscreen platform, which has no OpenGL widgets.
@@ -16,10 +37,12 @@
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import os
 import statistics
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -31,34 +54,324 @@ def _rss_mb() -> float:
     return pages * os.sysconf("SC_PAGE_SIZE") / 2**20
 
 
+def _percentiles(values: list[float]) -> tuple[float, float]:
+    """(max, p99) of durations in seconds, as milliseconds."""
+    v = sorted(values) or [0.0]
+    return 1e3 * v[-1], 1e3 * v[int(0.99 * (len(v) - 1))]
+
+
+def _schedstat_reader() -> Any:
+    """A function giving this thread's (CPU time, run-queue wait) [s] from the kernel's schedstat, or
+    None where there is none. Call it on the thread to measure; the file stays open for cheap re-reads."""
+    try:
+        fd = os.open(f"/proc/self/task/{threading.get_native_id()}/schedstat", os.O_RDONLY)
+    except OSError:
+        return None
+
+    def read() -> tuple[float, float]:
+        f = os.pread(fd, 128, 0).split()
+        return int(f[0]) / 1e9, int(f[1]) / 1e9
+
+    try:
+        read()
+    except (OSError, ValueError, IndexError):
+        os.close(fd)
+        return None
+    return read
+
+
+def _process_runqueue_wait() -> float:
+    """The run-queue wait [s] summed over this process's threads now (schedstat; 0 where unreadable)."""
+    total = 0.0
+    try:
+        tids = os.listdir("/proc/self/task")
+    except OSError:
+        return 0.0
+    for tid in tids:
+        try:
+            with open(f"/proc/self/task/{tid}/schedstat", encoding="ascii") as f:
+                total += int(f.read().split()[1]) / 1e9
+        except (OSError, ValueError, IndexError):
+            pass
+    return total
+
+
+def _cpu_ticks() -> tuple[int, int, int]:
+    """(busy, steal, total) clock ticks of all CPUs since boot (/proc/stat); zeros where unreadable."""
+    try:
+        with open("/proc/stat", encoding="ascii") as f:
+            v = [int(x) for x in f.readline().split()[1:]]
+    except (OSError, ValueError):
+        return 0, 0, 0
+    idle = v[3] + (v[4] if len(v) > 4 else 0)
+    steal = v[7] if len(v) > 7 else 0
+    total = sum(v[:8])
+    return total - idle - steal, steal, total
+
+
 class BlockMeter:
-    """Measures how late a 5 ms timer fires on the GUI thread: the GUI thread's longest block."""
+    """Measures how late a 5 ms timer fires on the GUI thread: the GUI thread's longest block.
+
+    Each tick also notes how long the kernel kept the thread waiting for a CPU since the last tick, so the
+    worst lateness can be split into run-queue wait and the rest."""
 
     def __init__(self, interval_ms: int = 5) -> None:
         from PySide6.QtCore import Qt, QTimer
 
         self.interval = interval_ms / 1000.0
         self.gaps: list[float] = []
+        self.waits: list[float] = []  # run-queue wait [s] between the tick before and this one
+        self.ends: list[float] = []  # perf_counter of each tick
+        self._sched = _schedstat_reader()
         self._last = time.perf_counter()
+        self._last_wait = 0.0
         self.timer = QTimer()
+        self.timer.setObjectName("bench_block_meter")
         self.timer.setInterval(interval_ms)
         self.timer.setTimerType(Qt.TimerType.PreciseTimer)  # a coarse timer may fire up to 5 % late by design
         self.timer.timeout.connect(self._tick)
 
+    def _wait_now(self) -> float:
+        return self._sched()[1] if self._sched is not None else 0.0
+
     def _tick(self) -> None:
         now = time.perf_counter()
+        wait = self._wait_now()
         self.gaps.append(max(0.0, now - self._last - self.interval))
-        self._last = now
+        self.waits.append(wait - self._last_wait)
+        self.ends.append(now)
+        self._last, self._last_wait = now, wait
 
     def start(self) -> None:
         self.gaps.clear()
-        self._last = time.perf_counter()
+        self.waits.clear()
+        self.ends.clear()
+        self._last = self._t_start = time.perf_counter()
+        self._last_wait = self._wait_now()
         self.timer.start()
 
-    def stop(self) -> dict[str, float]:
+    def stop(self) -> dict[str, Any]:
         self.timer.stop()
-        g = sorted(self.gaps) or [0.0]
-        return {"max": 1e3 * g[-1], "p99": 1e3 * g[int(0.99 * (len(g) - 1))], "samples": float(len(g))}
+        mx, p99 = _percentiles(self.gaps)
+        out: dict[str, Any] = {"max": mx, "p99": p99, "samples": float(len(self.gaps))}
+        if self.gaps:
+            k = max(range(len(self.gaps)), key=self.gaps.__getitem__)
+            out["worst_wait_ms"] = 1e3 * self.waits[k] if self._sched is not None else None
+            out["worst_window"] = (self.ends[k] - self.gaps[k] - self.interval, self.ends[k])
+            out["worst_at_s"] = self.ends[k] - self._t_start
+        return out
+
+
+class DispatchMeter:
+    """Times every event dispatched on the GUI thread (through ``BenchApplication.notify``) and the 3D
+    view's ``paintGL``, while ``active``. Only the outermost dispatch is timed: nested ones are inside it.
+
+    Each dispatch is named by its event type, its receiver and the first Python function it entered (the
+    slot of a timer or a queued signal, or the event handler), found with a one-shot profile hook that
+    removes itself at the first Python call."""
+
+    KEEP_S = 0.002  # dispatches longer than this keep their names and times (for the worst ones and overlaps)
+
+    def __init__(self) -> None:
+        self.gui = threading.get_ident()
+        self.active = False
+        self.depth = 0
+        self.durations: list[float] = []
+        self.paints: list[float] = []
+        self.cpu: list[float] = []  # the GUI thread's CPU time in each dispatch [s]
+        # (t0, dt, event, receiver, code, cpu, run-queue wait)
+        self.long: list[tuple[float, float, str, str, Any, float, float, float]] = []
+        self._first: Any = None
+        self._inside = 0  # event filters being run by the dispatch being timed
+        self._filters: set[Any] = set()
+        self._wrappers: set[Any] = set()
+        # the GUI thread's run-queue wait (its CPU time comes from time.thread_time: schedstat's own CPU
+        # figure is only brought up to date at the scheduler's ticks)
+        self._sched = _schedstat_reader()
+        self.gc_pauses: list[tuple[int, float]] = []  # (generation, seconds) of the collector on the GUI thread
+        self._gc_t0 = 0.0
+        self._gc_in_dispatch = 0.0
+        gc.callbacks.append(self._on_gc)
+        self.pass_through(self.dispatch, self._paint_wrapper)
+
+    def reset(self) -> None:
+        self.durations, self.paints, self.long, self.cpu, self.gc_pauses = [], [], [], [], []
+
+    def _on_gc(self, phase: str, info: dict[str, int]) -> None:
+        if not self.active or threading.get_ident() != self.gui:
+            return
+        now = time.perf_counter()
+        if phase == "start":
+            self._gc_t0 = now
+        else:
+            dt = now - self._gc_t0
+            self.gc_pauses.append((info["generation"], dt))
+            self._gc_in_dispatch += dt
+
+    def pass_through(self, *functions: Any, filters: bool = False) -> None:
+        """Functions a dispatch may go through before its handler: this meter's own wrappers, and
+        (``filters``) application-wide event filters, whose own calls are not the handler either. The
+        dispatch is named after the first Python call outside them."""
+        codes = {getattr(f, "__code__", None) for f in functions} - {None}
+        if filters:
+            self._filters |= codes
+        else:
+            self._wrappers |= codes
+
+    def _profile(self, frame: Any, event: str, _arg: Any) -> None:
+        if event == "call":
+            code = frame.f_code
+            if code in self._filters:
+                self._inside += 1
+            elif not self._inside and code not in self._wrappers:
+                self._first = code
+                sys.setprofile(None)
+        elif event == "return" and frame.f_code in self._filters:
+            self._inside -= 1
+
+    def dispatch(self, notify: Any, obj: Any, ev: Any) -> bool:
+        if self.depth or not self.active or threading.get_ident() != self.gui:
+            return notify(obj, ev)
+        etype = ev.type()
+        try:
+            receiver = type(obj).__name__
+            name = obj.objectName()
+            if name:
+                receiver = f"{receiver}:{name}"
+        except (RuntimeError, AttributeError):
+            receiver = "?"
+        self.depth = 1
+        self._first, self._inside, self._gc_in_dispatch = None, 0, 0.0
+        sched = self._sched
+        c0, w0 = time.thread_time(), sched()[1] if sched is not None else 0.0
+        sys.setprofile(self._profile)
+        t0 = time.perf_counter()
+        try:
+            return notify(obj, ev)
+        finally:
+            dt = time.perf_counter() - t0
+            sys.setprofile(None)
+            c1, w1 = time.thread_time(), sched()[1] if sched is not None else 0.0
+            self.depth = 0
+            self.durations.append(dt)
+            self.cpu.append(c1 - c0)
+            if dt > self.KEEP_S:
+                self.long.append((t0, dt, getattr(etype, "name", str(etype)), receiver, self._first, c1 - c0,
+                                  w1 - w0, self._gc_in_dispatch))
+
+    def _paint_wrapper(self, paint: Any, view: Any) -> None:
+        t0 = time.perf_counter()
+        try:
+            paint(view)
+        finally:
+            if self.active and threading.get_ident() == self.gui:
+                self.paints.append(time.perf_counter() - t0)
+
+    def timed_paint(self, paint: Any) -> Any:
+        def paintGL(view: Any) -> None:
+            self._paint_wrapper(paint, view)
+
+        self.pass_through(paintGL)
+        return paintGL
+
+    @staticmethod
+    def describe(entry: tuple[float, float, str, str, Any, float, float, float]) -> dict[str, Any]:
+        """A dispatch by name, with its wall time, the GUI thread's CPU time in it and the time the kernel
+        kept the thread waiting for a CPU in it (the rest it slept: on the X server, llvmpipe's threads,
+        the interpreter lock), and the cyclic collector's passes that ran inside it."""
+        _t0, dt, etype, receiver, code, cpu, wait, gc_s = entry
+        slot = None
+        if code is not None:
+            slot = f"{getattr(code, 'co_qualname', code.co_name)} ({Path(code.co_filename).name}:{code.co_firstlineno})"
+        return {"ms": round(1e3 * dt, 1), "cpu_ms": round(1e3 * cpu, 1), "runqueue_ms": round(1e3 * wait, 1),
+                "gc_ms": round(1e3 * gc_s, 1), "event": etype, "receiver": receiver, "slot": slot}
+
+    def longest(self, n: int = 5) -> list[dict[str, Any]]:
+        return [self.describe(e) for e in sorted(self.long, key=lambda e: -e[1])[:n]]
+
+    def longest_overlapping(self, window: tuple[float, float]) -> dict[str, Any] | None:
+        a, b = window
+        hits = [e for e in self.long if e[0] < b and e[0] + e[1] > a]
+        return self.describe(max(hits, key=lambda e: e[1])) if hits else None
+
+
+class Phase:
+    """One measured phase (idle, preview, execute): the timer lateness, the dispatches, and the GUI
+    thread's CPU and run-queue time over it."""
+
+    def __init__(self, dispatch: DispatchMeter | None) -> None:
+        self.block = BlockMeter()
+        self.dispatch = dispatch
+        self._sched = _schedstat_reader()
+
+    def start(self) -> None:
+        if self.dispatch is not None:
+            self.dispatch.reset()
+            self.dispatch.active = True
+        self._t0 = (time.perf_counter(), time.thread_time(), self._sched()[1] if self._sched else 0.0, _cpu_ticks(),
+                    time.process_time(), _process_runqueue_wait())
+        self.block.start()
+
+    def stop(self, name: str) -> dict[str, Any]:
+        b = self.block.stop()
+        wall0, cpu0, wait0, ticks0, pcpu0, pwait0 = self._t0
+        wall, cpu = time.perf_counter() - wall0, time.thread_time() - cpu0
+        ticks = _cpu_ticks()
+        d_total = max(ticks[2] - ticks0[2], 1)
+        out: dict[str, Any] = {
+            f"gui_block_ms_{name}": round(b["max"], 1), f"gui_block_p99_ms_{name}": round(b["p99"], 1),
+            f"gui_worst_late_runqueue_ms_{name}": None if b.get("worst_wait_ms") is None
+            else round(b["worst_wait_ms"], 1),
+            f"gui_worst_late_at_s_{name}": round(b["worst_at_s"], 2) if "worst_at_s" in b else None,
+            f"gui_thread_cpu_s_{name}": round(cpu, 2), f"gui_thread_wall_s_{name}": round(wall, 2),
+            f"gui_runqueue_wait_s_{name}": round(self._sched()[1] - wait0, 2) if self._sched else None,
+            # all of the GUI's process: llvmpipe's rasteriser threads work for the GUI thread's paintGL
+            f"gui_process_cpu_s_{name}": round(time.process_time() - pcpu0, 2),
+            f"gui_process_runqueue_wait_s_{name}": round(_process_runqueue_wait() - pwait0, 2),
+            f"machine_busy_pct_{name}": round(100.0 * (ticks[0] - ticks0[0]) / d_total, 1),
+            f"machine_steal_pct_{name}": round(100.0 * (ticks[1] - ticks0[1]) / d_total, 1),
+        }
+        d = self.dispatch
+        if d is not None:
+            d.active = False
+            mx, p99 = _percentiles(d.durations)
+            cmx, cp99 = _percentiles(d.cpu)
+            pmx, pp99 = _percentiles(d.paints)
+            worst = d.longest_overlapping(b["worst_window"]) if "worst_window" in b else None
+            out |= {f"gui_dispatch_ms_{name}": round(mx, 1), f"gui_dispatch_p99_ms_{name}": round(p99, 1),
+                    f"gui_dispatch_cpu_ms_{name}": round(cmx, 1), f"gui_dispatch_cpu_p99_ms_{name}": round(cp99, 1),
+                    f"gui_dispatches_{name}": len(d.durations),
+                    f"gui_paintgl_ms_{name}": round(pmx, 1) if d.paints else None,
+                    f"gui_paintgl_p99_ms_{name}": round(pp99, 1) if d.paints else None,
+                    f"gui_gc_max_ms_{name}": round(1e3 * max((g[1] for g in d.gc_pauses), default=0.0), 1),
+                    f"gui_gc_passes_{name}": [sum(1 for g in d.gc_pauses if g[0] == k) for k in range(3)],
+                    f"gui_worst_late_dispatch_ms_{name}": worst["ms"] if worst else 0.0,
+                    f"gui_worst_late_dispatch_{name}": worst,
+                    f"gui_dispatch_longest_{name}": d.longest()}
+        return out
+
+
+def bench_application(dispatch: DispatchMeter) -> Any:
+    """A QApplication whose ``notify`` is timed by ``dispatch`` (the benchmark's own: the application
+    never pays for it), and whose 3D views' ``paintGL`` is timed too."""
+    from PySide6.QtWidgets import QApplication
+
+    try:
+        from .view3d import GLViewWindow
+
+        GLViewWindow.paintGL = dispatch.timed_paint(GLViewWindow.paintGL)  # type: ignore[method-assign]
+    except ImportError:  # no OpenGL bindings: no 3D view to time
+        pass
+
+    class BenchApplication(QApplication):
+        def notify(self, obj: Any, ev: Any) -> bool:
+            return dispatch.dispatch(super().notify, obj, ev)
+
+    dispatch.pass_through(BenchApplication.notify)
+    from .main import StopKeyFilter
+
+    dispatch.pass_through(StopKeyFilter.eventFilter, filters=True)  # the application-wide key filter sees every event
+    return BenchApplication(sys.argv[:1])
 
 
 def _spin(app: Any, predicate: Any, timeout_s: float, wake: Any = None) -> bool:
@@ -100,7 +413,33 @@ def _spin(app: Any, predicate: Any, timeout_s: float, wake: Any = None) -> bool:
     return done[0]
 
 
-def bench_blocking(app: Any, scenario: str, execute_s: float) -> dict[str, Any]:
+def machine_hiccups(seconds: float = 2.0) -> dict[str, Any]:
+    """The machine's own stalls, seen by fixed pure-Python work on this thread: the same ~1 ms chunk run
+    back to back, its median and its longest wall and CPU time. On a virtual machine whose host takes the
+    CPU away now and then, the longest chunk takes many times the median, in wall *and* in CPU time as the
+    guest counts it: a floor under every per-dispatch figure, which no change of the GUI can lower."""
+
+    def chunk() -> int:
+        total = 0
+        for i in range(20_000):
+            total += i * i
+        return total
+
+    walls: list[float] = []
+    cpus: list[float] = []
+    t_end = time.perf_counter() + seconds
+    while time.perf_counter() < t_end:
+        t0, c0 = time.perf_counter(), time.thread_time()
+        chunk()
+        walls.append(time.perf_counter() - t0)
+        cpus.append(time.thread_time() - c0)
+    walls.sort()
+    return {"machine_chunk_ms_median": round(1e3 * walls[len(walls) // 2], 2),
+            "machine_chunk_ms_max": round(1e3 * walls[-1], 1),
+            "machine_chunk_cpu_ms_max": round(1e3 * max(cpus), 1), "machine_chunks": len(walls)}
+
+
+def bench_blocking(app: Any, scenario: str, execute_s: float, dispatch: DispatchMeter | None = None) -> dict[str, Any]:
     from .main import MainWindow
     from .models import SessionModel
 
@@ -109,24 +448,21 @@ def bench_blocking(app: Any, scenario: str, execute_s: float) -> dict[str, Any]:
     w.load_scenario(scenario)
     w.show()
     _spin(app, lambda: False, 0.5)
-    meter = BlockMeter()
-    # the machine's own noise first: the same meter with the window idle (a loaded machine shows up here)
-    meter.start()
+    out = machine_hiccups()
+    phase = Phase(dispatch)
+    # the machine's own noise first: the same meters with the window idle (a loaded machine shows up here)
+    phase.start()
     _spin(app, lambda: False, 3.0)
-    idle = meter.stop()
-    meter.start()
+    out |= phase.stop("idle")
+    phase.start()
     w.start_preview()
     _spin(app, lambda: w.preview_worker is None, 300)
-    preview = meter.stop()
-    out: dict[str, Any] = {"gui_block_ms_idle": round(idle["max"], 1), "gui_block_p99_ms_idle": round(idle["p99"], 1),
-                           "gui_block_ms_preview": round(preview["max"], 1),
-                           "gui_block_p99_ms_preview": round(preview["p99"], 1)}
+    out |= phase.stop("preview")
     if w.execute() is not None:
-        meter.start()
+        phase.start()
         _spin(app, lambda: w.model.telemetry.t >= execute_s or w.exec_worker is None, execute_s * 3 + 30)
-        ex = meter.stop()
-        out |= {"gui_block_ms_execute": round(ex["max"], 1), "gui_block_p99_ms_execute": round(ex["p99"], 1),
-                "execute_sim_s": round(w.model.telemetry.t, 1), "with_3d": w.view3d is not None}
+        out |= phase.stop("execute")
+        out |= {"execute_sim_s": round(w.model.telemetry.t, 1), "with_3d": w.view3d is not None}
     else:
         out["gui_block_ms_execute"] = None
     w.close()
@@ -205,6 +541,36 @@ def bench_memory(app: Any, minutes: float, scenario: str) -> dict[str, Any]:
     }
 
 
+def _print_sides(r: dict[str, Any]) -> None:
+    """The phases side by side, and the longest dispatches by name."""
+    phases = [p for p in ("idle", "preview", "execute") if f"gui_block_ms_{p}" in r]
+    rows = [("timer lateness max / p99 [ms]", "gui_block_ms_{}", "gui_block_p99_ms_{}"),
+            ("longest dispatch max / p99 [ms]", "gui_dispatch_ms_{}", "gui_dispatch_p99_ms_{}"),
+            ("dispatch CPU max / p99 [ms]", "gui_dispatch_cpu_ms_{}", "gui_dispatch_cpu_p99_ms_{}"),
+            ("longest collector pass on the GUI thread [ms]", "gui_gc_max_ms_{}", None),
+            ("paintGL max / p99 [ms]", "gui_paintgl_ms_{}", "gui_paintgl_p99_ms_{}"),
+            ("worst lateness: run-queue / dispatch [ms]", "gui_worst_late_runqueue_ms_{}", "gui_worst_late_dispatch_ms_{}"),
+            ("worst lateness at [s into the phase]", "gui_worst_late_at_s_{}", None),
+            ("GUI thread CPU / wall [s]", "gui_thread_cpu_s_{}", "gui_thread_wall_s_{}"),
+            ("GUI thread run-queue wait [s]", "gui_runqueue_wait_s_{}", None),
+            ("GUI process CPU / run-queue wait [s]", "gui_process_cpu_s_{}", "gui_process_runqueue_wait_s_{}"),
+            ("machine busy / steal [%]", "machine_busy_pct_{}", "machine_steal_pct_{}")]
+    print()
+    print(f"{'':44s}" + "".join(f"{p:>18s}" for p in phases))
+    for label, a, b in rows:
+        cells = []
+        for p in phases:
+            va = r.get(a.format(p))
+            vb = r.get(b.format(p)) if b else None
+            cells.append(f"{va}" + (f" / {vb}" if b else ""))
+        print(f"{label:44s}" + "".join(f"{c:>18s}" for c in cells))
+    for p in phases:
+        for e in r.get(f"gui_dispatch_longest_{p}") or []:
+            print(f"  {p:8s} {e['ms']:7.1f} ms (cpu {e['cpu_ms']:5.1f}, run-queue {e['runqueue_ms']:5.1f}, "
+                  f"gc {e['gc_ms']:5.1f})  "
+                  f"{e['event']:<14s} {e['receiver']:<26s} {e['slot']}")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m wcnav_app.bench", description=__doc__.splitlines()[0])
     ap.add_argument("--json", metavar="FILE")
@@ -223,15 +589,21 @@ def main(argv: list[str] | None = None) -> int:
     from .main import prepare_application
 
     prepare_application()
-    app = QApplication.instance() or QApplication(sys.argv[:1])
+    dispatch = None
+    app = QApplication.instance()
+    if app is None:
+        dispatch = DispatchMeter()
+        app = bench_application(dispatch)
     results: dict[str, Any] = {"platform": app.platformName(), "load_avg_1min_start": round(os.getloadavg()[0], 2),
                                "cpus": os.cpu_count()}
-    results |= bench_blocking(app, args.scenario, args.execute_s)
+    results |= bench_blocking(app, args.scenario, args.execute_s, dispatch)
     results |= bench_fps(app)
     results |= bench_memory(app, args.minutes, args.scenario)
     results["load_avg_1min_end"] = round(os.getloadavg()[0], 2)
     for k, v in results.items():
-        print(f"{k:32s} {v}")
+        if not isinstance(v, (list, dict)):
+            print(f"{k:36s} {v}")
+    _print_sides(results)
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=2) + "\n", encoding="utf-8")
     return 0
