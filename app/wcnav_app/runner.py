@@ -141,9 +141,28 @@ def snapshot_world(sensor: str, params: Params, target: tuple[float, float], *, 
                     obstacles=tuple(obstacles), source=f"live:{sensor}")
 
 
+PREVIEW_NICENESS = 10  # added to the preview child's nice value: it is background work (see preview_main)
+
+
+def lower_priority(increment: int) -> None:
+    """Make this process (its calling thread, and the threads it starts later) yield the CPU to others:
+    raise its nice value by ``increment``. Never used for the execution child, whose control loop drives
+    the chair."""
+    if hasattr(os, "nice"):
+        try:
+            os.nice(increment)
+        except OSError:  # not allowed here: run at the normal priority
+            pass
+
+
 def preview_main(conn: Any, cancel: Any, spec: RunSpec) -> None:
     """Run ``simulate`` and send its progress and result. With a live sensor, first build the world from
-    what it sees now and send it (``("world", Scenario)``)."""
+    what it sees now and send it (``("world", Scenario)``).
+
+    The preview is background work: it runs at a lower priority (``PREVIEW_NICENESS``), so on a machine
+    with few cores the GUI thread (and Xvfb/llvmpipe drawing its frames) gets the CPU first when both are
+    ready to run; on an idle core the preview still runs at full speed."""
+    lower_priority(PREVIEW_NICENESS)
     last = [-1]
 
     def progress(frac: float) -> None:

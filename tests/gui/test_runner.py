@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
-from wcnav_app.runner import RunSpec, Telemetry, execute_main
+from wcnav_app.runner import PREVIEW_NICENESS, RunSpec, Telemetry, execute_main, preview_main
 from wcnav_app.workers import mp_context
 from wcnav_core.config import Params
 from wcnav_core.scenario import load_scenario
@@ -56,3 +57,37 @@ def test_the_child_ends_when_the_gui_goes_away(world_file: Path) -> None:
     proc.join(30)
     assert not proc.is_alive()
     assert proc.exitcode == 0
+
+
+def test_the_preview_child_runs_at_a_lower_priority_than_the_gui() -> None:
+    """The preview is background work: its child's nice value is above the GUI process's (the kernel
+    gives the GUI the CPU first when both want it)."""
+    s = load_scenario("paper-static")  # a few seconds of simulation: the child is still running when asked
+    ctx = mp_context()
+    parent, child = ctx.Pipe(duplex=False)
+    cancel = ctx.Event()
+    proc = ctx.Process(target=preview_main, args=(child, cancel, RunSpec(s, s.params(Params()), (s.target.x, s.target.y))),
+                       daemon=True)
+    proc.start()
+    child.close()
+    try:
+        assert parent.poll(60), "no message from the preview child"
+        assert parent.recv()[0] == "progress"  # sent after the child lowered its priority
+        mine = os.getpriority(os.PRIO_PROCESS, 0)
+        assert os.getpriority(os.PRIO_PROCESS, proc.pid) == min(mine + PREVIEW_NICENESS, 19) > mine
+    finally:
+        cancel.set()
+        proc.join(30)
+        parent.close()
+
+
+def test_the_execution_child_keeps_the_gui_s_priority(world_file: Path) -> None:
+    """The execution child's control loop drives the chair: its priority is never lowered."""
+    proc, parent, stop, _ticks, _hold = _start(world_file)
+    try:
+        _first_ticks(parent)
+        assert os.getpriority(os.PRIO_PROCESS, proc.pid) == os.getpriority(os.PRIO_PROCESS, 0)
+    finally:
+        stop.set()
+        proc.join(30)
+        parent.close()
