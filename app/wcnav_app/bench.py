@@ -15,14 +15,18 @@
     the dispatch entered (the slot or handler), each with the GUI thread's CPU time, run-queue wait and
     cyclic-collector time inside it (``gui_gc_max_ms_*``: the longest collector pass on the GUI thread).
     This is the time spent in the handlers: what our code controls. ``gui_dispatch_cpu_ms_*``: the same
-    per-dispatch figures in GUI-thread CPU time.
+    per-dispatch figures in GUI-thread CPU time. ``gui_dispatch_kinds_*``: per kind of dispatch (event
+    type, receiver, slot) its count, median, p99 and longest time: a kind with a small median and a
+    large maximum was stretched by the machine, not by its own work.
   - ``gui_paintgl_ms_*``: the longest ``paintGL`` of the 3D view (part of an UpdateRequest dispatch,
     which also swaps the buffers).
   - ``gui_thread_cpu_s_*`` against ``gui_thread_wall_s_*``: the GUI thread's CPU time (``time.thread_time``)
     over the phase's wall time; ``gui_runqueue_wait_s_*``: the time the kernel kept the runnable GUI thread
     waiting for a CPU (``/proc/self/task/<tid>/schedstat``), and ``gui_worst_late_runqueue_ms_*`` that wait
     inside the worst lateness, next to ``gui_worst_late_dispatch_ms_*``, the longest dispatch overlapping it.
-    ``machine_busy_pct_*`` / ``machine_steal_pct_*``: all CPUs' busy and hypervisor-steal share (``/proc/stat``).
+    ``machine_busy_pct_*`` / ``machine_steal_pct_*``: all CPUs' busy and hypervisor-steal share (``/proc/stat``);
+    ``cpu_s_{gui,children,xvfb,other}_*``: who used that CPU time: the GUI's process, its child processes
+    (the preview or execution child), the X server, everything else on the machine.
     A lateness made of run-queue wait, with short dispatches, is CPU contention, not a blocked GUI thread.
   - ``machine_chunk_ms_*``: the same ~1 ms of pure Python run back to back before the phases: its median
     and its longest wall and CPU time (a virtual machine's host may stop the guest's CPU, and the guest
@@ -94,6 +98,39 @@ def _process_runqueue_wait() -> float:
         except (OSError, ValueError, IndexError):
             pass
     return total
+
+
+def _cpu_by_owner() -> dict[str, float]:
+    """CPU time [s] used so far by: this process (``gui``), its descendants (``children``: the fork server
+    and the preview and execution children, with the children it has reaped), the X servers (``xvfb``),
+    from /proc/<pid>/stat. Zeros where unreadable."""
+    hz = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+    procs: dict[int, tuple[int, str, float]] = {}  # pid -> (ppid, comm, own + reaped children's CPU)
+    try:
+        pids = [int(p) for p in os.listdir("/proc") if p.isdigit()]
+    except OSError:
+        return {"gui": 0.0, "children": 0.0, "xvfb": 0.0}
+    for pid in pids:
+        try:
+            with open(f"/proc/{pid}/stat", encoding="ascii", errors="replace") as f:
+                text = f.read()
+        except OSError:
+            continue
+        comm = text[text.index("(") + 1 : text.rindex(")")]
+        f2 = text[text.rindex(")") + 2 :].split()
+        # fields after comm: state(0) ppid(1) ... utime(11) stime(12) cutime(13) cstime(14)
+        procs[pid] = (int(f2[1]), comm, sum(int(x) for x in f2[11:15]) / hz)
+    me = os.getpid()
+    children = 0.0
+    for pid, (_ppid, _comm, cpu) in procs.items():
+        q, seen = pid, 0
+        while q in procs and q != me and seen < 64:
+            q, seen = procs[q][0], seen + 1
+        if q == me and pid != me:
+            children += cpu
+    gui = procs.get(me, (0, "", 0.0))[2]
+    xvfb = sum(cpu for _pp, comm, cpu in procs.values() if comm.startswith("Xvfb"))
+    return {"gui": gui, "children": children, "xvfb": xvfb}
 
 
 def _cpu_ticks() -> tuple[int, int, int]:
@@ -179,6 +216,7 @@ class DispatchMeter:
         self.durations: list[float] = []
         self.paints: list[float] = []
         self.cpu: list[float] = []  # the GUI thread's CPU time in each dispatch [s]
+        self.kinds: dict[tuple[str, str, Any], list[tuple[float, float]]] = {}  # (event, receiver, code) -> (s, cpu s)
         # (t0, dt, event, receiver, code, cpu, run-queue wait)
         self.long: list[tuple[float, float, str, str, Any, float, float, float]] = []
         self._first: Any = None
@@ -196,6 +234,7 @@ class DispatchMeter:
 
     def reset(self) -> None:
         self.durations, self.paints, self.long, self.cpu, self.gc_pauses = [], [], [], [], []
+        self.kinds = {}
 
     def _on_gc(self, phase: str, info: dict[str, int]) -> None:
         if not self.active or threading.get_ident() != self.gui:
@@ -255,9 +294,10 @@ class DispatchMeter:
             self.depth = 0
             self.durations.append(dt)
             self.cpu.append(c1 - c0)
+            ename = getattr(etype, "name", str(etype))
+            self.kinds.setdefault((ename, receiver, self._first), []).append((dt, c1 - c0))
             if dt > self.KEEP_S:
-                self.long.append((t0, dt, getattr(etype, "name", str(etype)), receiver, self._first, c1 - c0,
-                                  w1 - w0, self._gc_in_dispatch))
+                self.long.append((t0, dt, ename, receiver, self._first, c1 - c0, w1 - w0, self._gc_in_dispatch))
 
     def _paint_wrapper(self, paint: Any, view: Any) -> None:
         t0 = time.perf_counter()
@@ -275,14 +315,32 @@ class DispatchMeter:
         return paintGL
 
     @staticmethod
+    def _slot_name(code: Any) -> str | None:
+        if code is None:
+            return None
+        return f"{getattr(code, 'co_qualname', code.co_name)} ({Path(code.co_filename).name}:{code.co_firstlineno})"
+
+    def by_kind(self, n: int = 6) -> list[dict[str, Any]]:
+        """The kinds of dispatch (event type, receiver, slot) with the longest single dispatch, each with its
+        count and typical (median) cost: a kind whose median is small and whose maximum is large was
+        stretched by the machine, not by its own work."""
+        rows = []
+        for (etype, receiver, code), v in self.kinds.items():
+            d = sorted(x[0] for x in v)
+            c = sorted(x[1] for x in v)
+            rows.append({"event": etype, "receiver": receiver, "slot": self._slot_name(code), "n": len(v),
+                         "median_ms": round(1e3 * d[len(d) // 2], 2), "p99_ms": round(1e3 * d[int(0.99 * (len(d) - 1))], 1),
+                         "max_ms": round(1e3 * d[-1], 1), "cpu_median_ms": round(1e3 * c[len(c) // 2], 2),
+                         "cpu_max_ms": round(1e3 * c[-1], 1)})
+        return sorted(rows, key=lambda r: -r["max_ms"])[:n]
+
+    @staticmethod
     def describe(entry: tuple[float, float, str, str, Any, float, float, float]) -> dict[str, Any]:
         """A dispatch by name, with its wall time, the GUI thread's CPU time in it and the time the kernel
         kept the thread waiting for a CPU in it (the rest it slept: on the X server, llvmpipe's threads,
         the interpreter lock), and the cyclic collector's passes that ran inside it."""
         _t0, dt, etype, receiver, code, cpu, wait, gc_s = entry
-        slot = None
-        if code is not None:
-            slot = f"{getattr(code, 'co_qualname', code.co_name)} ({Path(code.co_filename).name}:{code.co_firstlineno})"
+        slot = DispatchMeter._slot_name(code)
         return {"ms": round(1e3 * dt, 1), "cpu_ms": round(1e3 * cpu, 1), "runqueue_ms": round(1e3 * wait, 1),
                 "gc_ms": round(1e3 * gc_s, 1), "event": etype, "receiver": receiver, "slot": slot}
 
@@ -309,15 +367,17 @@ class Phase:
             self.dispatch.reset()
             self.dispatch.active = True
         self._t0 = (time.perf_counter(), time.thread_time(), self._sched()[1] if self._sched else 0.0, _cpu_ticks(),
-                    time.process_time(), _process_runqueue_wait())
+                    time.process_time(), _process_runqueue_wait(), _cpu_by_owner())
         self.block.start()
 
     def stop(self, name: str) -> dict[str, Any]:
         b = self.block.stop()
-        wall0, cpu0, wait0, ticks0, pcpu0, pwait0 = self._t0
+        wall0, cpu0, wait0, ticks0, pcpu0, pwait0, owners0 = self._t0
         wall, cpu = time.perf_counter() - wall0, time.thread_time() - cpu0
         ticks = _cpu_ticks()
         d_total = max(ticks[2] - ticks0[2], 1)
+        owners = {k: v - owners0[k] for k, v in _cpu_by_owner().items()}
+        busy_s = (ticks[0] - ticks0[0]) / (os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100)
         out: dict[str, Any] = {
             f"gui_block_ms_{name}": round(b["max"], 1), f"gui_block_p99_ms_{name}": round(b["p99"], 1),
             f"gui_worst_late_runqueue_ms_{name}": None if b.get("worst_wait_ms") is None
@@ -330,6 +390,11 @@ class Phase:
             f"gui_process_runqueue_wait_s_{name}": round(_process_runqueue_wait() - pwait0, 2),
             f"machine_busy_pct_{name}": round(100.0 * (ticks[0] - ticks0[0]) / d_total, 1),
             f"machine_steal_pct_{name}": round(100.0 * (ticks[1] - ticks0[1]) / d_total, 1),
+            # who used the CPUs over the phase [s of CPU]: the GUI's process, its child processes (the
+            # preview or execution child), the X server, and everything else on the machine
+            f"cpu_s_gui_{name}": round(owners["gui"], 2), f"cpu_s_children_{name}": round(owners["children"], 2),
+            f"cpu_s_xvfb_{name}": round(owners["xvfb"], 2),
+            f"cpu_s_other_{name}": round(max(busy_s - sum(owners.values()), 0.0), 2),
         }
         d = self.dispatch
         if d is not None:
@@ -347,7 +412,8 @@ class Phase:
                     f"gui_gc_passes_{name}": [sum(1 for g in d.gc_pauses if g[0] == k) for k in range(3)],
                     f"gui_worst_late_dispatch_ms_{name}": worst["ms"] if worst else 0.0,
                     f"gui_worst_late_dispatch_{name}": worst,
-                    f"gui_dispatch_longest_{name}": d.longest()}
+                    f"gui_dispatch_longest_{name}": d.longest(),
+                    f"gui_dispatch_kinds_{name}": d.by_kind()}
         return out
 
 
@@ -554,7 +620,9 @@ def _print_sides(r: dict[str, Any]) -> None:
             ("GUI thread CPU / wall [s]", "gui_thread_cpu_s_{}", "gui_thread_wall_s_{}"),
             ("GUI thread run-queue wait [s]", "gui_runqueue_wait_s_{}", None),
             ("GUI process CPU / run-queue wait [s]", "gui_process_cpu_s_{}", "gui_process_runqueue_wait_s_{}"),
-            ("machine busy / steal [%]", "machine_busy_pct_{}", "machine_steal_pct_{}")]
+            ("machine busy / steal [%]", "machine_busy_pct_{}", "machine_steal_pct_{}"),
+            ("CPU [s]: GUI process / its children", "cpu_s_gui_{}", "cpu_s_children_{}"),
+            ("CPU [s]: Xvfb / everything else", "cpu_s_xvfb_{}", "cpu_s_other_{}")]
     print()
     print(f"{'':44s}" + "".join(f"{p:>18s}" for p in phases))
     for label, a, b in rows:
@@ -569,6 +637,11 @@ def _print_sides(r: dict[str, Any]) -> None:
             print(f"  {p:8s} {e['ms']:7.1f} ms (cpu {e['cpu_ms']:5.1f}, run-queue {e['runqueue_ms']:5.1f}, "
                   f"gc {e['gc_ms']:5.1f})  "
                   f"{e['event']:<14s} {e['receiver']:<26s} {e['slot']}")
+    print("\nby kind: n, median / p99 / max [ms], CPU median / max [ms]")
+    for p in phases:
+        for k in r.get(f"gui_dispatch_kinds_{p}") or []:
+            print(f"  {p:8s} n={k['n']:5d} {k['median_ms']:6.2f} / {k['p99_ms']:6.1f} / {k['max_ms']:6.1f}   "
+                  f"cpu {k['cpu_median_ms']:6.2f} / {k['cpu_max_ms']:6.1f}  {k['event']:<14s} {k['receiver']:<26s} {k['slot']}")
 
 
 def main(argv: list[str] | None = None) -> int:
