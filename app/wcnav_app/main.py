@@ -41,7 +41,7 @@ from wcnav_core.config import ConfigError, Params, load_profile, save_profile
 
 from .mapview import QtMapView
 from .models import IDLE, LATCHED, RUNNING, Preview, SessionModel, Telemetry
-from .panels import QtParamsPanel, QtSourcesPanel, QtTargetPanel
+from .panels import QtParamsPanel, QtSourcesPanel, QtTargetPanel, fix_label_size
 from .plots import QtPlots
 from .settings import AppSettings
 from .workers import ExecutionWorker, PreviewWorker
@@ -311,6 +311,10 @@ class MainWindow(QMainWindow):
         for w in (self.state_label, self.mode_label, self.rate_label, self.link_label, self.latency_label):
             w.setContentsMargins(6, 0, 6, 0)
             sb.addPermanentWidget(w)
+        # the two that change at every frame of an execution keep one size, so a new number repaints the
+        # label only, instead of relaying out the status bar 15 times a second
+        fix_label_size(self.rate_label, "Sensor: 88.8 Hz")
+        fix_label_size(self.latency_label, "Loop: 888.8 ms")
 
     # --- world and profiles ---------------------------------------------------------------------
     def load_scenario(self, source: str) -> bool:

@@ -385,3 +385,12 @@ class QtSourcesPanel(QGroupBox):
             self.scenario.setCurrentIndex(i)
             self.scenario.blockSignals(False)
         self._emit_sources()
+
+
+def fix_label_size(label: QLabel, widest: str) -> None:
+    """Give ``label`` the size of its widest expected text: its later texts then change no layout (a
+    label of fixed size tells its layout nothing when its text changes)."""
+    text = label.text()
+    label.setText(widest)
+    label.setFixedSize(label.sizeHint())
+    label.setText(text)

@@ -24,6 +24,7 @@ from PySide6.QtWidgets import QCheckBox, QHBoxLayout, QLabel, QPushButton, QVBox
 from wcnav_core.config import Params
 
 from .models import Preview, SessionModel, Telemetry
+from .panels import fix_label_size
 from .scene import (
     CLOUD_MAX_POINTS,
     MODE_COLORS,
@@ -291,7 +292,7 @@ class QtView3D(QWidget):
         at_pose = QMatrix4x4(c, -s, 0.0, x, s, c, 0.0, y, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0)
         for item in (self.chair, self.zone, self.fov, self.blind):
             item.setTransform(at_pose)
-        text = f"V = {self.speed:.2f} m/s   {self._coverage}"
+        text = self._info_text(self.speed)
         if text != self.info.text():
             self.info.setText(text)
         self._follow()
@@ -306,6 +307,11 @@ class QtView3D(QWidget):
         bv = blind_floor_polygon(params, 0.0, 0.0, 0.0)
         self.blind.setMeshData(vertexes=bv, faces=np.array([[0, 1, 2], [0, 2, 3]], dtype=np.int32))
         self._coverage = self._coverage_text(params)
+        # the speed in the text changes at every frame: a label of fixed size then changes no layout
+        fix_label_size(self.info, self._info_text(-8.88))
+
+    def _info_text(self, speed: float) -> str:
+        return f"V = {speed:.2f} m/s   {self._coverage}"
 
     @staticmethod
     def _coverage_text(params: Params) -> str:
