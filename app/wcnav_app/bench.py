@@ -4,8 +4,9 @@
 
 * ``gui_block_ms_preview`` / ``gui_block_ms_execute``: the longest time the GUI thread was busy (a 5 ms
   timer's lateness) while a preview ran and while a simulated execution streamed clouds, poses and speeds
-  at the real control rate. Target: ≤ 50 ms. ``gui_block_ms_idle`` is the same meter with nothing running:
-  the machine's own scheduling noise (large on a loaded machine; compare against it).
+  at the real control rate. Target: ≤ 50 ms. ``gui_block_ms_idle`` is the same meter with nothing running,
+  for as long as the execution (``--idle-s``): the machine's own scheduling noise (large on a loaded
+  machine; compare against it).
 * The lateness mixes two things, so each phase (idle, preview, execute) also reports them apart:
 
   - ``gui_dispatch_ms_*`` / ``gui_dispatch_p99_ms_*``: the longest single event dispatch on the GUI thread
@@ -231,6 +232,12 @@ class DispatchMeter:
         self._gc_in_dispatch = 0.0
         gc.callbacks.append(self._on_gc)
         self.pass_through(self.dispatch, self._paint_wrapper)
+
+    def close(self) -> None:
+        """Stop listening to the collector."""
+        self.active = False
+        if self._on_gc in gc.callbacks:
+            gc.callbacks.remove(self._on_gc)
 
     def reset(self) -> None:
         self.durations, self.paints, self.long, self.cpu, self.gc_pauses = [], [], [], [], []
@@ -505,7 +512,11 @@ def machine_hiccups(seconds: float = 2.0) -> dict[str, Any]:
             "machine_chunk_cpu_ms_max": round(1e3 * max(cpus), 1), "machine_chunks": len(walls)}
 
 
-def bench_blocking(app: Any, scenario: str, execute_s: float, dispatch: DispatchMeter | None = None) -> dict[str, Any]:
+def bench_blocking(app: Any, scenario: str, execute_s: float, dispatch: DispatchMeter | None = None,
+                   idle_s: float | None = None) -> dict[str, Any]:
+    """The lateness and dispatch figures of three phases: idle (``idle_s``, by default as long as the
+    execution, so the floor has as many samples as what it is compared with), a preview, and
+    ``execute_s`` simulated seconds of paced execution."""
     from .main import MainWindow
     from .models import SessionModel
 
@@ -518,8 +529,9 @@ def bench_blocking(app: Any, scenario: str, execute_s: float, dispatch: Dispatch
     phase = Phase(dispatch)
     # the machine's own noise first: the same meters with the window idle (a loaded machine shows up here)
     phase.start()
-    _spin(app, lambda: False, 3.0)
+    _spin(app, lambda: False, execute_s if idle_s is None else idle_s)
     out |= phase.stop("idle")
+    out["idle_s"] = round(execute_s if idle_s is None else idle_s, 1)
     phase.start()
     w.start_preview()
     _spin(app, lambda: w.preview_worker is None, 300)
@@ -649,6 +661,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", metavar="FILE")
     ap.add_argument("--minutes", type=float, default=10.0, help="simulated minutes of execution for the memory figure")
     ap.add_argument("--execute-s", type=float, default=15.0, help="simulated seconds of paced execution")
+    ap.add_argument("--idle-s", type=float, default=None,
+                    help="seconds of the idle phase (default: as long as the execution)")
     ap.add_argument("--scenario", default="paper-static")
     ap.add_argument("--quick", action="store_true", help="1 minute of memory run, 8 s of execution")
     args = ap.parse_args(argv)
@@ -669,7 +683,7 @@ def main(argv: list[str] | None = None) -> int:
         app = bench_application(dispatch)
     results: dict[str, Any] = {"platform": app.platformName(), "load_avg_1min_start": round(os.getloadavg()[0], 2),
                                "cpus": os.cpu_count()}
-    results |= bench_blocking(app, args.scenario, args.execute_s, dispatch)
+    results |= bench_blocking(app, args.scenario, args.execute_s, dispatch, args.idle_s)
     results |= bench_fps(app)
     results |= bench_memory(app, args.minutes, args.scenario)
     results["load_avg_1min_end"] = round(os.getloadavg()[0], 2)
