@@ -97,3 +97,38 @@ def test_shortcut_keeps_the_ends_and_never_crosses_lethal_cells() -> None:
     length = sum(math.dist(a, b) for a, b in itertools.pairwise(short))
     raw = sum(math.dist(a, b) for a, b in itertools.pairwise(path))
     assert length <= raw + 1e-9
+
+
+def _path_cost(path: list[tuple[int, int]], c: np.ndarray) -> float:
+    return sum(math.dist(a, b) * 0.5 * (c[a] + c[b]) for a, b in zip(path, path[1:]))
+
+
+def test_cheapest_path_costs_what_an_independent_dijkstra_finds() -> None:
+    """The directly written CSR graph (a lethal border round the grid) against networkx's Dijkstra on the
+    8-connected graph built cell by cell: the same cheapest cost, reachability and end points, on grids
+    with walls of lethal cells, uneven costs and goals at the edges."""
+    import networkx as nx
+
+    rng = np.random.default_rng(7)
+    for _ in range(12):
+        ny, nx_ = int(rng.integers(3, 14)), int(rng.integers(3, 14))
+        c = rng.uniform(1.0, 5.0, (ny, nx_))
+        c[rng.random((ny, nx_)) < 0.25] = np.inf
+        start = (int(rng.integers(ny)), int(rng.integers(nx_)))
+        c[start] = 1.0
+        goals = [(int(rng.integers(ny)), int(rng.integers(nx_))) for _ in range(3)] + [(ny - 1, nx_ - 1)]
+        g = nx.DiGraph()
+        for r, col in itertools.product(range(ny), range(nx_)):
+            for dr, dc in itertools.product((-1, 0, 1), repeat=2):
+                r2, c2 = r + dr, col + dc
+                if (dr or dc) and 0 <= r2 < ny and 0 <= c2 < nx_ and np.isfinite(c[r, col]) and np.isfinite(c[r2, c2]):
+                    g.add_edge((r, col), (r2, c2), weight=math.hypot(dr, dc) * 0.5 * (c[r, col] + c[r2, c2]))
+        reach = nx.single_source_dijkstra_path_length(g, start) if start in g else {start: 0.0}
+        best = min((reach[gl] for gl in goals if gl in reach), default=None)
+        path = cheapest_path(c, start, goals)
+        if best is None:
+            assert path is None
+            continue
+        assert path is not None and path[0] == start and path[-1] in goals
+        assert all(max(abs(a[0] - b[0]), abs(a[1] - b[1])) == 1 for a, b in zip(path, path[1:]))
+        assert math.isclose(_path_cost(path, c), best, rel_tol=1e-9)

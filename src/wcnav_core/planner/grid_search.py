@@ -17,10 +17,9 @@ from scipy import ndimage
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-_SQRT2 = math.sqrt(2.0)
 _SHORTCUT_MISSES = 15  # cells: how far past a failed shortcut the scan still looks
 # the 8 neighbours: (drow, dcol, step length in cells)
-_MOVES = ((0, 1, 1.0), (1, 0, 1.0), (1, 1, _SQRT2), (1, -1, _SQRT2))  # the other 4 are their reverses
+_ALL_MOVES = tuple(sorted((dr, dc, math.hypot(dr, dc)) for dr in (-1, 0, 1) for dc in (-1, 0, 1) if dr or dc))
 
 
 def clearance_grid(occupied: np.ndarray, resolution: float) -> np.ndarray:
@@ -56,24 +55,26 @@ def cost_grid(
 
 
 def grid_graph(cost: np.ndarray) -> csr_matrix:
-    """The 8-connected graph of the passable cells; an edge costs its length [cells] x the mean cell cost."""
+    """The 8-connected graph of the grid with one lethal (inf) cell of border all round: node ``(r+1)·(nx+2)
+    + (c+1)`` is cell (r, c). An edge costs its length [cells] x the mean cell cost; an edge to or from a
+    lethal cell costs inf, which Dijkstra's algorithm never takes (the same as no edge).
+
+    Every node has its 8 neighbours in the same order, so the CSR arrays are written directly: no
+    coordinate list to sort and deduplicate, which cost more than the search itself on a preview's grid."""
     ny, nx = cost.shape
-    idx = np.arange(ny * nx).reshape(ny, nx)
-    src, dst, w = [], [], []
-    for dr, dc, length in _MOVES:
-        r0, r1 = max(0, -dr), ny - max(0, dr)
-        c0, c1 = max(0, -dc), nx - max(0, dc)
-        a = cost[r0:r1, c0:c1]
-        b = cost[r0 + dr : r1 + dr, c0 + dc : c1 + dc]
-        ok = np.isfinite(a) & np.isfinite(b)
-        weight = (length * 0.5 * (a + b))[ok]
-        ia = idx[r0:r1, c0:c1][ok]
-        ib = idx[r0 + dr : r1 + dr, c0 + dc : c1 + dc][ok]
-        src += [ia, ib]
-        dst += [ib, ia]
-        w += [weight, weight]
-    n = ny * nx
-    return csr_matrix((np.concatenate(w), (np.concatenate(src), np.concatenate(dst))), shape=(n, n))
+    w = nx + 2
+    padded = np.full((ny + 2, w), np.inf)
+    padded[1:-1, 1:-1] = cost
+    flat = padded.ravel()
+    n = flat.size
+    offsets = np.array([dr * w + dc for dr, dc, _ in _ALL_MOVES], dtype=np.int64)  # ascending: sorted rows
+    lengths = np.array([length for _, _, length in _ALL_MOVES])
+    nodes = np.arange(n, dtype=np.int64)
+    # the border's neighbours fall off the grid: clipped onto some node, at an inf cost (the border's own)
+    nbr = np.clip(nodes[:, None] + offsets[None, :], 0, n - 1)
+    weight = (0.5 * lengths)[None, :] * (flat[:, None] + flat[nbr])
+    indptr = np.arange(0, 8 * n + 1, 8, dtype=np.int64)
+    return csr_matrix((weight.ravel(), nbr.ravel(), indptr), shape=(n, n))
 
 
 def cheapest_path(
@@ -87,9 +88,14 @@ def cheapest_path(
     goals = [g for g in goals if 0 <= g[0] < ny and 0 <= g[1] < nx and np.isfinite(cost[g])]
     if not goals:
         return None
-    s = start[0] * nx + start[1]
+    w = nx + 2
+
+    def node(rc: tuple[int, int]) -> int:
+        return (rc[0] + 1) * w + rc[1] + 1
+
+    s = node(start)
     dist, pred = dijkstra(grid_graph(cost), directed=True, indices=s, return_predecessors=True)
-    gflat = np.array([g[0] * nx + g[1] for g in goals])
+    gflat = np.array([node(g) for g in goals])
     best = gflat[np.argmin(dist[gflat])]
     if not np.isfinite(dist[best]):
         return None
@@ -97,7 +103,7 @@ def cheapest_path(
     while path[-1] != s:
         path.append(int(pred[path[-1]]))
     path.reverse()
-    return [(p // nx, p % nx) for p in path]
+    return [(p // w - 1, p % w - 1) for p in path]
 
 
 def segment_cells(a: tuple[int, int], b: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
