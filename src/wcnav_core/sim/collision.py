@@ -304,6 +304,13 @@ def _sweep(
             t_a + f * (t_b - t_a),
         )
 
+    if with_clearance:
+        # The distance from the body to a solid changes by no more than the farthest any point of either
+        # moves (travel bounds both): clear by more than that at the end of the tick, the body touched
+        # nothing during it, and the samples in between need no check (most ticks of a run).
+        d_end = float(_min_distances_many(*poses_at(np.ones(1)), world, wc)[0])
+        if d_end > travel:
+            return None, d_end
     fr = np.linspace(0.0, 1.0, n + 1)
     if with_clearance:
         # each sample's smallest distance: a contact is one of 0, and the last sample's is the clearance
