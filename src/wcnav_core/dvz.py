@@ -13,6 +13,7 @@ shape function is therefore c_x times a function of direction only, tabulated on
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -251,15 +252,32 @@ def bin_points(points_origin_frame: np.ndarray, grid: RangeGrid) -> np.ndarray:
 
     Uses the unbuffered ``np.minimum.at``, which numpy >= 1.25 runs on a fast path (measured
     0.04 ms for 30k points here; a sort-based reduction costs ~0.4 ms)."""
+    return _ranges_from(*bin_indices(points_origin_frame, grid), grid)
+
+
+def bin_labels(points_origin_frame: np.ndarray, labels: np.ndarray, grid: RangeGrid, ranges: np.ndarray) -> np.ndarray:
+    """The label (track index or -1) of the point that set each bin's range (n_phi, n_theta)."""
+    return _labels_from(*bin_indices(points_origin_frame, grid), labels, grid, ranges)
+
+
+def bin_points_and_labels(
+    points_origin_frame: np.ndarray, labels: np.ndarray | None, grid: RangeGrid
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """:func:`bin_points` and, with ``labels``, :func:`bin_labels`, from one binning of the points (the
+    navigator needs both on every control tick; the two arctangents per point are most of the cost)."""
     flat, r, keep = bin_indices(points_origin_frame, grid)
+    ranges = _ranges_from(flat, r, keep, grid)
+    return ranges, (None if labels is None else _labels_from(flat, r, keep, labels, grid, ranges))
+
+
+def _ranges_from(flat: np.ndarray, r: np.ndarray, keep: np.ndarray, grid: RangeGrid) -> np.ndarray:
     out = np.full(grid.n_phi * grid.n_theta, np.inf)
     np.minimum.at(out, flat[keep], r[keep])
     return out.reshape(grid.shape)
 
 
-def bin_labels(points_origin_frame: np.ndarray, labels: np.ndarray, grid: RangeGrid, ranges: np.ndarray) -> np.ndarray:
-    """The label (track index or -1) of the point that set each bin's range (n_phi, n_theta)."""
-    flat, r, keep = bin_indices(points_origin_frame, grid)
+def _labels_from(flat: np.ndarray, r: np.ndarray, keep: np.ndarray, labels: np.ndarray, grid: RangeGrid,
+                 ranges: np.ndarray) -> np.ndarray:
     out = np.full(grid.n_phi * grid.n_theta, -1, dtype=np.intp)
     lab = np.asarray(labels, dtype=np.intp)
     sel = keep & (lab >= 0)
@@ -335,6 +353,17 @@ class ZoneShape:
 
 # --------------------------------------------------------------------------------------------
 # Intrusion and its derivatives (DVZ.md §3)
+
+
+@functools.lru_cache(maxsize=16)
+def zone_shape(geometry: ZoneGeometry, grid: RangeGrid) -> ZoneShape:
+    """The :class:`ZoneShape` of a geometry on a grid, tabulated once per process: every simulated run and
+    preview makes a navigator, and the tables (direction-only, read-only) depend on these two alone."""
+    shape = ZoneShape(geometry, grid)
+    for a in (shape.rho, shape.rho_th, shape.rho_ph, shape.rho_th_edge, shape.rho_ph_edge,
+              *shape.a_edge.values(), *shape.b_edge.values()):
+        a.setflags(write=False)
+    return shape
 
 
 @dataclass(frozen=True)

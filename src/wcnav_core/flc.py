@@ -11,8 +11,9 @@ Units: d [m], phi [rad] (wrapped to (-pi, pi]), wheel speeds [m/s].
 
 from __future__ import annotations
 
+import functools
 import math
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import skfuzzy
@@ -96,6 +97,34 @@ def _sparse_rows(table: np.ndarray) -> list[tuple[tuple[int, float], ...]]:
     return [tuple(row) for row in out]
 
 
+class _Tables(NamedTuple):
+    mu_d: np.ndarray  # (n_d, 5) distance memberships on the d grid
+    mu_phi: np.ndarray  # (n_phi, 7) angle memberships on the phi grid
+    z_left: np.ndarray  # (5, 7) rule consequents [m/s]
+    z_right: np.ndarray
+    sd: tuple[tuple[tuple[int, float], ...], ...]  # the non-zero memberships per grid row
+    sp: tuple[tuple[tuple[int, float], ...], ...]
+    zl: tuple[tuple[float, ...], ...]
+    zr: tuple[tuple[float, ...], ...]
+
+
+@functools.lru_cache(maxsize=16)
+def _tables(params: FlcParams) -> _Tables:
+    """The tabulated tracker for one (frozen, hashable) parameter set. Every preview and every simulated
+    run makes a new tracker, and the tabulation costs more than a second of simulated driving; the tables
+    depend on the parameters alone, so the same parameters share one read-only copy."""
+    d_lo, d_hi = float(params.distance_peaks[0]), float(params.d_max)
+    d_grid = d_lo + (d_hi - d_lo) / _D_STEPS * np.arange(_D_STEPS + 1)
+    phi_grid = -180.0 + _PHI_STEP_DEG * np.arange(round(360.0 / _PHI_STEP_DEG) + 1)
+    mu_d = distance_memberships(params, d_grid)
+    mu_phi = angle_memberships(params, phi_grid)
+    z_left, z_right = rule_matrix(params, RULES_VL), rule_matrix(params, RULES_VR)
+    for a in (mu_d, mu_phi, z_left, z_right):
+        a.setflags(write=False)
+    return _Tables(mu_d, mu_phi, z_left, z_right, tuple(_sparse_rows(mu_d)), tuple(_sparse_rows(mu_phi)),
+                   tuple(map(tuple, z_left.tolist())), tuple(map(tuple, z_right.tolist())))
+
+
 class FuzzyGoalTracker:
     """The paper's zero-order Sugeno goal tracker, tabulated once (see the module doc)."""
 
@@ -105,17 +134,10 @@ class FuzzyGoalTracker:
         self.d_hi = float(params.d_max)
         self._d_step = (self.d_hi - self.d_lo) / _D_STEPS
         self._phi_n = round(360.0 / _PHI_STEP_DEG)
-        d_grid = self.d_lo + self._d_step * np.arange(_D_STEPS + 1)
-        phi_grid = -180.0 + _PHI_STEP_DEG * np.arange(self._phi_n + 1)
-        self.mu_d = distance_memberships(params, d_grid)  # (n_d, 5)
-        self.mu_phi = angle_memberships(params, phi_grid)  # (n_phi, 7)
-        self.z_left = rule_matrix(params, RULES_VL)
-        self.z_right = rule_matrix(params, RULES_VR)
+        tables = _tables(params)
+        self.mu_d, self.mu_phi, self.z_left, self.z_right = tables.mu_d, tables.mu_phi, tables.z_left, tables.z_right
         # scalar path: only the non-zero memberships, as Python tuples (no numpy call per step)
-        self._sd = _sparse_rows(self.mu_d)
-        self._sp = _sparse_rows(self.mu_phi)
-        self._zl = self.z_left.tolist()
-        self._zr = self.z_right.tolist()
+        self._sd, self._sp, self._zl, self._zr = tables.sd, tables.sp, tables.zl, tables.zr
 
     def _index_d(self, d: float) -> int:
         i = int((d - self.d_lo) / self._d_step + 0.5)

@@ -229,6 +229,19 @@ class ObstacleMemory:
         valid at time ``t``: not yet expired, or next to the body)."""
         return self.points_and_labels(pose, t)[0]
 
+    def points_in_world_frame(self, pose: Pose, t: float) -> np.ndarray:
+        """The points of :meth:`points_in_body_frame`, left in the world frame (M, 3) [m], where the memory
+        keeps them: only the expired ones are moved to the body frame, to find those next to it. The
+        array may be the memory's own: read it, do not write to it."""
+        if not self.stamps.size:
+            return np.zeros((0, 3))
+        alive = (t - self.stamps) <= self.params.memory_s
+        if alive.all():
+            return self.points
+        old = np.flatnonzero(~alive)
+        alive[old] = box_distance(world_to_body(self.points[old], pose), self.wheelchair) <= self.params.memory_keep_near
+        return self.points[alive]
+
     def points_and_labels(self, pose: Pose, t: float) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`points_in_body_frame` and each point's track label (-1: static or not from the
         latest frame)."""
@@ -321,9 +334,13 @@ class SeenArea:
         return i, j, ok
 
     def _mark(self, body_xy: np.ndarray, pose: Pose) -> None:
+        assert self.origin is not None
         c, s = math.cos(pose.heading), math.sin(pose.heading)
-        w = np.stack([pose.x + c * body_xy[:, 0] - s * body_xy[:, 1], pose.y + s * body_xy[:, 0] + c * body_xy[:, 1]], axis=1)
-        i, j, ok = self._index(w)
+        bx, by = body_xy[:, 0], body_xy[:, 1]
+        # the same arithmetic as _index (x / cell), so a marked point reads back from its own cell
+        i = np.floor((pose.x + c * bx - s * by) / self.cell).astype(np.intp) - self.origin[0]
+        j = np.floor((pose.y + s * bx + c * by) / self.cell).astype(np.intp) - self.origin[1]
+        ok = (i >= 0) & (i < self.n) & (j >= 0) & (j < self.n)
         self.known[i[ok], j[ok]] = True
 
     def update(self, pose: Pose, new_frame: bool) -> None:

@@ -134,7 +134,7 @@ class Navigator:
         self.params = params
         self.geometry = dvz.zone_geometry(params)
         self.grid = grid or dvz.RangeGrid.default(params.dvz)
-        self.shape = dvz.ZoneShape(self.geometry, self.grid)
+        self.shape = dvz.zone_shape(self.geometry, self.grid)
         self.flc = FuzzyGoalTracker(params.flc)
         self.memory = ObstacleMemory(params.dvz, params.wheelchair)
         self.visible = sensor_view(params.sensor)
@@ -284,8 +284,7 @@ class Navigator:
         labels = lab if (self._tracks and moving.any()) else None
         rel = pts - geo.origin
         t2 = tick()
-        ranges = dvz.bin_points(rel, self.grid)
-        label_grid = dvz.bin_labels(rel, labels, self.grid, ranges) if labels is not None else None
+        ranges, label_grid = dvz.bin_points_and_labels(rel, labels, self.grid)
         t3 = tick()
         v_prev, w_prev = self._v, self._w
         c_x = geo.c_x(v_prev)
@@ -334,6 +333,8 @@ class Navigator:
         guard = self._with_motion(pts, lab, spv.check_horizon_s)
         if len(map_pts):
             guard = np.concatenate([guard, map_pts])
+        # the swept checks count only points between the floor and the body's top: cut once, not per candidate
+        guard = guard[(guard[:, 2] <= wc.height) & (guard[:, 2] > 0.0)]
         turn_dir = 1.0 if phi >= 0.0 else -1.0
         creep = (min(max(v_nom, 0.0), spv.creep_speed), w_nom, "creeping towards the free heading")
         turn = (0.0, turn_dir * spv.turn_rate, "turning in place towards the free heading")

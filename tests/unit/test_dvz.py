@@ -269,3 +269,15 @@ def test_zone_geometry_covers_the_body_and_scales_with_it():
 def test_default_grid_is_full_azimuth():
     grid = dvz.RangeGrid.default(replace(P.dvz, grid_deg=2.0))
     assert grid.full_azimuth and grid.shape == (66, 180)
+
+
+def test_one_binning_gives_the_ranges_and_labels_of_the_two_separate_calls() -> None:
+    grid = _grid(-180, 180, -66, 66, 4)
+    rng = np.random.default_rng(5)
+    pts = rng.uniform(-3, 3, (500, 3))
+    pts[:3] = 0.0  # at O itself: not binned
+    labels = rng.integers(-1, 4, 500)
+    ranges, lab = dvz.bin_points_and_labels(pts, labels, grid)
+    assert np.array_equal(ranges, dvz.bin_points(pts, grid)) and np.isfinite(ranges).any()
+    assert np.array_equal(lab, dvz.bin_labels(pts, labels, grid, ranges)) and (lab >= 0).any()
+    assert dvz.bin_points_and_labels(pts, None, grid)[1] is None

@@ -143,3 +143,20 @@ def test_the_blind_cone_is_what_stands_in_front_of_the_sensor_nearer_than_its_mi
     ])
     assert cone(pts).tolist() == [True, True, False, False, False]
     assert sensor_blind_cone(s)(pts[1:2]).tolist() == [False]  # without the extra reach, 0.61 m is measurable
+
+
+def test_world_frame_points_are_the_body_frame_ones_moved_back():
+    """points_in_world_frame keeps the same points as points_in_body_frame (expired ones only next to the
+    body), in the world frame: with some fresh, some expired next to the body and some expired far away."""
+    from wcnav_core.memory import body_to_world
+
+    m = ObstacleMemory(DV, WheelchairParams())
+    pose0 = Pose(0.0, 0.0, 0.0)
+    m.update(np.array([[0.2, 0.45, 0.5], [0.0, 2.0, 0.5], [2.5, -1.0, 0.3]]), pose0, 0.0, None)
+    m.update(np.array([[1.5, 0.3, 0.6]]), pose0, DV.memory_s, None)
+    pose = Pose(0.05, 0.02, 0.1)
+    for t in (0.5, DV.memory_s + 0.5):
+        body = m.points_in_body_frame(pose, t)
+        world = m.points_in_world_frame(pose, t)
+        assert len(world) == len(body) == (4 if t < DV.memory_s else 2)
+        assert np.allclose(np.sort(world, axis=0), np.sort(body_to_world(body, pose), axis=0))
