@@ -279,3 +279,59 @@ def test_map_cells_guard_only_where_the_memory_holds_nothing_and_no_moving_track
     walker = Observation(points=np.array([[-0.3, 0.6, 0.8]]), stamp=0.1, tracks=(track,), labels=np.array([0]))
     nav._note_moving(walker, pose, 0.1)
     assert guarded(np.array([[0.82, 0.52]])) == {1}
+
+
+def test_map_guard_points_are_the_occupied_cells_no_remembered_point_is_in_or_next_to() -> None:
+    """Against the rule written out cell by cell: random occupied cells and remembered points (some just
+    outside the reach window), a cell guards when it is occupied, within reach, and no remembered point
+    lies in it or in one of its 8 neighbours."""
+    rng = np.random.default_rng(3)
+    for trial in range(6):
+        nav = PlanningNavigator(PARAMS)
+        pose = Pose(float(rng.uniform(-0.5, 0.5)), float(rng.uniform(-0.5, 0.5)), float(rng.uniform(-3, 3)))
+        nav.step(Observation.empty(0.0), pose, (4.0, 0.0), 0.0)
+        lm = nav.local_map
+        lm.log_odds[:] = 0.0
+        cells = rng.uniform(-1.6, 1.6, (40, 2)) + np.array([pose.x, pose.y])
+        r, c = lm.cell_of(cells)
+        lm.log_odds[r, c] = lm.planner.l_max
+        exclude = rng.uniform(-1.8, 1.8, (25, 2)) + np.array([pose.x, pose.y])
+        pts = nav._map_points_near(pose, 1.5, exclude)
+        er, ec = lm.cell_of(exclude)
+        cc, ss = math.cos(pose.heading), math.sin(pose.heading)
+        world = np.stack([pose.x + cc * pts[:, 0] - ss * pts[:, 1], pose.y + ss * pts[:, 0] + cc * pts[:, 1]], -1)
+        got, want = set(), set()
+        for rr, col in set(zip(r.tolist(), c.tolist())):
+            centre = lm.cell_center(np.array([rr]), np.array([col]))[0]
+            if np.any(np.hypot(*(world - centre).T) < 1e-6):  # its centre is among the guard points
+                got.add((rr, col))
+            if math.dist(centre, (pose.x, pose.y)) > 1.5:
+                continue
+            if any(abs(rr - a) <= 1 and abs(col - b) <= 1 for a, b in zip(er.tolist(), ec.tolist())):
+                continue
+            want.add((rr, col))
+        assert len(want) > 3  # the draw leaves some cells guarding
+        assert got == want, trial
+
+
+def test_guard_points_kept_between_frames_are_those_a_fresh_search_finds() -> None:
+    """The guard cells found at one pose are reused while the chair moves a little and nothing else
+    changes: at every pose along a drive (across the reuse margin) the points equal a fresh search's, in order."""
+    rng = np.random.default_rng(8)
+    nav = PlanningNavigator(PARAMS)
+    pose = Pose(0.0, 0.0, 0.0)
+    nav.step(Observation.empty(0.0), pose, (4.0, 0.0), 0.0)
+    lm = nav.local_map
+    r, c = lm.cell_of(rng.uniform(-2.5, 2.5, (60, 2)))
+    lm.log_odds[r, c] = lm.planner.l_max
+    lm.version += 1
+    exclude = rng.uniform(-2.0, 2.0, (30, 2))
+    reused = 0
+    for k in range(40):
+        pose = Pose(0.03 * k, 0.01 * k, 0.05 * k)
+        before = nav._guard_memo
+        got = nav._map_points_near(pose, 1.5, exclude)
+        reused += nav._guard_memo is before
+        nav._guard_memo = None
+        assert np.array_equal(got, nav._map_points_near(pose, 1.5, exclude)), k
+    assert 20 < reused < 40  # the memo was used, and renewed as the chair moved on

@@ -140,6 +140,10 @@ class LocalMap:
     def occupied(self) -> np.ndarray:
         return (self.log_odds >= self.planner.l_occupied) | self.static_occupied
 
+    def occupied_window(self, r0: int, r1: int, c0: int, c1: int) -> np.ndarray:
+        """:attr:`occupied` of the rows r0:r1 and columns c0:c1 alone (a new array)."""
+        return (self.log_odds[r0:r1, c0:c1] >= self.planner.l_occupied) | self.static_occupied[r0:r1, c0:c1]
+
     @property
     def free(self) -> np.ndarray:
         sensed_free = self.seen & (self.log_odds <= self.planner.l_free)
@@ -162,6 +166,18 @@ class LocalMap:
         if not self.inside(rows, cols)[0]:
             return UNKNOWN
         return int(self.states()[rows[0], cols[0]])
+
+    def _cells_between(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(rows, cols) of every grid cell of the box between the world points lo and hi [m], row-major
+        (``np.mgrid`` costs several times more at the sizes of a frame's window)."""
+        rows, cols = self.cell_of(np.array([lo, hi]))
+        r0, r1 = max(int(rows[0]), 0), min(int(rows[1]) + 1, self.shape[0])
+        c0, c1 = max(int(cols[0]), 0), min(int(cols[1]) + 1, self.shape[1])
+        if r0 >= r1 or c0 >= c1:
+            return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        nc = c1 - c0
+        flat = np.arange((r1 - r0) * nc, dtype=np.int64)
+        return flat // nc + r0, flat % nc + c0
 
     # --- updates ---------------------------------------------------------------------------------------------
     def _class_window(self, r0: int, r1: int, c0: int, c1: int) -> np.ndarray:
@@ -239,9 +255,7 @@ class LocalMap:
         hi = np.minimum(box.max(axis=0), sensor_xy + reach)
         if np.any(lo > hi):
             return np.zeros(0, np.int64), np.zeros(0, np.int64)
-        rows, cols = self.cell_of(np.array([lo, hi]))
-        rr, cc = np.mgrid[max(rows[0], 0) : min(rows[1] + 1, self.shape[0]), max(cols[0], 0) : min(cols[1] + 1, self.shape[1])]
-        rr, cc = rr.ravel(), cc.ravel()
+        rr, cc = self._cells_between(lo, hi)
         centers = self.cell_center(rr, cc)
         d = centers - sensor_xy
         rng = np.hypot(d[:, 0], d[:, 1])
@@ -257,7 +271,8 @@ class LocalMap:
             hb = (np.floor((np.arctan2(hd[:, 1], hd[:, 0]) + math.pi) / _AZIMUTH_BIN_RAD).astype(np.int64)) % nbins
             nearest = np.full(nbins, np.inf)
             np.minimum.at(nearest, hb, np.hypot(hd[:, 0], hd[:, 1]))
-            nearest = np.minimum(nearest, np.minimum(np.roll(nearest, 1), np.roll(nearest, -1)))
+            nearest = np.minimum(nearest, np.minimum(np.concatenate((nearest[-1:], nearest[:-1])),
+                                                     np.concatenate((nearest[1:], nearest[:1]))))  # both neighbours
             cb = (np.floor((np.arctan2(d[:, 1], d[:, 0]) + math.pi) / _AZIMUTH_BIN_RAD).astype(np.int64)) % nbins
             clear = rng < nearest[cb] - r
             rr, cc = rr[clear], cc[clear]
@@ -268,9 +283,7 @@ class LocalMap:
         corners = body_corners(pose, wheelchair)
         lo, hi = corners.min(axis=0), corners.max(axis=0)
         self.ensure_covers(lo[0], lo[1], hi[0], hi[1])
-        rows, cols = self.cell_of(np.array([lo, hi]))
-        rr, cc = np.mgrid[max(rows[0], 0) : min(rows[1] + 1, self.shape[0]), max(cols[0], 0) : min(cols[1] + 1, self.shape[1])]
-        rr, cc = rr.ravel(), cc.ravel()
+        rr, cc = self._cells_between(lo, hi)
         centers = self.cell_center(rr, cc)
         c, s = math.cos(pose.heading), math.sin(pose.heading)
         dx, dy = centers[:, 0] - pose.x, centers[:, 1] - pose.y
@@ -301,14 +314,16 @@ def floor_visible(points_xy: np.ndarray, pose: Pose, sensor: SensorParams) -> np
     """Whether the floor at each world point (N, 2) [m] lies in the camera's image and valid range."""
     c, s = math.cos(pose.heading), math.sin(pose.heading)
     dx, dy = points_xy[:, 0] - pose.x, points_xy[:, 1] - pose.y
-    chair = np.stack([c * dx + s * dy, -s * dx + c * dy, np.zeros(len(points_xy))], -1)
     t = camera_to_wheelchair(sensor)
-    cam = (chair - t[:3, 3]) @ t[:3, :3]  # wheelchair -> optical: R^T (p - t)
-    z = cam[:, 2]
+    # wheelchair -> optical, R^T (p - t), written out per axis for floor points (z = 0): a (N, 3) @ (3, 3)
+    # product costs more than the nine multiply-adds
+    px, py, pz = c * dx + s * dy - t[0, 3], -s * dx + c * dy - t[1, 3], -t[2, 3]
+    rot = t[:3, :3]
+    cx_, cy_, z = (px * rot[0, k] + py * rot[1, k] + pz * rot[2, k] for k in range(3))
     ok = z > 1e-6
     zs = np.where(ok, z, 1.0)
-    u = sensor.fx * cam[:, 0] / zs + sensor.cx
-    v = sensor.fy * cam[:, 1] / zs + sensor.cy
+    u = sensor.fx * cx_ / zs + sensor.cx
+    v = sensor.fy * cy_ / zs + sensor.cy
     ok &= (u >= 0) & (u <= sensor.width_px - 1) & (v >= 0) & (v <= sensor.height_px - 1)
-    ok &= (z >= sensor.min_range) & (np.linalg.norm(cam, axis=1) <= sensor.max_range)
+    ok &= (z >= sensor.min_range) & (cx_ * cx_ + cy_ * cy_ + z * z <= sensor.max_range**2)
     return ok

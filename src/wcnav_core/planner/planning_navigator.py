@@ -54,6 +54,26 @@ def soft_radius(params: Params, planner: PlannerParams) -> float:
 
 
 _NEIGHBOURS = np.array([(di, dj) for di in (-1, 0, 1) for dj in (-1, 0, 1)], dtype=np.int64)  # a cell and its 8
+_CELL_OFF = 1 << 30  # world cell indices within +-2^30 (10^8 km at 0.1 m) pack into one int64
+
+
+def _pack_cells(i: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """One int64 key per world cell (i along x, j along y): a 1-D unique and a dict of ints instead of
+    row-wise uniques and tuples, which cost more than the rest of the bookkeeping of a frame."""
+    return (np.asarray(i, dtype=np.int64) + _CELL_OFF) * (2 * _CELL_OFF) + (np.asarray(j, dtype=np.int64) + _CELL_OFF)
+
+
+_GUARD_MARGIN_M = 0.3  # how far [m] the chair may move before the guard cells are searched again
+
+
+def _same_points(a: np.ndarray | None, b: np.ndarray | None) -> bool:
+    if a is None or b is None:
+        return a is None and b is None
+    b = np.asarray(b).reshape(-1, 2)
+    return a.shape == b.shape and bool(np.array_equal(a, b))
+
+
+_PACKED_NEIGHBOURS = _NEIGHBOURS[:, 0] * (2 * _CELL_OFF) + _NEIGHBOURS[:, 1]  # key of cell (i+di, j+dj) - key of (i, j)
 
 
 class PlanningNavigator:
@@ -85,6 +105,7 @@ class PlanningNavigator:
         self._route: list[tuple[float, float]] = []
         self._swath_key: tuple | None = None  # what _swaths were computed for
         self._swaths: dict[tuple[tuple[int, int], tuple[int, int]], np.ndarray] = {}
+        self._blocked_memo: tuple[tuple, bool] | None = None  # ((map version, route cells, swath key), blocked)
         self._no_route = False
         self._target: tuple[float, float] | None = None
         self._fail_since: float | None = None
@@ -98,7 +119,9 @@ class PlanningNavigator:
         self._recovery_side = 0  # the side of that turn once begun (+1 left, -1 right)
         self._turn_back_held = False  # a turn back was boxed in here: none at once again before moving
         self._backing: tuple[float, Pose] | None = None  # since when and from where the back-off runs
-        self._moving_cells: dict[tuple[int, int], float] = {}  # world cell -> when a moving track last hit it [s]
+        self._moving_cells: dict[int, float] = {}  # packed world cell (_pack_cells) -> when a moving track last hit it [s]
+        self._moving_version = 0  # bumped whenever _moving_cells changes
+        self._guard_memo: tuple | None = None  # (key, x, y, exclude, world points) of the last guard-cell search
 
     # --- the Navigator interface ---------------------------------------------------------------------------
     @property
@@ -130,6 +153,7 @@ class PlanningNavigator:
         # a new run may count its time from 0 again: nothing kept by time from the last one may match it
         self._poses.clear()
         self._moving_cells.clear()
+        self._moving_version += 1
         self.inner.rearm()
 
     def _reset_recovery(self) -> None:
@@ -324,8 +348,11 @@ class PlanningNavigator:
         lm = self.local_map
         if lm is None:
             return
-        for key in [k for k, seen_t in self._moving_cells.items() if t - seen_t > keep_s]:
+        stale = [k for k, seen_t in self._moving_cells.items() if t - seen_t > keep_s]
+        for key in stale:
             del self._moving_cells[key]
+        if stale:
+            self._moving_version += 1
         labels = observation.labels
         if labels is None or not observation.tracks or len(labels) != len(observation.points):
             return
@@ -336,10 +363,10 @@ class PlanningNavigator:
         if not moving.any():
             return
         xy = chair_to_world(np.asarray(observation.points, dtype=float)[moving, :2], pose)
-        r = lm.resolution
-        keys = np.unique(np.floor(xy / r).astype(np.int64), axis=0)
-        around = (keys[:, None, :] + _NEIGHBOURS[None, :, :]).reshape(-1, 2)
-        self._moving_cells.update(dict.fromkeys(map(tuple, np.unique(around, axis=0).tolist()), t))
+        keys = np.floor(xy / lm.resolution).astype(np.int64)
+        cells = np.unique(_pack_cells(keys[:, 0], keys[:, 1]))
+        self._moving_cells.update(dict.fromkeys((cells[:, None] + _PACKED_NEIGHBOURS[None, :]).ravel().tolist(), t))
+        self._moving_version += 1
 
     def _map_points_near(self, pose: Pose, reach: float, exclude_xy: np.ndarray | None = None) -> np.ndarray:
         """The local map's occupied cells around the chair as body-frame points (their corners and centres):
@@ -349,36 +376,65 @@ class PlanningNavigator:
         lm = self.local_map
         if lm is None:
             return np.zeros((0, 3))
-        rows, cols = lm.cell_of(np.array([[pose.x - reach, pose.y - reach], [pose.x + reach, pose.y + reach]]))
-        r0, r1 = max(rows[0], 0), min(rows[1] + 1, lm.shape[0])
-        c0, c1 = max(cols[0], 0), min(cols[1] + 1, lm.shape[1])
-        if r0 >= r1 or c0 >= c1:
+        # The cells' world points change only with the map, the remembered points and the trail: between two
+        # frames (every other control tick) they are found again only when the chair has left the area they
+        # were found for (reach + _GUARD_MARGIN_M around where it was). A cell within reach of the chair lies
+        # in that area, so the points kept below, and their order, are the same as from a fresh search.
+        key = (lm.version, lm.origin, lm.shape, reach, self._moving_version, exclude_xy is None)
+        memo = self._guard_memo
+        if memo is None or memo[0] != key or abs(pose.x - memo[1]) > _GUARD_MARGIN_M \
+                or abs(pose.y - memo[2]) > _GUARD_MARGIN_M or not _same_points(memo[3], exclude_xy):
+            kept = None if exclude_xy is None else np.array(exclude_xy, dtype=float).reshape(-1, 2)
+            memo = (key, pose.x, pose.y, kept, self._guard_cells_xy(pose, reach + _GUARD_MARGIN_M, kept))
+            self._guard_memo = memo
+        xy = memo[4]
+        if not len(xy):
             return np.zeros((0, 3))
-        occ = lm.occupied[r0:r1, c0:c1]
-        if exclude_xy is not None and len(exclude_xy) and occ.any():
-            er, ec = lm.cell_of(np.asarray(exclude_xy, dtype=float).reshape(-1, 2))
-            er, ec = er - r0, ec - c0
-            inside = (er >= 0) & (er < occ.shape[0]) & (ec >= 0) & (ec < occ.shape[1])
-            near = np.zeros_like(occ)
-            near[er[inside], ec[inside]] = True
-            occ = occ & ~ndimage.binary_dilation(near, structure=np.ones((3, 3), dtype=bool))
-        if exclude_xy is not None and self._moving_cells and occ.any():
-            # cells a moving track hit are not solid either (see _note_moving)
-            oi, oj = round(lm.origin[0] / lm.resolution), round(lm.origin[1] / lm.resolution)
-            rr, cc = np.nonzero(occ)
-            trail = [(int(c_) + c0 + oi, int(r_) + r0 + oj) in self._moving_cells for r_, c_ in zip(rr.tolist(), cc.tolist())]
-            occ[rr[trail], cc[trail]] = False
-        orr, occ_c = np.nonzero(occ)
-        if not len(orr):
-            return np.zeros((0, 3))
-        centers = lm.cell_center(orr + r0, occ_c + c0)
-        h = lm.resolution / 2
-        xy = np.concatenate([centers + np.array(o) for o in ((0, 0), (-h, -h), (-h, h), (h, -h), (h, h))])
         c, s = math.cos(pose.heading), math.sin(pose.heading)
         dx, dy = xy[:, 0] - pose.x, xy[:, 1] - pose.y
         keep = np.hypot(dx, dy) <= reach
         z = np.full(int(keep.sum()), 0.5 * min(zone_top(self.params), self.params.wheelchair.height))
         return np.stack([(c * dx + s * dy)[keep], (-s * dx + c * dy)[keep], z], -1)
+
+    def _guard_cells_xy(self, pose: Pose, reach: float, exclude_xy: np.ndarray | None) -> np.ndarray:
+        """World (x, y) [m] of the centres and corners of the guarding cells (see :meth:`_map_points_near`)
+        in the square of half side ``reach`` around the chair, cell by cell in row-major order, centres
+        first, then each corner."""
+        lm = self.local_map
+        assert lm is not None
+        rows, cols = lm.cell_of(np.array([[pose.x - reach, pose.y - reach], [pose.x + reach, pose.y + reach]]))
+        r0, r1 = max(rows[0], 0), min(rows[1] + 1, lm.shape[0])
+        c0, c1 = max(cols[0], 0), min(cols[1] + 1, lm.shape[1])
+        if r0 >= r1 or c0 >= c1:
+            return np.zeros((0, 2))
+        occ = lm.occupied_window(r0, r1, c0, c1)
+        if exclude_xy is not None and len(exclude_xy) and occ.any():
+            er, ec = lm.cell_of(exclude_xy)
+            er, ec = er - r0, ec - c0
+            # the cells holding a remembered point, in a window one cell larger all round (a point just
+            # outside still rules out its neighbour inside), then each cell with its 8 neighbours: nine
+            # shifted views of that window
+            h, w = occ.shape
+            held = np.zeros((h + 2, w + 2), dtype=bool)
+            inside = (er >= -1) & (er <= h) & (ec >= -1) & (ec <= w)
+            held[er[inside] + 1, ec[inside] + 1] = True
+            near = np.zeros_like(occ)
+            for dr, dc in _NEIGHBOURS.tolist():
+                near |= held[1 + dr : 1 + dr + h, 1 + dc : 1 + dc + w]
+            occ = occ & ~near
+        if exclude_xy is not None and self._moving_cells and occ.any():
+            # cells a moving track hit are not solid either (see _note_moving)
+            oi, oj = round(lm.origin[0] / lm.resolution), round(lm.origin[1] / lm.resolution)
+            rr, cc = np.nonzero(occ)
+            keys = _pack_cells(cc + (c0 + oi), rr + (r0 + oj)).tolist()
+            trail = np.fromiter((k in self._moving_cells for k in keys), dtype=bool, count=len(keys))
+            occ[rr[trail], cc[trail]] = False
+        orr, occ_c = np.nonzero(occ)
+        if not len(orr):
+            return np.zeros((0, 2))
+        centers = lm.cell_center(orr + r0, occ_c + c0)
+        h = lm.resolution / 2
+        return np.concatenate([centers + np.array(o) for o in ((0, 0), (-h, -h), (-h, h), (h, -h), (h, h))])
 
     def _set_target(self, target: tuple[float, float], pose: Pose) -> None:
         self._target = target
@@ -406,7 +462,12 @@ class PlanningNavigator:
         """World (x, y) of the inner navigator's remembered obstacle points below the zone top, if it has a
         memory (``ObstacleMemory.points_in_body_frame``)."""
         memory = getattr(self.inner, "memory", None)
-        if memory is None or not hasattr(memory, "points_in_body_frame"):
+        if memory is None:
+            return None
+        if hasattr(memory, "points_in_world_frame"):  # the memory keeps them in the world: no round trip
+            pts = memory.points_in_world_frame(pose, t)
+            return pts[(pts[:, 2] > 0.0) & (pts[:, 2] < zone_top(self.params)), :2]
+        if not hasattr(memory, "points_in_body_frame"):
             return None
         pts = np.asarray(memory.points_in_body_frame(pose, t), dtype=float).reshape(-1, 3)
         pts = pts[(pts[:, 2] > 0.0) & (pts[:, 2] < zone_top(self.params))]
@@ -443,6 +504,11 @@ class PlanningNavigator:
             self._swath_key, self._swaths = key, {}
         rows, cols = lm.cell_of(np.array(pts))
         cells = [(int(a), int(b)) for a, b in zip(rows, cols)]
+        # between two frames the map is the same: the answer changes only when the chair enters a new cell
+        # or passes a waypoint
+        check = (lm.version, tuple(cells), key)
+        if self._blocked_memo is not None and self._blocked_memo[0] == check:
+            return self._blocked_memo[1]
         parts = []
         for a, b in zip(cells, cells[1:]):
             if (a, b) not in self._swaths:
@@ -450,7 +516,9 @@ class PlanningNavigator:
             parts.append(self._swaths[(a, b)])
         idx = np.concatenate(parts)
         occupied = lm.log_odds.reshape(-1)[idx] >= lm.planner.l_occupied
-        return bool(occupied.any() or lm.static_occupied.reshape(-1)[idx].any())
+        blocked = bool(occupied.any() or lm.static_occupied.reshape(-1)[idx].any())
+        self._blocked_memo = (check, blocked)
+        return blocked
 
     def _swath(self, a: tuple[int, int], b: tuple[int, int], radius: float) -> np.ndarray:
         """Flat indices of the map cells whose centre lies within ``radius`` [m] of a cell the segment
