@@ -46,31 +46,45 @@ class StepInfo:
     zone: np.ndarray | None = field(default=None, repr=False, compare=False)
 
 
-def free_distances(points_body: np.ndarray, directions: np.ndarray, wc: WheelchairParams, margin: float,
-                   reach: float, n_bins: int = 180, beside: float = 0.02) -> np.ndarray:
-    """How far [m] the body's front could run straight along each direction (K,) [rad, wheelchair
-    frame, from the axle] before a point (N, 3) comes within the body's half-width + ``margin`` of
-    the run's centre line (inf: free up to ``reach``). Points beside the body (not ahead of its
-    front) count with the half-width + ``beside`` (the chair may already be that close to them).
-
-    The points are first reduced to a polar histogram about the axle (n_bins bins, nearest range
-    each), so the cost is K x n_bins, not K x N."""
-    out = np.full(directions.shape, np.inf)
+def polar_histogram(points_body: np.ndarray, reach: float, n_bins: int = 180) -> tuple[np.ndarray, np.ndarray]:
+    """The points (N, 3, wheelchair frame) within ``reach`` [m] of the axle reduced to n_bins bearing bins
+    about it: (bin centre bearings [rad], nearest range in each [m]) of the bins holding a point. The bins
+    within a smaller reach are those whose nearest range is within it."""
     if points_body.size == 0:
-        return out
+        return np.zeros(0), np.zeros(0)
     x, y = points_body[:, 0], points_body[:, 1]
     r = np.hypot(x, y)
     near = r <= reach
     if not near.any():
-        return out
+        return np.zeros(0), np.zeros(0)
     r, x, y = r[near], x[near], y[near]
     width = 2.0 * math.pi / n_bins
     ib = np.floor((np.arctan2(y, x) + math.pi) / width).astype(np.intp) % n_bins
     rmin = np.full(n_bins, np.inf)
     np.minimum.at(rmin, ib, r)
     occ = np.isfinite(rmin)
-    rb = rmin[occ]
-    beta = -math.pi + (np.flatnonzero(occ) + 0.5) * width
+    return -math.pi + (np.flatnonzero(occ) + 0.5) * width, rmin[occ]
+
+
+def free_distances(points_body: np.ndarray, directions: np.ndarray, wc: WheelchairParams, margin: float,
+                   reach: float, n_bins: int = 180, beside: float = 0.02,
+                   histogram: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """How far [m] the body's front could run straight along each direction (K,) [rad, wheelchair
+    frame, from the axle] before a point (N, 3) comes within the body's half-width + ``margin`` of
+    the run's centre line (inf: free up to ``reach``). Points beside the body (not ahead of its
+    front) count with the half-width + ``beside`` (the chair may already be that close to them).
+
+    The points are first reduced to a polar histogram about the axle (:func:`polar_histogram`, n_bins
+    bins, nearest range each), so the cost is K x n_bins, not K x N. ``histogram``: that reduction,
+    made by the caller for this reach or a larger one (then ``points_body`` is not read)."""
+    out = np.full(directions.shape, np.inf)
+    beta, rb = histogram if histogram is not None else polar_histogram(points_body, reach, n_bins)
+    if histogram is not None:
+        within = rb <= reach
+        beta, rb = beta[within], rb[within]
+    if not rb.size:
+        return out
+    width = 2.0 * math.pi / n_bins
     delta = directions[:, None] - beta[None, :]
     along = rb * np.cos(delta)
     lat = rb * np.abs(np.sin(delta)) - 0.5 * width * rb  # the bin's own angular width, conservatively
@@ -106,11 +120,12 @@ def free_heading(points_body: np.ndarray, phi_goal: float, d_goal: float, phi_pr
     dirs = -math.pi + np.arange(n_dirs) * (2.0 * math.pi / n_dirs)
     # the wide clearance first (a wide berth where there is room), then the narrow one (a gap)
     wide = max(spv.gap_margin_wide, spv.gap_margin)
-    for margin, beside in ((wide, wide), (spv.gap_margin, 0.02)):
-        reach = need + wc.front + 0.5 * wc.width + margin + 0.5
-        if free_distances(points_body, np.array([phi_goal]), wc, margin, reach, beside=beside)[0] >= need:
+    reaches = [need + wc.front + 0.5 * wc.width + m + 0.5 for m in (wide, spv.gap_margin)]
+    hist = polar_histogram(points_body, max(reaches))  # one reduction serves the four runs below
+    for (margin, beside), reach in zip(((wide, wide), (spv.gap_margin, 0.02)), reaches):
+        if free_distances(points_body, np.array([phi_goal]), wc, margin, reach, beside=beside, histogram=hist)[0] >= need:
             return phi_goal
-        free = free_distances(points_body, dirs, wc, margin, reach, beside=beside)
+        free = free_distances(points_body, dirs, wc, margin, reach, beside=beside, histogram=hist)
         ok = free >= need
         if ok.any():
             break

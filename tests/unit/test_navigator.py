@@ -200,3 +200,18 @@ def test_map_points_guard_the_next_step_only():
     assert wheels_to_body(c.v_left, c.v_right, p.wheelchair.wheelbase)[0] <= 1e-9
     c = nav.step(Observation.empty(0.1), pose, (3.0, 0.0), 0.1)  # not set again: gone
     assert wheels_to_body(c.v_left, c.v_right, p.wheelchair.wheelbase)[0] > 0.0
+
+
+def test_free_distances_from_a_larger_reach_histogram_equal_a_direct_run() -> None:
+    from wcnav_core.navigator import free_distances, polar_histogram
+
+    wc = Params().wheelchair
+    rng = np.random.default_rng(2)
+    pts = np.column_stack([rng.uniform(-4, 4, (60, 2)), rng.uniform(0.1, 1.2, 60)])
+    pts = pts[np.hypot(pts[:, 0], pts[:, 1]) > 1.2]  # none inside the turning circle: not every run is 0
+    dirs = np.linspace(-math.pi, math.pi, 73)
+    hist = polar_histogram(pts, 5.0)
+    for reach in (1.5, 2.5, 3.3):
+        direct = free_distances(pts, dirs, wc, 0.1, reach)
+        assert np.array_equal(direct, free_distances(pts, dirs, wc, 0.1, reach, histogram=hist))
+        assert np.isfinite(direct).any() and np.isinf(direct).any()
