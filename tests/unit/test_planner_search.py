@@ -132,3 +132,39 @@ def test_cheapest_path_costs_what_an_independent_dijkstra_finds() -> None:
         assert path is not None and path[0] == start and path[-1] in goals
         assert all(max(abs(a[0] - b[0]), abs(a[1] - b[1])) == 1 for a, b in zip(path, path[1:]))
         assert math.isclose(_path_cost(path, c), best, rel_tol=1e-9)
+
+
+def _shorten_one_by_one(path: list[tuple[int, int]], c: np.ndarray, misses_allowed: int = 15) -> list[tuple[int, int]]:
+    """shorten_path's rule with one segment_cells call per candidate segment."""
+    def visible(i: int, j: int) -> bool:
+        rows, cols = segment_cells(path[i], path[j])
+        cells = c[rows, cols]
+        return bool(np.all(np.isfinite(cells)) and cells.max() <= max(c[path[i]], c[path[j]]) + 1e-9)
+
+    out, i = [path[0]], 0
+    while i < len(path) - 1:
+        j, misses = i + 1, 0
+        for k in range(i + 2, len(path)):
+            if visible(i, k):
+                j, misses = k, 0
+            else:
+                misses += 1
+                if misses > misses_allowed:
+                    break
+        out.append(path[j])
+        i = j
+    return out
+
+
+def test_batched_shortcuts_keep_the_vertices_of_one_segment_at_a_time() -> None:
+    rng = np.random.default_rng(4)
+    for _ in range(10):
+        occ = rng.random((60, 60)) < 0.04
+        unknown = rng.random((60, 60)) < 0.3
+        c = costs(occ, unknown, hard=0.15, soft=0.6)
+        free = np.argwhere(np.isfinite(c))
+        start, goal = (tuple(int(v) for v in free[k]) for k in rng.choice(len(free), 2, replace=False))
+        path = cheapest_path(c, start, [goal])
+        if path is None or len(path) < 3:
+            continue
+        assert shorten_path(path, c) == _shorten_one_by_one(path, c)

@@ -18,6 +18,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 _SHORTCUT_MISSES = 15  # cells: how far past a failed shortcut the scan still looks
+_SHORTCUT_BATCH = 24  # candidate segment ends tested in one numpy pass
 # the 8 neighbours: (drow, dcol, step length in cells)
 _ALL_MOVES = tuple(sorted((dr, dc, math.hypot(dr, dc)) for dr in (-1, 0, 1) for dc in (-1, 0, 1) if dr or dc))
 
@@ -123,27 +124,42 @@ def shorten_path(path: list[tuple[int, int]], cost: np.ndarray) -> list[tuple[in
     """
     if len(path) <= 2:
         return list(path)
-    path_cost = np.array([cost[p] for p in path])
-
-    def visible(i: int, j: int) -> bool:
-        rows, cols = segment_cells(path[i], path[j])
-        cells = cost[rows, cols]
-        return bool(np.all(np.isfinite(cells)) and cells.max() <= max(path_cost[i], path_cost[j]) + 1e-9)
-
+    pts = np.asarray(path, dtype=np.int64)
+    path_cost = cost[pts[:, 0], pts[:, 1]]
     out = [path[0]]
     i = 0
     while i < len(path) - 1:
         # extend the segment as far as it stays valid; visibility along a grid path is not monotonic (a
         # segment to a nearer cell may clip a costlier corner that a farther one misses), so a few misses
-        # in a row are tolerated before the scan stops (linear in the path length)
-        j, misses = i + 1, 0
-        for k in range(i + 2, len(path)):
-            if visible(i, k):
-                j, misses = k, 0
-            else:
-                misses += 1
-                if misses > _SHORTCUT_MISSES:
-                    break
+        # in a row are tolerated before the scan stops (linear in the path length). The candidate ends
+        # are tested a batch at a time: one numpy pass per batch instead of one per segment.
+        j, misses, k0 = i + 1, 0, i + 2
+        while k0 < len(path) and misses <= _SHORTCUT_MISSES:
+            ks = np.arange(k0, min(k0 + _SHORTCUT_BATCH, len(path)))
+            for k, ok in zip(ks.tolist(), _visible_from(pts, path_cost, cost, i, ks).tolist()):
+                if ok:
+                    j, misses = k, 0
+                else:
+                    misses += 1
+                    if misses > _SHORTCUT_MISSES:
+                        break
+            k0 = int(ks[-1]) + 1
         out.append(path[j])
         i = j
     return out
+
+
+def _visible_from(pts: np.ndarray, path_cost: np.ndarray, cost: np.ndarray, i: int, ks: np.ndarray) -> np.ndarray:
+    """For each k of ``ks``: whether the straight segment from path cell i to path cell k crosses only cells
+    no costlier than the costlier of its two ends (inf never is), sampled as :func:`segment_cells` does."""
+    a = pts[i]
+    b = pts[ks]
+    d = (b - a).astype(float)
+    n = np.maximum(2, np.ceil(4 * np.hypot(d[:, 0], d[:, 1])).astype(np.int64) + 1)  # samples per segment
+    starts = np.concatenate(([0], np.cumsum(n)[:-1]))
+    seg = np.repeat(np.arange(len(ks)), n)
+    t = (np.arange(int(n.sum())) - starts[seg]) / (n[seg] - 1.0)
+    rows = np.rint(a[0] + d[seg, 0] * t).astype(np.int64)
+    cols = np.rint(a[1] + d[seg, 1] * t).astype(np.int64)
+    worst = np.maximum.reduceat(cost[rows, cols], starts)
+    return worst <= np.maximum(path_cost[i], path_cost[ks]) + 1e-9
