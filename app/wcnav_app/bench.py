@@ -24,7 +24,9 @@
   - ``gui_thread_cpu_s_*`` against ``gui_thread_wall_s_*``: the GUI thread's CPU time (``time.thread_time``)
     over the phase's wall time; ``gui_runqueue_wait_s_*``: the time the kernel kept the runnable GUI thread
     waiting for a CPU (``/proc/self/task/<tid>/schedstat``), and ``gui_worst_late_runqueue_ms_*`` that wait
-    inside the worst lateness, next to ``gui_worst_late_dispatch_ms_*``, the longest dispatch overlapping it.
+    inside the worst lateness, next to ``gui_worst_late_dispatch_ms_*``, the longest dispatch overlapping it,
+    and ``gui_worst_late_busy_ms_*``, all the dispatching inside it. ``gui_busy_stretch_ms_*``: the
+    longest run of dispatches back to back (several queued handlers block like one long one).
     ``machine_busy_pct_*`` / ``machine_steal_pct_*``: all CPUs' busy and hypervisor-steal share (``/proc/stat``);
     ``cpu_s_{gui,children,xvfb,other}_*``: who used that CPU time: the GUI's process, its child processes
     (the preview or execution child), the X server, everything else on the machine.
@@ -197,6 +199,7 @@ class BlockMeter:
             out["worst_wait_ms"] = 1e3 * self.waits[k] if self._sched is not None else None
             out["worst_window"] = (self.ends[k] - self.gaps[k] - self.interval, self.ends[k])
             out["worst_at_s"] = self.ends[k] - self._t_start
+            out["ticks"] = list(self.ends)
         return out
 
 
@@ -215,6 +218,7 @@ class DispatchMeter:
         self.active = False
         self.depth = 0
         self.durations: list[float] = []
+        self.starts: list[float] = []  # perf_counter at the start of each dispatch
         self.paints: list[float] = []
         self.cpu: list[float] = []  # the GUI thread's CPU time in each dispatch [s]
         self.kinds: dict[tuple[str, str, Any], list[tuple[float, float]]] = {}  # (event, receiver, code) -> (s, cpu s)
@@ -241,6 +245,7 @@ class DispatchMeter:
 
     def reset(self) -> None:
         self.durations, self.paints, self.long, self.cpu, self.gc_pauses = [], [], [], [], []
+        self.starts = []
         self.kinds = {}
 
     def _on_gc(self, phase: str, info: dict[str, int]) -> None:
@@ -300,6 +305,7 @@ class DispatchMeter:
             c1, w1 = time.thread_time(), sched()[1] if sched is not None else 0.0
             self.depth = 0
             self.durations.append(dt)
+            self.starts.append(t0)
             self.cpu.append(c1 - c0)
             ename = getattr(etype, "name", str(etype))
             self.kinds.setdefault((ename, receiver, self._first), []).append((dt, c1 - c0))
@@ -353,6 +359,40 @@ class DispatchMeter:
 
     def longest(self, n: int = 5) -> list[dict[str, Any]]:
         return [self.describe(e) for e in sorted(self.long, key=lambda e: -e[1])[:n]]
+
+    STRETCH_GAP_S = 0.001  # dispatches less than this apart make one busy stretch (no timer can fire between)
+
+    def busy_in(self, window: tuple[float, float]) -> float:
+        """The time [s] the GUI thread spent dispatching inside ``window``."""
+        a, b = window
+        return sum(max(0.0, min(t0 + dt, b) - max(t0, a)) for t0, dt in zip(self.starts, self.durations)
+                   if t0 < b and t0 + dt > a)
+
+    def longest_stretch(self, ticks: list[float] | None = None) -> dict[str, Any]:
+        """The longest run of dispatches back to back (less than ``STRETCH_GAP_S`` apart, and no tick of
+        the lateness meter in between, at the perf_counter times ``ticks``): several short handlers queued
+        together block the GUI thread as long as one long one. With the longest dispatch inside it."""
+        best = (0.0, 0.0, 0)  # (length, start, count)
+        start = end = None
+        count = 0
+        tick_list = sorted(ticks or [])
+        k = 0
+        for t0, dt in sorted(zip(self.starts, self.durations)):
+            ticked = False
+            while k < len(tick_list) and tick_list[k] <= t0:
+                ticked = ticked or (start is not None and tick_list[k] >= start)  # the meter's timer was served
+                k += 1
+            if start is None or t0 - end > self.STRETCH_GAP_S or ticked:
+                if start is not None and end - start > best[0]:
+                    best = (end - start, start, count)
+                start, end, count = t0, t0 + dt, 0
+            end = max(end, t0 + dt)
+            count += 1
+        if start is not None and end - start > best[0]:
+            best = (end - start, start, count)
+        length, t_start, n = best
+        inside = self.longest_overlapping((t_start, t_start + length)) if length else None
+        return {"ms": round(1e3 * length, 1), "dispatches": n, "longest": inside}
 
     def longest_overlapping(self, window: tuple[float, float]) -> dict[str, Any] | None:
         a, b = window
@@ -418,6 +458,10 @@ class Phase:
                     f"gui_gc_max_ms_{name}": round(1e3 * max((g[1] for g in d.gc_pauses), default=0.0), 1),
                     f"gui_gc_passes_{name}": [sum(1 for g in d.gc_pauses if g[0] == k) for k in range(3)],
                     f"gui_worst_late_dispatch_ms_{name}": worst["ms"] if worst else 0.0,
+                    f"gui_worst_late_busy_ms_{name}": round(1e3 * d.busy_in(b["worst_window"]), 1)
+                    if "worst_window" in b else None,
+                    f"gui_busy_stretch_ms_{name}": (stretch := d.longest_stretch(b.get("ticks")))["ms"],
+                    f"gui_busy_stretch_{name}": stretch,
                     f"gui_worst_late_dispatch_{name}": worst,
                     f"gui_dispatch_longest_{name}": d.longest(),
                     f"gui_dispatch_kinds_{name}": d.by_kind()}
@@ -627,7 +671,9 @@ def _print_sides(r: dict[str, Any]) -> None:
             ("dispatch CPU max / p99 [ms]", "gui_dispatch_cpu_ms_{}", "gui_dispatch_cpu_p99_ms_{}"),
             ("longest collector pass on the GUI thread [ms]", "gui_gc_max_ms_{}", None),
             ("paintGL max / p99 [ms]", "gui_paintgl_ms_{}", "gui_paintgl_p99_ms_{}"),
+            ("longest busy stretch (back-to-back) [ms]", "gui_busy_stretch_ms_{}", None),
             ("worst lateness: run-queue / dispatch [ms]", "gui_worst_late_runqueue_ms_{}", "gui_worst_late_dispatch_ms_{}"),
+            ("worst lateness: all dispatching in it [ms]", "gui_worst_late_busy_ms_{}", None),
             ("worst lateness at [s into the phase]", "gui_worst_late_at_s_{}", None),
             ("GUI thread CPU / wall [s]", "gui_thread_cpu_s_{}", "gui_thread_wall_s_{}"),
             ("GUI thread run-queue wait [s]", "gui_runqueue_wait_s_{}", None),
@@ -649,6 +695,12 @@ def _print_sides(r: dict[str, Any]) -> None:
             print(f"  {p:8s} {e['ms']:7.1f} ms (cpu {e['cpu_ms']:5.1f}, run-queue {e['runqueue_ms']:5.1f}, "
                   f"gc {e['gc_ms']:5.1f})  "
                   f"{e['event']:<14s} {e['receiver']:<26s} {e['slot']}")
+    for p in phases:
+        st = r.get(f"gui_busy_stretch_{p}")
+        if st and st["longest"]:
+            e = st["longest"]
+            print(f"  {p:8s} longest busy stretch {st['ms']} ms of {st['dispatches']} dispatches; the longest in it "
+                  f"{e['ms']} ms {e['event']} {e['receiver']} {e['slot']}")
     print("\nby kind: n, median / p99 / max [ms], CPU median / max [ms]")
     for p in phases:
         for k in r.get(f"gui_dispatch_kinds_{p}") or []:

@@ -52,3 +52,14 @@ def test_the_machine_floor_reports_its_chunks() -> None:
     r = machine_hiccups(0.05)
     assert r["machine_chunks"] >= 1
     assert r["machine_chunk_ms_max"] >= r["machine_chunk_ms_median"] > 0
+
+
+def test_a_busy_stretch_is_dispatches_back_to_back_until_the_meter_s_timer_is_served() -> None:
+    meter = DispatchMeter()
+    meter.close()
+    # three dispatches back to back from t = 0 to 30 ms, then one alone at 100 ms
+    meter.starts, meter.durations = [0.0, 0.010, 0.020, 0.100], [0.010, 0.010, 0.010, 0.005]
+    assert meter.longest_stretch()["ms"] == 30.0
+    assert meter.longest_stretch()["dispatches"] == 3
+    # the meter's timer served at 15 ms (inside the second one): the stretches are 0-20 and 20-30 ms
+    assert meter.longest_stretch([0.015])["ms"] == 20.0
