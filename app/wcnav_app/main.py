@@ -253,12 +253,17 @@ class MainWindow(QMainWindow):
         self.verdict = QLabel("No preview yet")
         self.verdict.setObjectName("verdict")
         self.verdict.setWordWrap(True)
+        # room for two lines from the start: a verdict (two lines in a normal window) replacing
+        # "Previewing…" then changes no height, so the map, the 3D view and the plots are not resized and
+        # repainted at the end of every preview (the bench showed a 60 ms burst there)
+        self.verdict.setMinimumHeight(2 * self.verdict.fontMetrics().lineSpacing() + 2)
         self.slider = QSlider(Qt.Orientation.Horizontal)
         self.slider.setObjectName("scrub")
         self.slider.setEnabled(False)
         self.slider.setToolTip("Scrub through the previewed run")
         self.slider.valueChanged.connect(self._on_scrub)
         self.scrub_label = QLabel("t = — s")
+        fix_label_size(self.scrub_label, "t = 888.8 s")  # scrubbing repaints the label, relays out nothing
         self.execute_btn = QPushButton("Execute")
         self.execute_btn.setStyleSheet("QPushButton:enabled { background: #2a8a3a; color: white; font-weight: bold; }")
         self.execute_btn.clicked.connect(self.execute)
