@@ -10,6 +10,7 @@ stretch it replaces.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -63,19 +64,33 @@ def grid_graph(cost: np.ndarray) -> csr_matrix:
     Every node has its 8 neighbours in the same order, so the CSR arrays are written directly: no
     coordinate list to sort and deduplicate, which cost more than the search itself on a preview's grid."""
     ny, nx = cost.shape
-    w = nx + 2
-    padded = np.full((ny + 2, w), np.inf)
+    padded = np.full((ny + 2, nx + 2), np.inf)
     padded[1:-1, 1:-1] = cost
     flat = padded.ravel()
+    nbr, indptr = _grid_topology(ny, nx)
+    weight = flat[nbr]  # in place from here: three passes over 8 values per node, no temporaries
+    weight += flat[:, None]
+    weight *= _HALF_LENGTHS
     n = flat.size
-    offsets = np.array([dr * w + dc for dr, dc, _ in _ALL_MOVES], dtype=np.int64)  # ascending: sorted rows
-    lengths = np.array([length for _, _, length in _ALL_MOVES])
-    nodes = np.arange(n, dtype=np.int64)
-    # the border's neighbours fall off the grid: clipped onto some node, at an inf cost (the border's own)
-    nbr = np.clip(nodes[:, None] + offsets[None, :], 0, n - 1)
-    weight = (0.5 * lengths)[None, :] * (flat[:, None] + flat[nbr])
-    indptr = np.arange(0, 8 * n + 1, 8, dtype=np.int64)
     return csr_matrix((weight.ravel(), nbr.ravel(), indptr), shape=(n, n))
+
+
+_HALF_LENGTHS = np.array([0.5 * length for _, _, length in _ALL_MOVES])
+
+
+@functools.lru_cache(maxsize=8)
+def _grid_topology(ny: int, nx: int) -> tuple[np.ndarray, np.ndarray]:
+    """Each padded node's 8 neighbours (n, 8) and the CSR row pointers, int32 as scipy keeps them (a
+    replan usually searches a window of the same size as the last one: built once, read-only)."""
+    w = nx + 2
+    n = (ny + 2) * w
+    offsets = np.array([dr * w + dc for dr, dc, _ in _ALL_MOVES], dtype=np.int64)  # ascending: sorted rows
+    # the border's neighbours fall off the grid: clipped onto some node, at an inf cost (the border's own)
+    nbr = np.clip(np.arange(n, dtype=np.int64)[:, None] + offsets[None, :], 0, n - 1).astype(np.int32)
+    indptr = np.arange(0, 8 * n + 1, 8, dtype=np.int32)
+    nbr.setflags(write=False)
+    indptr.setflags(write=False)
+    return nbr, indptr
 
 
 def cheapest_path(

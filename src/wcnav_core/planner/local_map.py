@@ -81,6 +81,11 @@ class LocalMap:
         self.static_occupied = np.zeros((ny, nx), dtype=bool)
         self.static_free = np.zeros((ny, nx), dtype=bool)
         self.version = 0  # bumped whenever a cell changes class (unknown / free / occupied)
+        self._mount_for: SensorParams | None = None  # what _mount_tf was built for
+        self._mount_tf = np.eye(4)
+        self._box_for: SensorParams | None = None
+        self._box_key: tuple | None = None
+        self._box = (0.0, 0.0, -1.0, -1.0)
 
     # --- geometry -------------------------------------------------------------------------------------------
     @property
@@ -179,6 +184,20 @@ class LocalMap:
         flat = np.arange((r1 - r0) * nc, dtype=np.int64)
         return flat // nc + r0, flat % nc + c0
 
+    def _mount(self, sensor: SensorParams) -> np.ndarray:
+        """``camera_to_wheelchair(sensor)``, kept while the same parameter object comes (every frame):
+        building it, or hashing the parameters to look it up, costs more than using it."""
+        if self._mount_for is not sensor:
+            self._mount_for, self._mount_tf = sensor, camera_to_wheelchair(sensor)
+        return self._mount_tf
+
+    def _floor_box(self, sensor: SensorParams, reach: float) -> tuple[float, float, float, float]:
+        key = (id(sensor), reach)
+        if self._box_key != key or self._box_for is not sensor:
+            self._box_key, self._box_for = key, sensor
+            self._box = _visible_floor_box(sensor, round(reach, 6), self.resolution)
+        return self._box
+
     # --- updates ---------------------------------------------------------------------------------------------
     def _class_window(self, r0: int, r1: int, c0: int, c1: int) -> np.ndarray:
         lo = self.log_odds[r0:r1, c0:c1]
@@ -227,7 +246,7 @@ class LocalMap:
         would otherwise look clear. Returns True when the map changed class somewhere."""
         pts = np.asarray(points, dtype=float).reshape(-1, 3)
         pts = pts[np.isfinite(pts).all(axis=1) & (pts[:, 2] < zone_top(params))]
-        mount = camera_to_wheelchair(params.sensor)
+        mount = self._mount(params.sensor)
         sensor_xy = chair_to_world(mount[None, :2, 3], pose)[0]
         reach = min(self.planner.free_range_m, params.sensor.max_range)
         hits_xy = chair_to_world(pts[:, :2], pose)
@@ -249,7 +268,7 @@ class LocalMap:
         r = self.resolution
         # only the cells around the floor patch the camera can see at all (a few times fewer than the
         # square around the sensor): its chair-frame box, turned into the world, then the square's rule
-        x0, y0, x1, y1 = _visible_floor_box(params.sensor, round(reach, 6), r)
+        x0, y0, x1, y1 = self._floor_box(params.sensor, reach)
         box = chair_to_world(np.array([[x0, y0], [x0, y1], [x1, y0], [x1, y1]]), pose)
         lo = np.maximum(box.min(axis=0), sensor_xy - reach)
         hi = np.minimum(box.max(axis=0), sensor_xy + reach)
@@ -261,7 +280,7 @@ class LocalMap:
         rng = np.hypot(d[:, 0], d[:, 1])
         near = rng <= reach
         rr, cc, centers, d, rng = rr[near], cc[near], centers[near], d[near], rng[near]
-        vis = floor_visible(centers, pose, params.sensor)
+        vis = floor_visible(centers, pose, params.sensor, self._mount(params.sensor))
         rr, cc, d, rng = rr[vis], cc[vis], d[vis], rng[vis]
         if len(hits_xy):
             # 2D shadow of the returns: per azimuth bin the nearest return; a cell is clear only in front of
@@ -310,11 +329,12 @@ def _visible_floor_box(sensor: SensorParams, reach: float, resolution: float) ->
     return (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
 
 
-def floor_visible(points_xy: np.ndarray, pose: Pose, sensor: SensorParams) -> np.ndarray:
-    """Whether the floor at each world point (N, 2) [m] lies in the camera's image and valid range."""
+def floor_visible(points_xy: np.ndarray, pose: Pose, sensor: SensorParams, mount: np.ndarray | None = None) -> np.ndarray:
+    """Whether the floor at each world point (N, 2) [m] lies in the camera's image and valid range.
+    ``mount``: ``camera_to_wheelchair(sensor)``, when the caller keeps it."""
     c, s = math.cos(pose.heading), math.sin(pose.heading)
     dx, dy = points_xy[:, 0] - pose.x, points_xy[:, 1] - pose.y
-    t = camera_to_wheelchair(sensor)
+    t = camera_to_wheelchair(sensor) if mount is None else mount
     # wheelchair -> optical, R^T (p - t), written out per axis for floor points (z = 0): a (N, 3) @ (3, 3)
     # product costs more than the nine multiply-adds
     px, py, pz = c * dx + s * dy - t[0, 3], -s * dx + c * dy - t[1, 3], -t[2, 3]
