@@ -74,6 +74,8 @@ class SimulatedKinect:
         with np.errstate(divide="ignore"):
             floor = np.where(self._dz < 0, -sensor.mount_z / self._dz, np.inf)
         self._floor = floor.astype(np.float32)
+        with np.errstate(divide="ignore"):
+            self._inv_dz = 1.0 / self._dz
         self._ray_len_max = float(np.sqrt(self._dx**2 + self._dy**2 + self._dz**2).max())
 
     @property
@@ -95,11 +97,13 @@ class SimulatedKinect:
         dy = s * self._dx + c * self._dy
         dz = self._dz
         depth = self._floor.copy()
+        with np.errstate(divide="ignore"):  # the room and every unturned box share the rays' inverses
+            inv = (1.0 / dx, 1.0 / dy, self._inv_dz)
         solids = self.world.solids_at(t)
         room = self.world.room
         walls_done = False
         if room is not None and _inside_room(room.bounds, room.height, ox, oy, oz):
-            np.minimum(depth, ray_room_interior(room.bounds, room.height, ox, oy, oz, dx, dy, dz), out=depth)
+            np.minimum(depth, ray_room_interior(room.bounds, room.height, ox, oy, oz, dx, dy, dz, inv), out=depth)
             walls_done = True
         reach = self.sensor.max_range * self._ray_len_max
         intr = self.intrinsics
@@ -131,7 +135,7 @@ class SimulatedKinect:
             else:  # straddles the camera plane: test the whole image
                 u0, u1, v0, v1 = 0, intr.width, 0, intr.height
             win = (slice(v0, v1), slice(u0, u1))
-            hit = ray_solid(solids, j, ox, oy, oz, dx[win], dy[win], dz[win])
+            hit = ray_solid(solids, j, ox, oy, oz, dx[win], dy[win], dz[win], (inv[0][win], inv[1][win], inv[2][win]))
             np.minimum(depth[win], hit, out=depth[win], casting="unsafe")
         return depth
 

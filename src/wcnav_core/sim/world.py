@@ -280,15 +280,16 @@ def ray_floor(oz, dz: np.ndarray) -> np.ndarray:
     return np.where((dz < 0) & (s >= 0), s, np.inf)
 
 
-def ray_room_interior(bounds, height: float, ox, oy, oz, dx, dy, dz) -> np.ndarray:
+def ray_room_interior(bounds, height: float, ox, oy, oz, dx, dy, dz, inv: tuple | None = None) -> np.ndarray:
     """Distance to the room's walls from inside it (the walls' inner faces; nothing above ``height``).
 
     Cheaper than four box slab tests: from inside, each axis has one exit face, the farther of the
-    two plane crossings (±inf for a ray parallel to it).
+    two plane crossings (±inf for a ray parallel to it). ``inv``: (1/dx, 1/dy, 1/dz) when the caller
+    has them.
     """
     x0, y0, x1, y1 = bounds
     with np.errstate(divide="ignore", invalid="ignore"):
-        ix, iy = 1.0 / dx, 1.0 / dy
+        ix, iy = (1.0 / dx, 1.0 / dy) if inv is None else inv[:2]
         tx = np.maximum((x0 - ox) * ix, (x1 - ox) * ix)
         ty = np.maximum((y0 - oy) * iy, (y1 - oy) * iy)
     s = np.minimum(tx, ty)
@@ -296,12 +297,13 @@ def ray_room_interior(bounds, height: float, ox, oy, oz, dx, dy, dz) -> np.ndarr
     return np.where(z <= height, s, np.inf)
 
 
-def ray_solid(solids: SolidSet, j: int, ox, oy, oz, dx, dy, dz) -> np.ndarray:
-    """Distance to solid ``j`` of ``solids`` along each ray (inf for a miss)."""
+def ray_solid(solids: SolidSet, j: int, ox, oy, oz, dx, dy, dz, inv: tuple | None = None) -> np.ndarray:
+    """Distance to solid ``j`` of ``solids`` along each ray (inf for a miss). ``inv``: (1/dx, 1/dy, 1/dz)
+    when the caller has them (an unturned box's slab test then divides nothing)."""
     kind = int(solids.kind[j])
     c = solids.center[j]
     if kind == BOX:
-        return ray_box(ox - c[0], oy - c[1], oz - c[2], dx, dy, dz, solids.half[j], float(solids.yaw[j]))
+        return ray_box(ox - c[0], oy - c[1], oz - c[2], dx, dy, dz, solids.half[j], float(solids.yaw[j]), inv)
     if kind == CYLINDER:
         return ray_cylinder(
             ox - c[0], oy - c[1], oz - c[2], dx, dy, dz, float(solids.radius[j]), float(solids.half[j, 2])
@@ -314,18 +316,21 @@ def _interval_hit(lo, hi) -> np.ndarray:
     return np.where((lo <= hi) & (hi >= 0), np.maximum(lo, 0.0), np.inf)
 
 
-def ray_box(ox, oy, oz, dx, dy, dz, half: np.ndarray, yaw: float) -> np.ndarray:
-    """Slab test for a box centred at the origin with half extents ``half``, turned by ``yaw`` [rad]."""
+def ray_box(ox, oy, oz, dx, dy, dz, half: np.ndarray, yaw: float, inv: tuple | None = None) -> np.ndarray:
+    """Slab test for a box centred at the origin with half extents ``half``, turned by ``yaw`` [rad].
+    ``inv``: (1/dx, 1/dy, 1/dz) when the caller has them (used for an unturned box)."""
     if yaw != 0.0:
         c, s = math.cos(yaw), math.sin(yaw)
         ox, oy = c * ox + s * oy, -s * ox + c * oy
         dx, dy = c * dx + s * dy, -s * dx + c * dy
+        inv = None
     lo = hi = None
     with np.errstate(divide="ignore", invalid="ignore"):
-        for o, d, h in ((ox, dx, half[0]), (oy, dy, half[1]), (oz, dz, half[2])):
-            inv = 1.0 / d
-            t1 = (-h - o) * inv
-            t2 = (h - o) * inv
+        if inv is None:
+            inv = (1.0 / dx, 1.0 / dy, 1.0 / dz)
+        for o, i_d, h in ((ox, inv[0], half[0]), (oy, inv[1], half[1]), (oz, inv[2], half[2])):
+            t1 = (-h - o) * i_d
+            t2 = (h - o) * i_d
             a, b = np.minimum(t1, t2), np.maximum(t1, t2)
             lo = a if lo is None else np.maximum(lo, a)
             hi = b if hi is None else np.minimum(hi, b)
