@@ -60,6 +60,10 @@ def _as_solidset(solids: SolidSet | tuple[Obstacle, ...] | list[Obstacle]) -> So
     return solids if isinstance(solids, SolidSet) else SolidSet.from_obstacles(tuple(solids))
 
 
+_CORNER_SX = np.array([[1.0, 1.0, -1.0, -1.0]])  # a rectangle's four corners, (+-1, +-1)
+_CORNER_SY = np.array([[1.0, -1.0, 1.0, -1.0]])
+
+
 def _pair_distances(
     kind: np.ndarray,
     lx: np.ndarray,
@@ -104,18 +108,19 @@ def _pair_distances(
             & (np.abs(c * bx + s * by) <= hx + ac * hl + as_ * hw)
             & (np.abs(-s * bx + c * by) <= hy + as_ * hl + ac * hw)
         )
-        # Disjoint convex polygons: the closest pair has a vertex of one of them.
-        best = np.full(bx.shape, np.inf)
-        for sx, sy in ((1, 1), (1, -1), (-1, 1), (-1, -1)):
-            # the box's corner in the body frame, to the body rectangle
-            px = bx + c * sx * hx - s * sy * hy
-            py = by + s * sx * hx + c * sy * hy
-            best = np.minimum(best, np.hypot(np.maximum(np.abs(px) - hl, 0.0), np.maximum(np.abs(py) - hw, 0.0)))
-            # the body's corner in the box frame, to the box rectangle
-            ux, uy = sx * hl - bx, sy * hw - by
-            qx = c * ux + s * uy
-            qy = -s * ux + c * uy
-            best = np.minimum(best, np.hypot(np.maximum(np.abs(qx) - hx, 0.0), np.maximum(np.abs(qy) - hy, 0.0)))
+        # Disjoint convex polygons: the closest pair has a vertex of one of them. The four corners as a
+        # second axis (P, 4): one pass per formula instead of one per corner.
+        c2, s2, bx2, by2 = c[:, None], s[:, None], bx[:, None], by[:, None]
+        hx2, hy2 = hx[:, None], hy[:, None]
+        # the box's corners in the body frame, to the body rectangle
+        px = bx2 + c2 * _CORNER_SX * hx2 - s2 * _CORNER_SY * hy2
+        py = by2 + s2 * _CORNER_SX * hx2 + c2 * _CORNER_SY * hy2
+        best = np.hypot(np.maximum(np.abs(px) - hl, 0.0), np.maximum(np.abs(py) - hw, 0.0)).min(axis=1)
+        # the body's corners in the box frame, to the box rectangle
+        ux, uy = _CORNER_SX * hl - bx2, _CORNER_SY * hw - by2
+        qx = c2 * ux + s2 * uy
+        qy = -s2 * ux + c2 * uy
+        best = np.minimum(best, np.hypot(np.maximum(np.abs(qx) - hx2, 0.0), np.maximum(np.abs(qy) - hy2, 0.0)).min(axis=1))
         d_xy = np.where(overlap, 0.0, best)
         out[box] = np.hypot(d_xy, gap_z[box])
     return out
