@@ -44,7 +44,7 @@ from .models import IDLE, LATCHED, RUNNING, Preview, SessionModel, Telemetry
 from .panels import QtParamsPanel, QtSourcesPanel, QtTargetPanel, fix_label_size
 from .plots import QtPlots
 from .settings import AppSettings
-from .workers import ExecutionWorker, PreviewWorker
+from .workers import ExecutionWorker, PreviewWorker, warm_up
 
 log = logging.getLogger(__name__)
 DEFAULT_SCENARIO = "paper-static"
@@ -237,6 +237,7 @@ class MainWindow(QMainWindow):
         # exists already is collected first, or freezing would keep it for good.
         gc.collect()
         gc.freeze()
+        warm_up()  # the child processes' fork server, in the background (once per process)
 
     # --- construction helpers -----------------------------------------------------------------
     def _build_controls(self) -> QHBoxLayout:

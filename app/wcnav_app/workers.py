@@ -39,6 +39,22 @@ def mp_context() -> Any:
         return _CTX
 
 
+def warm_up() -> None:
+    """Start the fork server now, from a background thread: its interpreter start and the imports it
+    preloads (about a second of CPU) then run while the operator sets up, instead of competing with the
+    GUI during the first preview (which then waited ~0.5 s for the server to answer)."""
+    def start() -> None:
+        try:
+            from multiprocessing import forkserver
+
+            mp_context()  # the preload list is set before the server starts
+            forkserver.ensure_running()
+        except Exception:  # the first preview starts it then, as before
+            pass
+
+    threading.Thread(target=start, name="wcnav-forkserver-warm-up", daemon=True).start()
+
+
 class Mailbox:
     """A one-slot, thread-safe box: ``put`` replaces, ``take`` empties. Holds the latest value only."""
 

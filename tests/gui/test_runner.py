@@ -91,3 +91,25 @@ def test_the_execution_child_keeps_the_gui_s_priority(world_file: Path) -> None:
         stop.set()
         proc.join(30)
         parent.close()
+
+
+def test_warm_up_starts_the_fork_server_in_the_background() -> None:
+    """MainWindow calls warm_up(): the children's fork server starts at once, before any preview (in a
+    fresh interpreter, so no earlier test has started it)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import time\n"
+        "from multiprocessing import forkserver\n"
+        "from wcnav_app.workers import warm_up\n"
+        "assert forkserver._forkserver._forkserver_pid is None\n"
+        "warm_up()\n"
+        "t_end = time.monotonic() + 60\n"
+        "while forkserver._forkserver._forkserver_pid is None and time.monotonic() < t_end:\n"
+        "    time.sleep(0.01)\n"
+        "print('started' if forkserver._forkserver._forkserver_pid else 'not started')\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "started"
