@@ -190,3 +190,18 @@ def test_paper_scenes_render() -> None:
 def test_bad_size_is_refused() -> None:
     with pytest.raises(ValueError, match="at least 2x2"):
         SimulatedKinect(world_of(), QUIET, 1, 1)
+
+
+def test_the_noise_draws_are_standard_normal() -> None:
+    """The Box-Muller draws behind the depth noise: mean 0, sd 1, normal by a KS test (seeded), finite,
+    and the same for the same seed."""
+    from scipy import stats
+
+    from wcnav_core.sim.kinect import standard_normal_f32
+
+    x = standard_normal_f32(np.random.default_rng(1), (301, 333))
+    assert x.shape == (301, 333) and x.dtype == np.float32 and np.isfinite(x).all()
+    assert abs(float(x.mean())) < 0.01 and abs(float(x.std()) - 1.0) < 0.01
+    assert stats.kstest(x.ravel(), "norm").pvalue > 0.01
+    assert abs(float(np.mean(np.abs(x) > 2.0)) - 2 * stats.norm.sf(2.0)) < 0.002  # the tails too
+    assert np.array_equal(x, standard_normal_f32(np.random.default_rng(1), (301, 333)))

@@ -145,7 +145,7 @@ class SimulatedKinect:
         sensor = self.sensor
         if sensor.noise:
             edges = _near_depth_edges(depth)
-            noise = self.rng.standard_normal(depth.shape, dtype=np.float32)
+            noise = standard_normal_f32(self.rng, depth.shape)
             with np.errstate(invalid="ignore"):  # no-hit pixels (inf) end up inf or NaN: invalid either way
                 sigma = depth - np.float32(0.4)  # σ(z) = 0.0012 + 0.0019 (z - 0.4)², in place
                 sigma *= sigma
@@ -162,6 +162,24 @@ class SimulatedKinect:
         frame = DepthFrame(depth, float(t), self.intrinsics, self._seq)
         self._seq += 1
         return frame
+
+
+def standard_normal_f32(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
+    """N(0, 1) draws (float32) by the Box-Muller transform of uniform draws: exact in distribution
+    (to float32's resolution: tails cut beyond 5.8 sigma), and on this machine about twice as fast as
+    ``Generator.standard_normal(dtype=float32)``, which was a fifth of a preview frame's rendering."""
+    n = int(np.prod(shape))
+    half = (n + 1) // 2
+    u = rng.random(2 * half, dtype=np.float32)
+    r = np.log1p(-u[:half])  # 1 - u lies in (0, 1]: a finite logarithm
+    r *= np.float32(-2.0)
+    np.sqrt(r, out=r)
+    a = u[half:]
+    a *= np.float32(2.0 * math.pi)
+    out = np.empty(2 * half, dtype=np.float32)
+    np.multiply(r, np.cos(a), out=out[:half])
+    np.multiply(r, np.sin(a), out=out[half:])
+    return out[:n].reshape(shape)
 
 
 def _near_depth_edges(depth: np.ndarray) -> np.ndarray:
