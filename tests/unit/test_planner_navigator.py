@@ -257,7 +257,7 @@ def test_standing_before_unseen_floor_it_backs_off_over_its_trail_then_drives_on
     assert max(speeds[first_back + len(backing):]) > 0.1  # the band seen, it drives on
 
 
-def test_map_cells_guard_only_where_the_memory_holds_nothing_and_no_moving_track_passed() -> None:
+def test_map_cells_guard_only_where_the_memory_holds_nothing_and_no_walking_track_passed() -> None:
     from wcnav_core.types import Track
 
     nav = PlanningNavigator(PARAMS)
@@ -274,10 +274,18 @@ def test_map_cells_guard_only_where_the_memory_holds_nothing_and_no_moving_track
 
     assert guarded(None) == {0, 1, 2}
     assert guarded(np.array([[0.82, 0.52]])) == {1, 2}  # a remembered point there: the memory's exact one guards
-    # a person walking by left the third cell behind
-    track = Track(0, (-0.3, 0.6, 0.8), (0.4, 0.0, 0.0), (0.4, 0.4, 1.6))
-    walker = Observation(points=np.array([[-0.3, 0.6, 0.8]]), stamp=0.1, tracks=(track,), labels=np.array([0]))
-    nav._note_moving(walker, pose, 0.1)
+    # a still obstacle whose centroid jumped (a speed, but it went nowhere) leaves its cell guarding
+    jump = Track(1, (-0.3, 0.6, 0.8), (0.9, 0.0, 0.0), (0.4, 0.4, 1.6))
+    for k in range(5):
+        nav._note_moving(Observation(points=np.array([[-0.3, 0.6, 0.8]]), stamp=0.1 * k, tracks=(jump,),
+                                     labels=np.array([0])), pose, 0.1 * k)
+    assert guarded(np.array([[0.82, 0.52]])) == {1, 2}
+    # a person walking by (from 1 m away) left the third cell behind
+    for k in range(11):
+        x = -1.3 + 0.1 * k
+        track = Track(0, (x, 0.6, 0.8), (0.4, 0.0, 0.0), (0.4, 0.4, 1.6))
+        walker = Observation(points=np.array([[x, 0.6, 0.8]]), stamp=1.0 + 0.1 * k, tracks=(track,), labels=np.array([0]))
+        nav._note_moving(walker, pose, 1.0 + 0.1 * k)
     assert guarded(np.array([[0.82, 0.52]])) == {1}
 
 

@@ -63,6 +63,7 @@ def _pack_cells(i: np.ndarray, j: np.ndarray) -> np.ndarray:
     return (np.asarray(i, dtype=np.int64) + _CELL_OFF) * (2 * _CELL_OFF) + (np.asarray(j, dtype=np.int64) + _CELL_OFF)
 
 
+_TRAIL_MIN_TRAVEL_M = 0.75  # how far [m] a track must have gone before its cells count as a walker's trail
 _GUARD_MARGIN_M = 0.3  # how far [m] the chair may move before the guard cells are searched again
 
 
@@ -121,6 +122,7 @@ class PlanningNavigator:
         self._backing: tuple[float, Pose] | None = None  # since when and from where the back-off runs
         self._moving_cells: dict[int, float] = {}  # packed world cell (_pack_cells) -> when a moving track last hit it [s]
         self._moving_version = 0  # bumped whenever _moving_cells changes
+        self._track_start: dict[int, tuple[float, float, float]] = {}  # track id -> world (x, y) first seen, last seen [s]
         self._guard_memo: tuple | None = None  # (key, x, y, exclude, world points) of the last guard-cell search
 
     # --- the Navigator interface ---------------------------------------------------------------------------
@@ -154,6 +156,7 @@ class PlanningNavigator:
         self._poses.clear()
         self._moving_cells.clear()
         self._moving_version += 1
+        self._track_start.clear()
         self.inner.rearm()
 
     def _reset_recovery(self) -> None:
@@ -353,10 +356,22 @@ class PlanningNavigator:
             del self._moving_cells[key]
         if stale:
             self._moving_version += 1
+        for tid in [k for k, (_, _, seen_t) in self._track_start.items() if t - seen_t > keep_s]:
+            del self._track_start[tid]
         labels = observation.labels
         if labels is None or not observation.tracks or len(labels) != len(observation.points):
             return
-        speed = np.array([math.hypot(tr.velocity[0], tr.velocity[1]) for tr in observation.tracks])
+        # A track counts as walking only once its centroid has gone _TRAIL_MIN_TRAVEL_M from where it was
+        # first seen: the centroid of a big box coming into view as the chair turns, or of two poles merged
+        # into one cluster, jumps and gives a still obstacle a speed for a moment, and its cells must
+        # keep guarding (random world 49: a box's cells left out so, its corner was hit by a turn on the spot)
+        speed = np.zeros(len(observation.tracks))
+        for k, tr in enumerate(observation.tracks):
+            wx, wy = chair_to_world(np.array([tr.centroid[:2]], dtype=float), pose)[0]
+            x0, y0, _ = self._track_start.get(tr.track_id, (wx, wy, t))
+            self._track_start[tr.track_id] = (x0, y0, t)
+            if math.hypot(wx - x0, wy - y0) >= _TRAIL_MIN_TRAVEL_M:
+                speed[k] = math.hypot(tr.velocity[0], tr.velocity[1])
         lab = np.asarray(labels)
         moving = (lab >= 0) & (lab < len(speed))
         moving[moving] = speed[lab[moving]] > speed_ms
