@@ -264,7 +264,7 @@ def test_map_cells_guard_only_where_the_memory_holds_nothing_and_no_walking_trac
     pose = Pose(0.0, 0.0, 0.0)
     nav.step(Observation.empty(0.0), pose, (4.0, 0.0), 0.0)
     lm = nav.local_map
-    cells = np.array([[0.8, 0.55], [0.8, -0.55], [-0.3, 0.6]])  # three occupied cells near the chair
+    cells = np.array([[0.8, 0.55], [0.8, -0.55], [-0.3, 0.6], [-1.2, 0.6]])  # four occupied cells near the chair
     r, c = lm.cell_of(cells)
     lm.log_odds[r, c] = lm.planner.l_max
 
@@ -272,15 +272,16 @@ def test_map_cells_guard_only_where_the_memory_holds_nothing_and_no_walking_trac
         pts = nav._map_points_near(pose, 1.5, exclude)
         return {i for i, (x, y) in enumerate(cells) if np.any(np.hypot(pts[:, 0] - x, pts[:, 1] - y) < 0.08)}
 
-    assert guarded(None) == {0, 1, 2}
-    assert guarded(np.array([[0.82, 0.52]])) == {1, 2}  # a remembered point there: the memory's exact one guards
+    assert guarded(None) == {0, 1, 2, 3}
+    assert guarded(np.array([[0.82, 0.52]])) == {1, 2, 3}  # a remembered point there: the memory's exact one guards
     # a still obstacle whose centroid jumped (a speed, but it went nowhere) leaves its cell guarding
     jump = Track(1, (-0.3, 0.6, 0.8), (0.9, 0.0, 0.0), (0.4, 0.4, 1.6))
     for k in range(5):
         nav._note_moving(Observation(points=np.array([[-0.3, 0.6, 0.8]]), stamp=0.1 * k, tracks=(jump,),
                                      labels=np.array([0])), pose, 0.1 * k)
-    assert guarded(np.array([[0.82, 0.52]])) == {1, 2}
-    # a person walking by (from 1 m away) left the third cell behind
+    assert guarded(np.array([[0.82, 0.52]])) == {1, 2, 3}
+    # a person walking by (from 1 m away) left the third and the fourth cell behind: the fourth where it was
+    # first seen, before it had gone far enough to count as walking
     for k in range(11):
         x = -1.3 + 0.1 * k
         track = Track(0, (x, 0.6, 0.8), (0.4, 0.0, 0.0), (0.4, 0.4, 1.6))

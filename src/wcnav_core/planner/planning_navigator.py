@@ -64,6 +64,7 @@ def _pack_cells(i: np.ndarray, j: np.ndarray) -> np.ndarray:
 
 
 _TRAIL_MIN_TRAVEL_M = 0.75  # how far [m] a track must have gone before its cells count as a walker's trail
+_PENDING_CELLS_MAX = 20_000  # cells kept aside per track before it counts as walking (a bound on memory)
 _GUARD_MARGIN_M = 0.3  # how far [m] the chair may move before the guard cells are searched again
 
 
@@ -123,6 +124,7 @@ class PlanningNavigator:
         self._moving_cells: dict[int, float] = {}  # packed world cell (_pack_cells) -> when a moving track last hit it [s]
         self._moving_version = 0  # bumped whenever _moving_cells changes
         self._track_start: dict[int, tuple[float, float, float]] = {}  # track id -> world (x, y) first seen, last seen [s]
+        self._track_cells: dict[int, set[int]] = {}  # track id -> cells hit while it had a speed, not yet walking
         self._guard_memo: tuple | None = None  # (key, x, y, exclude, world points) of the last guard-cell search
 
     # --- the Navigator interface ---------------------------------------------------------------------------
@@ -157,6 +159,7 @@ class PlanningNavigator:
         self._moving_cells.clear()
         self._moving_version += 1
         self._track_start.clear()
+        self._track_cells.clear()
         self.inner.rearm()
 
     def _reset_recovery(self) -> None:
@@ -358,20 +361,23 @@ class PlanningNavigator:
             self._moving_version += 1
         for tid in [k for k, (_, _, seen_t) in self._track_start.items() if t - seen_t > keep_s]:
             del self._track_start[tid]
+            self._track_cells.pop(tid, None)
         labels = observation.labels
         if labels is None or not observation.tracks or len(labels) != len(observation.points):
             return
         # A track counts as walking only once its centroid has gone _TRAIL_MIN_TRAVEL_M from where it was
         # first seen: the centroid of a big box coming into view as the chair turns, or of two poles merged
         # into one cluster, jumps and gives a still obstacle a speed for a moment, and its cells must
-        # keep guarding (random world 49: a box's cells left out so, its corner was hit by a turn on the spot)
-        speed = np.zeros(len(observation.tracks))
+        # keep guarding (random world 49: a box's cells left out so, its corner was hit by a turn on the spot).
+        # Until then the cells its points hit while it had a speed are kept aside; a walker's are then
+        # all its trail, from where it started (or they would stand in the map where it was first seen)
+        speed = np.array([math.hypot(tr.velocity[0], tr.velocity[1]) for tr in observation.tracks])
+        walking = np.zeros(len(observation.tracks), dtype=bool)
         for k, tr in enumerate(observation.tracks):
             wx, wy = chair_to_world(np.array([tr.centroid[:2]], dtype=float), pose)[0]
             x0, y0, _ = self._track_start.get(tr.track_id, (wx, wy, t))
             self._track_start[tr.track_id] = (x0, y0, t)
-            if math.hypot(wx - x0, wy - y0) >= _TRAIL_MIN_TRAVEL_M:
-                speed[k] = math.hypot(tr.velocity[0], tr.velocity[1])
+            walking[k] = math.hypot(wx - x0, wy - y0) >= _TRAIL_MIN_TRAVEL_M
         lab = np.asarray(labels)
         moving = (lab >= 0) & (lab < len(speed))
         moving[moving] = speed[lab[moving]] > speed_ms
@@ -379,9 +385,23 @@ class PlanningNavigator:
             return
         xy = chair_to_world(np.asarray(observation.points, dtype=float)[moving, :2], pose)
         keys = np.floor(xy / lm.resolution).astype(np.int64)
-        cells = np.unique(_pack_cells(keys[:, 0], keys[:, 1]))
-        self._moving_cells.update(dict.fromkeys((cells[:, None] + _PACKED_NEIGHBOURS[None, :]).ravel().tolist(), t))
-        self._moving_version += 1
+        packed = _pack_cells(keys[:, 0], keys[:, 1])
+        mov_lab = lab[moving]
+        trail: list[int] = []
+        for k in np.unique(mov_lab).tolist():
+            tid = observation.tracks[k].track_id
+            cells = np.unique(packed[mov_lab == k])
+            around = (cells[:, None] + _PACKED_NEIGHBOURS[None, :]).ravel().tolist()
+            if walking[k]:
+                trail.extend(self._track_cells.pop(tid, ()))
+                trail.extend(around)
+            else:
+                pending = self._track_cells.setdefault(tid, set())
+                if len(pending) < _PENDING_CELLS_MAX:
+                    pending.update(around)
+        if trail:
+            self._moving_cells.update(dict.fromkeys(trail, t))
+            self._moving_version += 1
 
     def _map_points_near(self, pose: Pose, reach: float, exclude_xy: np.ndarray | None = None) -> np.ndarray:
         """The local map's occupied cells around the chair as body-frame points (their corners and centres):
@@ -512,9 +532,10 @@ class PlanningNavigator:
         if len(pts) < 2:
             return False
         r = hard_radius(self.params, self.planner)
-        # the cells near a segment depend only on its end cells: they are kept until the route or the grid
-        # changes (the chair's own cell changes every few ticks), so a check is one lookup of the map's cells
-        key = (tuple(self._route), lm.origin, lm.shape, r)
+        # the cells near a segment depend only on its end cells and the grid: they are kept until the grid
+        # changes (a replan keeps most of the route's cells, the chair's own cell changes every few ticks),
+        # so a check is one lookup of the map's cells
+        key = (lm.origin, lm.shape, r)
         if key != self._swath_key or len(self._swaths) > 512:
             self._swath_key, self._swaths = key, {}
         rows, cols = lm.cell_of(np.array(pts))

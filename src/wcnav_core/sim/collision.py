@@ -292,13 +292,21 @@ def swept_collision_and_clearance(
     return _sweep(pose_a, pose_b, world, t_a, t_b, wc, step_m, with_clearance=True)
 
 
+def sweep_travel(pose_a: Pose, pose_b: Pose, world: World, t_a: float, t_b: float, wc: WheelchairParams) -> float:
+    """How far [m] any point of the body, plus any point of an obstacle, can move while the body goes from
+    ``pose_a`` to ``pose_b`` (interpolated in x, y, heading) between t_a and t_b [s]: no body-to-solid
+    distance changes by more than this."""
+    dth = math.remainder(pose_b.heading - pose_a.heading, 2.0 * math.pi)
+    travel = math.hypot(pose_b.x - pose_a.x, pose_b.y - pose_a.y) + abs(dth) * circumscribed_radius(wc)
+    return travel + world.max_obstacle_speed * abs(t_b - t_a)
+
+
 def _sweep(
     pose_a: Pose, pose_b: Pose, world: World, t_a: float, t_b: float, wc: WheelchairParams, step_m: float,
     *, with_clearance: bool,
 ) -> tuple[float | None, float]:
     dth = math.remainder(pose_b.heading - pose_a.heading, 2.0 * math.pi)
-    travel = math.hypot(pose_b.x - pose_a.x, pose_b.y - pose_a.y) + abs(dth) * circumscribed_radius(wc)
-    travel += world.max_obstacle_speed * abs(t_b - t_a)
+    travel = sweep_travel(pose_a, pose_b, world, t_a, t_b, wc)
     n = max(1, math.ceil(travel / step_m))
 
     def poses_at(f: np.ndarray) -> tuple[np.ndarray, ...]:

@@ -18,7 +18,7 @@ from ..config import Params
 from ..kinematics import dead_reckon, limit_wheel_speeds
 from ..scenario import Scenario
 from ..types import DepthFrame, Observation, Pose, WheelCommand
-from .collision import swept_collision_and_clearance
+from .collision import sweep_travel, swept_collision_and_clearance
 from .kinect import SimulatedKinect
 from .result import Sample, SimResult
 from .world import World
@@ -92,6 +92,7 @@ class SimSession:
         self.result = SimResult(scenario.name)
         self._last_route: list[tuple[float, float]] | None = None
         self.finished = False
+        self._clear_bound = -math.inf  # a lower bound [m] of the body's clearance now (see step)
 
     @property
     def duration_s(self) -> float:
@@ -164,7 +165,16 @@ class SimSession:
 
         new_pose = dead_reckon(self.pose, applied[0], applied[1], wc.wheelbase, self.dt)
         self.result.path_length_m += math.hypot(new_pose.x - self.pose.x, new_pose.y - self.pose.y)
-        hit_t, clear_m = swept_collision_and_clearance(self.pose, new_pose, self.world, self.t, self.t + self.dt, wc)
+        # The clearance changes by no more than the tick's travel: while the last measured one, less all the
+        # travel since, stays above the run's minimum (and so above 0), the body touched nothing and the
+        # minimum is unchanged, and nothing need be measured (the figures are the same as measuring each tick)
+        travel = sweep_travel(self.pose, new_pose, self.world, self.t, self.t + self.dt, wc)
+        if self._clear_bound - travel > max(self.result.min_clearance_m, 0.0) and math.isfinite(self._clear_bound):
+            self._clear_bound -= travel
+            hit_t, clear_m = None, math.inf
+        else:
+            hit_t, clear_m = swept_collision_and_clearance(self.pose, new_pose, self.world, self.t, self.t + self.dt, wc)
+            self._clear_bound = clear_m
         self.wheels = applied
         self.tick += 1
         if hit_t is not None:
