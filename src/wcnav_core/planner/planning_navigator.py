@@ -68,13 +68,6 @@ _PENDING_CELLS_MAX = 20_000  # cells kept aside per track before it counts as wa
 _GUARD_MARGIN_M = 0.3  # how far [m] the chair may move before the guard cells are searched again
 
 
-def _same_points(a: np.ndarray | None, b: np.ndarray | None) -> bool:
-    if a is None or b is None:
-        return a is None and b is None
-    b = np.asarray(b).reshape(-1, 2)
-    return a.shape == b.shape and bool(np.array_equal(a, b))
-
-
 _PACKED_NEIGHBOURS = _NEIGHBOURS[:, 0] * (2 * _CELL_OFF) + _NEIGHBOURS[:, 1]  # key of cell (i+di, j+dj) - key of (i, j)
 
 
@@ -125,7 +118,7 @@ class PlanningNavigator:
         self._moving_version = 0  # bumped whenever _moving_cells changes
         self._track_start: dict[int, tuple[float, float, float]] = {}  # track id -> world (x, y) first seen, last seen [s]
         self._track_cells: dict[int, set[int]] = {}  # track id -> cells hit while it had a speed, not yet walking
-        self._guard_memo: tuple | None = None  # (key, x, y, exclude, world points) of the last guard-cell search
+        self._guard_memo: tuple | None = None  # (key, x, y, rows, cols, world points, window) of the last search
 
     # --- the Navigator interface ---------------------------------------------------------------------------
     @property
@@ -411,53 +404,56 @@ class PlanningNavigator:
         lm = self.local_map
         if lm is None:
             return np.zeros((0, 3))
-        # The cells' world points change only with the map, the remembered points and the trail: between two
-        # frames (every other control tick) they are found again only when the chair has left the area they
-        # were found for (reach + _GUARD_MARGIN_M around where it was). A cell within reach of the chair lies
-        # in that area, so the points kept below, and their order, are the same as from a fresh search.
+        # The occupied cells (less a walker's trail) change only with the map and the trail: they are found
+        # again when either changes or the chair has left the area they were found for (reach +
+        # _GUARD_MARGIN_M around where it was). What the memory holds changes every tick (points expire),
+        # so that exclusion is applied on each call. A cell within reach of the chair lies in the area, so
+        # the points kept below, and their order, are those of a search of the cells within reach alone.
         key = (lm.version, lm.origin, lm.shape, reach, self._moving_version, exclude_xy is None)
         memo = self._guard_memo
         if memo is None or memo[0] != key or abs(pose.x - memo[1]) > _GUARD_MARGIN_M \
-                or abs(pose.y - memo[2]) > _GUARD_MARGIN_M or not _same_points(memo[3], exclude_xy):
-            kept = None if exclude_xy is None else np.array(exclude_xy, dtype=float).reshape(-1, 2)
-            memo = (key, pose.x, pose.y, kept, self._guard_cells_xy(pose, reach + _GUARD_MARGIN_M, kept))
+                or abs(pose.y - memo[2]) > _GUARD_MARGIN_M:
+            memo = (key, pose.x, pose.y, *self._guard_cells(pose, reach + _GUARD_MARGIN_M, exclude_xy is not None))
             self._guard_memo = memo
-        xy = memo[4]
-        if not len(xy):
+        rows, cols, xy, window = memo[3], memo[4], memo[5], memo[6]
+        if not len(rows):
             return np.zeros((0, 3))
+        if exclude_xy is not None and len(exclude_xy):
+            # a cell holding a remembered point, or next to one, is left out: the held cells marked in the
+            # window one cell larger all round (a point just outside still rules out its neighbour inside)
+            r0, r1, c0, c1 = window
+            h, w = r1 - r0, c1 - c0
+            er, ec = lm.cell_of(exclude_xy)
+            er, ec = er - r0, ec - c0
+            held = np.zeros((h + 2, w + 2), dtype=bool)
+            inside = (er >= -1) & (er <= h) & (ec >= -1) & (ec <= w)
+            held[er[inside] + 1, ec[inside] + 1] = True
+            near = np.zeros((h, w), dtype=bool)
+            for dr, dc in _NEIGHBOURS.tolist():
+                near |= held[1 + dr : 1 + dr + h, 1 + dc : 1 + dc + w]
+            free_of_memory = ~near[rows, cols]
+            xy = xy[np.tile(free_of_memory, 5)]
         c, s = math.cos(pose.heading), math.sin(pose.heading)
         dx, dy = xy[:, 0] - pose.x, xy[:, 1] - pose.y
         keep = np.hypot(dx, dy) <= reach
         z = np.full(int(keep.sum()), 0.5 * min(zone_top(self.params), self.params.wheelchair.height))
         return np.stack([(c * dx + s * dy)[keep], (-s * dx + c * dy)[keep], z], -1)
 
-    def _guard_cells_xy(self, pose: Pose, reach: float, exclude_xy: np.ndarray | None) -> np.ndarray:
-        """World (x, y) [m] of the centres and corners of the guarding cells (see :meth:`_map_points_near`)
-        in the square of half side ``reach`` around the chair, cell by cell in row-major order, centres
-        first, then each corner."""
+    def _guard_cells(self, pose: Pose, reach: float, skip_trail: bool
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[int, int, int, int]]:
+        """The occupied cells in the square of half side ``reach`` [m] around the chair, less a walker's
+        trail when ``skip_trail``: (rows, cols) relative to the window, row-major; the world (x, y) [m] of
+        their centres, then of each corner (5 blocks of len(rows)); the window (r0, r1, c0, c1)."""
         lm = self.local_map
         assert lm is not None
         rows, cols = lm.cell_of(np.array([[pose.x - reach, pose.y - reach], [pose.x + reach, pose.y + reach]]))
-        r0, r1 = max(rows[0], 0), min(rows[1] + 1, lm.shape[0])
-        c0, c1 = max(cols[0], 0), min(cols[1] + 1, lm.shape[1])
+        r0, r1 = max(int(rows[0]), 0), min(int(rows[1]) + 1, lm.shape[0])
+        c0, c1 = max(int(cols[0]), 0), min(int(cols[1]) + 1, lm.shape[1])
+        none = np.zeros(0, np.int64)
         if r0 >= r1 or c0 >= c1:
-            return np.zeros((0, 2))
+            return none, none, np.zeros((0, 2)), (0, 0, 0, 0)
         occ = lm.occupied_window(r0, r1, c0, c1)
-        if exclude_xy is not None and len(exclude_xy) and occ.any():
-            er, ec = lm.cell_of(exclude_xy)
-            er, ec = er - r0, ec - c0
-            # the cells holding a remembered point, in a window one cell larger all round (a point just
-            # outside still rules out its neighbour inside), then each cell with its 8 neighbours: nine
-            # shifted views of that window
-            h, w = occ.shape
-            held = np.zeros((h + 2, w + 2), dtype=bool)
-            inside = (er >= -1) & (er <= h) & (ec >= -1) & (ec <= w)
-            held[er[inside] + 1, ec[inside] + 1] = True
-            near = np.zeros_like(occ)
-            for dr, dc in _NEIGHBOURS.tolist():
-                near |= held[1 + dr : 1 + dr + h, 1 + dc : 1 + dc + w]
-            occ = occ & ~near
-        if exclude_xy is not None and self._moving_cells and occ.any():
+        if skip_trail and self._moving_cells and occ.any():
             # cells a moving track hit are not solid either (see _note_moving)
             oi, oj = round(lm.origin[0] / lm.resolution), round(lm.origin[1] / lm.resolution)
             rr, cc = np.nonzero(occ)
@@ -465,11 +461,10 @@ class PlanningNavigator:
             trail = np.fromiter((k in self._moving_cells for k in keys), dtype=bool, count=len(keys))
             occ[rr[trail], cc[trail]] = False
         orr, occ_c = np.nonzero(occ)
-        if not len(orr):
-            return np.zeros((0, 2))
         centers = lm.cell_center(orr + r0, occ_c + c0)
         h = lm.resolution / 2
-        return np.concatenate([centers + np.array(o) for o in ((0, 0), (-h, -h), (-h, h), (h, -h), (h, h))])
+        xy = np.concatenate([centers + np.array(o) for o in ((0, 0), (-h, -h), (-h, h), (h, -h), (h, h))])
+        return orr, occ_c, xy, (r0, r1, c0, c1)
 
     def _set_target(self, target: tuple[float, float], pose: Pose) -> None:
         self._target = target
