@@ -118,7 +118,7 @@ class PlanningNavigator:
         self._moving_version = 0  # bumped whenever _moving_cells changes
         self._track_start: dict[int, tuple[float, float, float]] = {}  # track id -> world (x, y) first seen, last seen [s]
         self._track_cells: dict[int, set[int]] = {}  # track id -> cells hit while it had a speed, not yet walking
-        self._guard_memo: tuple | None = None  # (key, x, y, rows, cols, world points, window) of the last search
+        self._guard_memo: tuple | None = None  # (key, x, y, rows, cols, points, window, occupancy, map version)
 
     # --- the Navigator interface ---------------------------------------------------------------------------
     @property
@@ -409,11 +409,19 @@ class PlanningNavigator:
         # _GUARD_MARGIN_M around where it was). What the memory holds changes every tick (points expire),
         # so that exclusion is applied on each call. A cell within reach of the chair lies in the area, so
         # the points kept below, and their order, are those of a search of the cells within reach alone.
-        key = (lm.version, lm.origin, lm.shape, reach, self._moving_version, exclude_xy is None)
+        # (A new frame changes the map somewhere nearly every time, mostly far off: the memo's window is
+        # compared cell by cell then, not found again.)
+        key = (lm.origin, lm.shape, reach, self._moving_version, exclude_xy is None)
         memo = self._guard_memo
-        if memo is None or memo[0] != key or abs(pose.x - memo[1]) > _GUARD_MARGIN_M \
+        if memo is not None and memo[0] == key and memo[8] != lm.version:
+            r0, r1, c0, c1 = memo[6]
+            if np.array_equal(lm.occupied_window(r0, r1, c0, c1), memo[7]):
+                memo = (*memo[:8], lm.version)
+                self._guard_memo = memo
+        if memo is None or memo[0] != key or memo[8] != lm.version or abs(pose.x - memo[1]) > _GUARD_MARGIN_M \
                 or abs(pose.y - memo[2]) > _GUARD_MARGIN_M:
-            memo = (key, pose.x, pose.y, *self._guard_cells(pose, reach + _GUARD_MARGIN_M, exclude_xy is not None))
+            memo = (key, pose.x, pose.y, *self._guard_cells(pose, reach + _GUARD_MARGIN_M, exclude_xy is not None),
+                    lm.version)
             self._guard_memo = memo
         rows, cols, xy, window = memo[3], memo[4], memo[5], memo[6]
         if not len(rows):
@@ -440,10 +448,11 @@ class PlanningNavigator:
         return np.stack([(c * dx + s * dy)[keep], (-s * dx + c * dy)[keep], z], -1)
 
     def _guard_cells(self, pose: Pose, reach: float, skip_trail: bool
-                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[int, int, int, int]]:
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[int, int, int, int], np.ndarray]:
         """The occupied cells in the square of half side ``reach`` [m] around the chair, less a walker's
         trail when ``skip_trail``: (rows, cols) relative to the window, row-major; the world (x, y) [m] of
-        their centres, then of each corner (5 blocks of len(rows)); the window (r0, r1, c0, c1)."""
+        their centres, then of each corner (5 blocks of len(rows)); the window (r0, r1, c0, c1); the
+        window's occupancy (before the trail is taken out)."""
         lm = self.local_map
         assert lm is not None
         rows, cols = lm.cell_of(np.array([[pose.x - reach, pose.y - reach], [pose.x + reach, pose.y + reach]]))
@@ -451,8 +460,9 @@ class PlanningNavigator:
         c0, c1 = max(int(cols[0]), 0), min(int(cols[1]) + 1, lm.shape[1])
         none = np.zeros(0, np.int64)
         if r0 >= r1 or c0 >= c1:
-            return none, none, np.zeros((0, 2)), (0, 0, 0, 0)
+            return none, none, np.zeros((0, 2)), (0, 0, 0, 0), np.zeros((0, 0), dtype=bool)
         occ = lm.occupied_window(r0, r1, c0, c1)
+        seen_occ = occ.copy()
         if skip_trail and self._moving_cells and occ.any():
             # cells a moving track hit are not solid either (see _note_moving)
             oi, oj = round(lm.origin[0] / lm.resolution), round(lm.origin[1] / lm.resolution)
@@ -464,7 +474,7 @@ class PlanningNavigator:
         centers = lm.cell_center(orr + r0, occ_c + c0)
         h = lm.resolution / 2
         xy = np.concatenate([centers + np.array(o) for o in ((0, 0), (-h, -h), (-h, h), (h, -h), (h, h))])
-        return orr, occ_c, xy, (r0, r1, c0, c1)
+        return orr, occ_c, xy, (r0, r1, c0, c1), seen_occ
 
     def _set_target(self, target: tuple[float, float], pose: Pose) -> None:
         self._target = target
