@@ -543,8 +543,9 @@ class PlanningNavigator:
         key = (lm.origin, lm.shape, r)
         if key != self._swath_key or len(self._swaths) > 512:
             self._swath_key, self._swaths = key, {}
-        rows, cols = lm.cell_of(np.array(pts))
-        cells = [(int(a), int(b)) for a, b in zip(rows, cols)]
+        # (the arithmetic of LocalMap.cell_of, in Python for these few points)
+        ox, oy, res = lm.origin[0], lm.origin[1], lm.resolution
+        cells = [(math.floor((y - oy) / res), math.floor((x - ox) / res)) for x, y in pts]
         # between two frames the map is the same: the answer changes only when the chair enters a new cell
         # or passes a waypoint
         check = (lm.version, tuple(cells), key)
@@ -580,7 +581,7 @@ class PlanningNavigator:
         if len(self._route) < 2:
             return list(self._route)
         d = [math.hypot(x - pose.x, y - pose.y) for x, y in self._route]
-        i = int(np.argmin(d))
+        i = d.index(min(d))  # the first of the nearest, as argmin: no array for a few points
         return list(self._route[i + 1 :]) if i + 1 < len(self._route) else [self._route[-1]]
 
     def _plan(self, pose: Pose, target: tuple[float, float], t: float) -> None:

@@ -107,29 +107,30 @@ class SimulatedKinect:
             walls_done = True
         reach = self.sensor.max_range * self._ray_len_max
         intr = self.intrinsics
-        corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
-        rot_t = rot.T
-        for j in range(len(solids)):
-            if walls_done and solids.is_wall[j]:
-                continue
-            centre = solids.center[j]
-            if np.linalg.norm(centre - origin) - solids.bounding_radius[j] > reach:
-                continue  # beyond range
-            # the solid's bounding box (turned with a box's yaw) in the optical frame
-            cy_, sy_ = math.cos(solids.yaw[j]), math.sin(solids.yaw[j])
-            local = corners * solids.half[j]
-            world_pts = centre + np.column_stack(
-                (cy_ * local[:, 0] - sy_ * local[:, 1], sy_ * local[:, 0] + cy_ * local[:, 1], local[:, 2])
-            )
-            cam_pts = (world_pts - origin) @ rot_t.T
-            z = cam_pts[:, 2]
-            if np.all(z <= 0.0):
+        # every solid's bounding box (turned with a box's yaw) in the optical frame, all at once
+        todo = np.flatnonzero(~solids.is_wall) if walls_done else np.arange(len(solids))
+        centre = solids.center[todo]
+        todo = todo[np.linalg.norm(centre - origin, axis=1) - solids.bounding_radius[todo] <= reach]  # in range
+        if not todo.size:
+            return depth
+        local = _BOX_CORNERS[None, :, :] * solids.half[todo][:, None, :]  # (M, 8, 3)
+        cy_, sy_ = np.cos(solids.yaw[todo])[:, None], np.sin(solids.yaw[todo])[:, None]
+        world_pts = solids.center[todo][:, None, :] + np.stack(
+            (cy_ * local[..., 0] - sy_ * local[..., 1], sy_ * local[..., 0] + cy_ * local[..., 1], local[..., 2]), -1)
+        cam_pts = (world_pts - origin) @ rot
+        z = cam_pts[..., 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = intr.fx * cam_pts[..., 0] / z + intr.cx
+            v = intr.fy * cam_pts[..., 1] / z + intr.cy
+        behind = np.all(z <= 0.0, axis=1)
+        ahead = np.all(z > 1e-3, axis=1)
+        umin, umax, vmin, vmax = u.min(axis=1), u.max(axis=1), v.min(axis=1), v.max(axis=1)
+        for k, j in enumerate(todo.tolist()):
+            if behind[k]:
                 continue  # behind the camera
-            if np.all(z > 1e-3):
-                u = intr.fx * cam_pts[:, 0] / z + intr.cx
-                v = intr.fy * cam_pts[:, 1] / z + intr.cy
-                u0, u1 = max(math.floor(u.min()), 0), min(math.ceil(u.max()) + 1, intr.width)
-                v0, v1 = max(math.floor(v.min()), 0), min(math.ceil(v.max()) + 1, intr.height)
+            if ahead[k]:
+                u0, u1 = max(math.floor(umin[k]), 0), min(math.ceil(umax[k]) + 1, intr.width)
+                v0, v1 = max(math.floor(vmin[k]), 0), min(math.ceil(vmax[k]) + 1, intr.height)
                 if u0 >= u1 or v0 >= v1:
                     continue  # outside the field of view
             else:  # straddles the camera plane: test the whole image
@@ -162,6 +163,9 @@ class SimulatedKinect:
         frame = DepthFrame(depth, float(t), self.intrinsics, self._seq)
         self._seq += 1
         return frame
+
+
+_BOX_CORNERS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
 
 
 def standard_normal_f32(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
