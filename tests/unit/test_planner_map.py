@@ -134,3 +134,21 @@ def test_with_no_returns_every_cell_whose_floor_the_camera_sees_is_seen_free(hea
     keep = (np.hypot(*(centers - sensor_xy).T) <= reach) & floor_visible(centers, pose, PARAMS.sensor)
     assert len(rows) > 100
     assert set(zip(rows.tolist(), cols.tolist())) == set(zip(rr[keep].tolist(), cc[keep].tolist()))
+
+
+def test_the_floor_seen_under_a_still_suspended_obstacle_does_not_clear_it() -> None:
+    """A still box with its underside at 0.6 m: its cells stay occupied when later frames see only the floor
+    beneath it; a still obstacle standing on the floor (hit low too), or points not marked still, are
+    forgotten as before."""
+    box = wall_points(2.0, -0.2, 0.2, z0=0.6, z1=1.0)
+    m = new_map()
+    m.integrate(box, ORIGIN, PARAMS, still=np.ones(len(box), dtype=bool))
+    for _ in range(20):
+        m.integrate(np.zeros((0, 3)), ORIGIN, PARAMS, still=np.zeros(0, dtype=bool))
+    assert m.state_at(2.01, 0.0) == OCCUPIED
+    for pts, still in ((wall_points(2.0, -0.2, 0.2), True), (box, False)):
+        m = new_map()
+        m.integrate(pts, ORIGIN, PARAMS, still=np.full(len(pts), still))
+        for _ in range(20):
+            m.integrate(np.zeros((0, 3)), ORIGIN, PARAMS, still=np.zeros(0, dtype=bool))
+        assert m.state_at(2.01, 0.0) == FREE

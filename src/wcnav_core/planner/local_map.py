@@ -33,6 +33,7 @@ OCCUPIED = 2
 
 _MAX_CELLS_PER_SIDE = 4000  # 400 m at 0.1 m: beyond this the map stops growing (points outside are ignored)
 _GROW_CHUNK_M = 4.0  # grow by at least this much so a drive does not reallocate every frame
+_LOW_HIT_Z = 0.25  # [m] a hit below this height shows the obstacle stands on the floor: its floor seen means it went
 _AZIMUTH_BIN_RAD = math.radians(1.0)  # 6 cm wide at 3.5 m: finer than a table leg's shadow needs
 
 
@@ -80,6 +81,13 @@ class LocalMap:
         # A floor plan's cells: always occupied / known free (sensing adds to them, see floorplan.py).
         self.static_occupied = np.zeros((ny, nx), dtype=bool)
         self.static_free = np.zeros((ny, nx), dtype=bool)
+        # Cells a still obstacle's points hit, and cells any point hit low (below _LOW_HIT_Z). A cell hit by a
+        # still obstacle but never low is one whose floor the camera may see beneath the obstacle (a suspended
+        # box, or anything seen only from near, its lower part below the view): seeing that floor does not
+        # clear it (random world 1088: cells under a box with its underside at 0.6 m were cleared so, the DVZ
+        # memory had forgotten the box, and the chair grazed its edge)
+        self.still_hit = np.zeros((ny, nx), dtype=bool)
+        self.low_hit = np.zeros((ny, nx), dtype=bool)
         self.version = 0  # bumped whenever a cell changes class (unknown / free / occupied)
         self._mount_for: SensorParams | None = None  # what _mount_tf was built for
         self._mount_tf = np.eye(4)
@@ -138,6 +146,8 @@ class LocalMap:
         self.seen = np.pad(self.seen, pad)
         self.static_occupied = np.pad(self.static_occupied, pad)
         self.static_free = np.pad(self.static_free, pad)
+        self.still_hit = np.pad(self.still_hit, pad)
+        self.low_hit = np.pad(self.low_hit, pad)
         self.origin = (self.origin[0] - left * r, self.origin[1] - down * r)
 
     # --- classes ---------------------------------------------------------------------------------------------
@@ -238,14 +248,19 @@ class LocalMap:
             self.version += 1
         return changed
 
-    def integrate(self, points: np.ndarray, pose: Pose, params: Params, remembered_xy: np.ndarray | None = None) -> bool:
+    def integrate(self, points: np.ndarray, pose: Pose, params: Params, remembered_xy: np.ndarray | None = None,
+                  still: np.ndarray | None = None) -> bool:
         """Add one observation: obstacle points (N, 3) in the wheelchair frame [m], seen from ``pose`` (the
         chair's pose when the frame was taken). ``remembered_xy`` (M, 2): world positions [m] of obstacle
         points the DVZ's short memory still holds (below the zone top); they count as hits too, because the
         camera cannot see what is nearer than its 0.5 m minimum range, and its floor beyond such a thing
-        would otherwise look clear. Returns True when the map changed class somewhere."""
+        would otherwise look clear. ``still`` (N,) bool: which points belong to still obstacles (not a walking
+        track); a cell such a point hits is not cleared by its floor seen later unless some point also hit
+        it low (see ``still_hit``). Returns True when the map changed class somewhere."""
         pts = np.asarray(points, dtype=float).reshape(-1, 3)
-        pts = pts[np.isfinite(pts).all(axis=1) & (pts[:, 2] < zone_top(params))]
+        ok = np.isfinite(pts).all(axis=1) & (pts[:, 2] < zone_top(params))
+        still_pts = None if still is None else np.asarray(still, dtype=bool).reshape(-1)[ok]
+        pts = pts[ok]
         mount = self._mount(params.sensor)
         sensor_xy = chair_to_world(mount[None, :2, 3], pose)[0]
         reach = min(self.planner.free_range_m, params.sensor.max_range)
@@ -257,8 +272,18 @@ class LocalMap:
         self.ensure_covers(box[:, 0].min(), box[:, 1].min(), box[:, 0].max(), box[:, 1].max())
         hr, hc = self.cell_of(hits_xy)
         keep = self.inside(hr, hc)
+        n = len(pts)  # the frame's own points come first in hits_xy, the remembered ones after
+        own_r, own_c, own_in = hr[:n], hc[:n], keep[:n]
+        low = own_in & (pts[:, 2] < _LOW_HIT_Z)
+        self.low_hit[own_r[low], own_c[low]] = True
+        if still_pts is not None:
+            mark = own_in & still_pts
+            self.still_hit[own_r[mark], own_c[mark]] = True
         hr, hc = hr[keep], hc[keep]
         fr, fc = self._seen_floor_cells(hits_xy[keep], sensor_xy, pose, params, reach)
+        if len(fr):
+            clearable = ~(self.still_hit[fr, fc] & ~self.low_hit[fr, fc])
+            fr, fc = fr[clearable], fc[clearable]
         return self.update_cells((hr, hc), (fr, fc))
 
     def _seen_floor_cells(

@@ -180,8 +180,10 @@ class PlanningNavigator:
         if observation is not None and not observation.blind and observation.stamp != self._last_frame_stamp:
             if math.isfinite(observation.stamp):
                 frame_pose = self._pose_at(observation.stamp, pose)
-                self.local_map.integrate(observation.points, frame_pose, self.params, remembered)
-                self._note_moving(observation, frame_pose, t)
+                walking = self._walking_tracks(observation, frame_pose, t)
+                self.local_map.integrate(observation.points, frame_pose, self.params, remembered,
+                                         still=self._still_points(observation, walking))
+                self._note_moving(observation, frame_pose, t, walking=walking)
                 self._last_frame_stamp = observation.stamp
                 integrated = True
         # only a frame changes the map, and a plan starts from the chair's cells: the footprint is cleared
@@ -339,11 +341,47 @@ class PlanningNavigator:
         parts.append(self._map_points_near(pose, circumscribed_radius(self.params.wheelchair) + 0.5))
         return np.concatenate(parts)
 
+    def _walking_tracks(self, observation: Observation, pose: Pose, t: float, keep_s: float = 30.0) -> np.ndarray:
+        """Which of the observation's tracks count as walking (bool per track): a track counts only once its
+        centroid has gone _TRAIL_MIN_TRAVEL_M from where it was first seen. The centroid of a big box coming
+        into view as the chair turns, or of two poles merged into one cluster, jumps and gives a still
+        obstacle a speed for a moment (random world 49: a box's cells, taken for a trail, were left out of
+        the guard, and a turn on the spot swung the body's side into its corner)."""
+        for tid in [k for k, (_, _, seen_t) in self._track_start.items() if t - seen_t > keep_s]:
+            del self._track_start[tid]
+            self._track_cells.pop(tid, None)
+        walking = np.zeros(len(observation.tracks), dtype=bool)
+        for k, tr in enumerate(observation.tracks):
+            wx, wy = chair_to_world(np.array([tr.centroid[:2]], dtype=float), pose)[0]
+            x0, y0, _ = self._track_start.get(tr.track_id, (wx, wy, t))
+            self._track_start[tr.track_id] = (x0, y0, t)
+            walking[k] = math.hypot(wx - x0, wy - y0) >= _TRAIL_MIN_TRAVEL_M
+        return walking
+
+    @staticmethod
+    def _still_points(observation: Observation, walking: np.ndarray, speed_ms: float = 0.15) -> np.ndarray:
+        """Which of the observation's points belong to still obstacles: not a track walking faster than
+        ``speed_ms``."""
+        n = len(observation.points)
+        labels = observation.labels
+        if labels is None or not observation.tracks or len(labels) != n:
+            return np.ones(n, dtype=bool)
+        speed = np.array([math.hypot(tr.velocity[0], tr.velocity[1]) for tr in observation.tracks])
+        moving = walking & (speed > speed_ms)
+        lab = np.asarray(labels)
+        ok = (lab >= 0) & (lab < len(moving))
+        still = np.ones(n, dtype=bool)
+        still[ok] = ~moving[lab[ok]]
+        return still
+
     def _note_moving(self, observation: Observation, pose: Pose, t: float, speed_ms: float = 0.15,
-                     keep_s: float = 30.0) -> None:
-        """Remember the map cells (and their neighbours) that points of tracks moving faster than
-        ``speed_ms`` hit in this frame, for ``keep_s``: a walking person leaves occupied cells behind in the
-        map where the camera no longer looks, and those must not guard the chair's footprint as if solid."""
+                     keep_s: float = 30.0, walking: np.ndarray | None = None) -> None:
+        """Remember the map cells (and their neighbours) that points of walking tracks (``walking``, from
+        :meth:`_walking_tracks`, found here when not given) moving faster than ``speed_ms`` hit in this frame,
+        for ``keep_s``: a walking person leaves occupied cells behind in the map where the camera no longer
+        looks, and those must not guard the chair's footprint as if solid. Until a track counts as walking,
+        the cells its points hit while it had a speed are kept aside; a walker's are then all its trail,
+        from where it started (or they would stand in the map where it was first seen)."""
         lm = self.local_map
         if lm is None:
             return
@@ -352,25 +390,12 @@ class PlanningNavigator:
             del self._moving_cells[key]
         if stale:
             self._moving_version += 1
-        for tid in [k for k, (_, _, seen_t) in self._track_start.items() if t - seen_t > keep_s]:
-            del self._track_start[tid]
-            self._track_cells.pop(tid, None)
+        if walking is None:
+            walking = self._walking_tracks(observation, pose, t, keep_s)
         labels = observation.labels
         if labels is None or not observation.tracks or len(labels) != len(observation.points):
             return
-        # A track counts as walking only once its centroid has gone _TRAIL_MIN_TRAVEL_M from where it was
-        # first seen: the centroid of a big box coming into view as the chair turns, or of two poles merged
-        # into one cluster, jumps and gives a still obstacle a speed for a moment, and its cells must
-        # keep guarding (random world 49: a box's cells left out so, its corner was hit by a turn on the spot).
-        # Until then the cells its points hit while it had a speed are kept aside; a walker's are then
-        # all its trail, from where it started (or they would stand in the map where it was first seen)
         speed = np.array([math.hypot(tr.velocity[0], tr.velocity[1]) for tr in observation.tracks])
-        walking = np.zeros(len(observation.tracks), dtype=bool)
-        for k, tr in enumerate(observation.tracks):
-            wx, wy = chair_to_world(np.array([tr.centroid[:2]], dtype=float), pose)[0]
-            x0, y0, _ = self._track_start.get(tr.track_id, (wx, wy, t))
-            self._track_start[tr.track_id] = (x0, y0, t)
-            walking[k] = math.hypot(wx - x0, wy - y0) >= _TRAIL_MIN_TRAVEL_M
         lab = np.asarray(labels)
         moving = (lab >= 0) & (lab < len(speed))
         moving[moving] = speed[lab[moving]] > speed_ms
@@ -395,6 +420,12 @@ class PlanningNavigator:
         if trail:
             self._moving_cells.update(dict.fromkeys(trail, t))
             self._moving_version += 1
+            # a walker's trail is no still obstacle: its floor seen again clears it (LocalMap.still_hit)
+            packed_trail = np.unique(np.array(trail, dtype=np.int64))
+            ci = packed_trail // (2 * _CELL_OFF) - _CELL_OFF - round(lm.origin[0] / lm.resolution)
+            ri = packed_trail % (2 * _CELL_OFF) - _CELL_OFF - round(lm.origin[1] / lm.resolution)
+            inside = lm.inside(ri, ci)
+            lm.still_hit[ri[inside], ci[inside]] = False
 
     def _map_points_near(self, pose: Pose, reach: float, exclude_xy: np.ndarray | None = None) -> np.ndarray:
         """The local map's occupied cells around the chair as body-frame points (their corners and centres):
