@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from scipy import ndimage
@@ -66,6 +66,20 @@ def _pack_cells(i: np.ndarray, j: np.ndarray) -> np.ndarray:
 _TRAIL_MIN_TRAVEL_M = 0.75  # how far [m] a track must have gone before its cells count as a walker's trail
 _PENDING_CELLS_MAX = 20_000  # cells kept aside per track before it counts as walking (a bound on memory)
 _GUARD_MARGIN_M = 0.3  # how far [m] the chair may move before the guard cells are searched again
+
+
+class _GuardCells(NamedTuple):
+    """One search of the guard's occupied cells (see PlanningNavigator._map_points_near)."""
+
+    key: tuple  # (map origin, map shape, reach, trail version, no exclusion) it was made for
+    x: float  # [m] where the chair was
+    y: float
+    rows: np.ndarray  # the cells, relative to the window, row-major
+    cols: np.ndarray
+    xy: np.ndarray  # (5 K, 2) world centres, then each corner, of the K cells [m]
+    window: tuple[int, int, int, int]  # (r0, r1, c0, c1) of the map
+    occupancy: np.ndarray  # the window's occupancy then
+    version: int  # the map version it was last found valid for
 
 
 _PACKED_NEIGHBOURS = _NEIGHBOURS[:, 0] * (2 * _CELL_OFF) + _NEIGHBOURS[:, 1]  # key of cell (i+di, j+dj) - key of (i, j)
@@ -118,7 +132,7 @@ class PlanningNavigator:
         self._moving_version = 0  # bumped whenever _moving_cells changes
         self._track_start: dict[int, tuple[float, float, float]] = {}  # track id -> world (x, y) first seen, last seen [s]
         self._track_cells: dict[int, set[int]] = {}  # track id -> cells hit while it had a speed, not yet walking
-        self._guard_memo: tuple | None = None  # (key, x, y, rows, cols, points, window, occupancy, map version)
+        self._guard_memo: _GuardCells | None = None  # the last guard-cell search (_map_points_near)
 
     # --- the Navigator interface ---------------------------------------------------------------------------
     @property
@@ -444,17 +458,16 @@ class PlanningNavigator:
         # compared cell by cell then, not found again.)
         key = (lm.origin, lm.shape, reach, self._moving_version, exclude_xy is None)
         memo = self._guard_memo
-        if memo is not None and memo[0] == key and memo[8] != lm.version:
-            r0, r1, c0, c1 = memo[6]
-            if np.array_equal(lm.occupied_window(r0, r1, c0, c1), memo[7]):
-                memo = (*memo[:8], lm.version)
-                self._guard_memo = memo
-        if memo is None or memo[0] != key or memo[8] != lm.version or abs(pose.x - memo[1]) > _GUARD_MARGIN_M \
-                or abs(pose.y - memo[2]) > _GUARD_MARGIN_M:
-            memo = (key, pose.x, pose.y, *self._guard_cells(pose, reach + _GUARD_MARGIN_M, exclude_xy is not None),
-                    lm.version)
-            self._guard_memo = memo
-        rows, cols, xy, window = memo[3], memo[4], memo[5], memo[6]
+        if memo is not None and memo.key == key and memo.version != lm.version:
+            r0, r1, c0, c1 = memo.window
+            if np.array_equal(lm.occupied_window(r0, r1, c0, c1), memo.occupancy):
+                memo = self._guard_memo = memo._replace(version=lm.version)
+        if memo is None or memo.key != key or memo.version != lm.version or abs(pose.x - memo.x) > _GUARD_MARGIN_M \
+                or abs(pose.y - memo.y) > _GUARD_MARGIN_M:
+            memo = self._guard_memo = _GuardCells(
+                key, pose.x, pose.y, *self._guard_cells(pose, reach + _GUARD_MARGIN_M, exclude_xy is not None),
+                lm.version)
+        rows, cols, xy, window = memo.rows, memo.cols, memo.xy, memo.window
         if not len(rows):
             return np.zeros((0, 3))
         if exclude_xy is not None and len(exclude_xy):
