@@ -169,7 +169,17 @@ class WheelchairParams(_Section):
         1.0, "m/s", "Largest wheel speed ever commanded", lo=0.0, hi=HARD_MAX_WHEEL_SPEED, lo_open=True
     )
     max_accel: float = param(0.8, "m/s²", "Largest wheel acceleration", lo=0.0, hi=5.0, lo_open=True)
-    max_decel: float = param(1.2, "m/s²", "Braking deceleration (the simulator brakes at this rate)", lo=0.0, hi=8.0, lo_open=True)
+    max_decel: float = param(1.2, "m/s²", "Largest commanded wheel deceleration (the limiter's braking rate)", lo=0.0, hi=8.0, lo_open=True)
+    # The safety gate's model of the real chair (measured by `wcnav commission`): every command is rolled
+    # forward held for the latency, then braked at stop_decel to a standstill. Defaults are conservative:
+    # a chair that brakes harder or answers sooner than this is safe under them; one that does worse is not.
+    latency_s: float = param(0.1, "s", "Delay from a command sent to the wheels answering it (drive link and motor controller)", lo=0.0, hi=1.0)
+    stop_decel: float = param(0.8, "m/s²", "Measured stopping deceleration of the chair from cruise to standstill", lo=0.05, hi=8.0)
+    # The simulated chair's own response (not the gate's model): a first-order lag on each wheel, braking at
+    # max_decel. The gate is tested against this chair, which it does not define.
+    motor_lag_s: float = param(0.05, "s", "Time constant of the simulated chair's wheel-speed response", lo=0.0, hi=1.0)
+    commissioned: bool = param(False, "", "Whether latency_s and stop_decel were measured on this chair (wcnav commission)")
+    commissioned_on: str = param("", "", "Date of the commissioning run (YYYY-MM-DD), written by wcnav commission")
 
     def _check(self) -> None:
         if self.axle_from_rear > self.length:
