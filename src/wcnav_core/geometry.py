@@ -10,8 +10,8 @@ import math
 
 import numpy as np
 
-from .config import SensorParams
-from .types import Intrinsics
+from .config import Params, SensorParams, WheelchairParams
+from .types import Intrinsics, Pose
 
 # optical (x right, y down, z forward) -> body-aligned (x forward, y left, z up)
 _OPTICAL_TO_BODY = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
@@ -49,3 +49,40 @@ def pixel_rays(intr: Intrinsics) -> np.ndarray:
     rays[..., 1] = v[:, None]
     rays[..., 2] = 1.0
     return rays
+
+
+# --- the body (DESIGN.md, "The wheelchair body"): one copy for the gate, the planner, the simulator ----------
+
+
+def body_corners_local(wc: WheelchairParams, grow: float = 0.0) -> np.ndarray:
+    """The body box's footprint corners (4, 2) in the wheelchair frame [m], grown by ``grow`` on every side:
+    front-left, rear-left, rear-right, front-right."""
+    f, r, hw = wc.front + grow, wc.axle_from_rear + grow, 0.5 * wc.width + grow
+    return np.array([[f, hw], [-r, hw], [-r, -hw], [f, -hw]])
+
+
+def body_corners(pose: Pose, wc: WheelchairParams, grow: float = 0.0) -> np.ndarray:
+    """The body's footprint corners (4, 2) in the world at ``pose`` [m], in the order of
+    :func:`body_corners_local`."""
+    c, s = math.cos(pose.heading), math.sin(pose.heading)
+    local = body_corners_local(wc, grow)
+    return local @ np.array([[c, s], [-s, c]]) + np.array([pose.x, pose.y])
+
+
+def inscribed_radius(wc: WheelchairParams) -> float:
+    """Radius of the largest disc about the axle midpoint that the body always covers [m]."""
+    return min(0.5 * wc.width, wc.axle_from_rear, wc.front)
+
+
+def circumscribed_radius(wc: WheelchairParams) -> float:
+    """Radius of the smallest disc about the axle midpoint holding the body: turning on the spot sweeps it [m]."""
+    return math.hypot(max(wc.front, wc.axle_from_rear), 0.5 * wc.width)
+
+
+def zone_top(params: Params) -> float:
+    """Top of the security zone [m] (DVZ.md §7): ``dvz.zone_height``, by default the body height + 0.05, and
+    never below the body's height (a zone lower than the body would let the planner drop points that the
+    body can still hit)."""
+    zh = params.dvz.zone_height
+    top = float(zh) if zh is not None else params.wheelchair.height + 0.05
+    return max(top, params.wheelchair.height)

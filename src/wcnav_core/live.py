@@ -13,14 +13,15 @@ sensor                     no valid frame for ``sensor_timeout_s`` (or the sourc
                            ended, or failed)
 drive link                 the link latched a fault (silent for ``link_timeout_s``,     3
                            garbled, port gone, non-zero board status)
-controller                 ``step_fn`` raised, or returned a non-finite command          3
+controller                 the controller raised, latched a fault, or proposed NaN       3
 operator                   Ctrl-C / SIGTERM (``request_stop``)                         130/143
 =========================  =========================================================  =====
 
-A fault latches until ``rearm()``. A stop command (zero speed, or a ``Mode.STOP`` command from
-the navigator) is sent at once and never rate-limited; every other command is limited to the
-speed and acceleration limits (``kinematics.limit_wheel_speeds``) before it reaches the link,
-and NaN never does.
+A fault latches until ``rearm()``. What reaches the link is what the controller's safety gate sent
+(``control/gate.py``: the one limiter and the one holder of the last command); a bare step function
+is wrapped in a gate of its own (``FunctionController``). A stop is sent at once and never
+rate-limited, and NaN never reaches the link. When the run ends is the run monitor's call
+(``run_monitor.py``): the same rulebook as the simulator's.
 """
 
 from __future__ import annotations
@@ -38,10 +39,12 @@ from typing import Any, TextIO
 import numpy as np
 
 from .config import Params
+from .control.contract import Controller, FunctionController, StepResult, StepStatus
 from .drive.base import DriveError, DriveLink, drive_names, is_real_drive, open_drive
-from .kinematics import limit_wheel_speeds, wrap_angle
+from .kinematics import wrap_angle
 from .perception.tracking import chair_to_world
 from .record import Recorder, RecordingError
+from .run_monitor import RunEnd, RunMonitor
 from .sensors.base import (
     FrameSource,
     NoDeviceError,
@@ -134,12 +137,14 @@ def _takes_pose(fn: Callable[..., Any]) -> bool:
 class LiveLoop:
     """Runs the navigator on a live (or replayed, or simulated) sensor and a drive link.
 
-    ``step_fn(observation, pose, target, t) -> WheelCommand`` is ``Navigator.step``-like;
-    ``observe_fn(frame[, pose]) -> Observation`` is perception (``Perception.fast``). With no
-    ``observe_fn`` the observation is empty (a test controller that ignores it).
+    ``step_fn`` is the controller: a :class:`Controller` (``step(...) -> StepResult``, ``fault``,
+    ``rearm``), or a bare function ``(observation, pose, target, t) -> WheelCommand`` that is wrapped in
+    a :class:`FunctionController` (its own gate). ``observe_fn(frame[, pose]) -> Observation`` is
+    perception (``Perception.fast``). With no ``observe_fn`` the observation is empty (a test
+    controller that ignores it).
     """
 
-    def __init__(self, source: FrameSource, drive: DriveLink, step_fn: StepFn | None = None,
+    def __init__(self, source: FrameSource, drive: DriveLink, step_fn: Controller | StepFn | None = None,
                  params: Params | None = None, recorder: Recorder | None = None, *,
                  observe_fn: ObserveFn | None = None, target: tuple[float, float] | None = None,
                  duration_s: float | None = None, origin: Pose | None = None, startup_timeout_s: float = 3.0,
@@ -153,7 +158,9 @@ class LiveLoop:
             origin = source.start_pose  # the simulated Kinect's world frame
         self.source = source
         self.drive = drive
-        self.step_fn = step_fn
+        self.controller: Controller = step_fn if isinstance(step_fn, Controller) else FunctionController(step_fn, params)
+        self.monitor: RunMonitor | None = None
+        self._last_result: StepResult | None = None
         self.observe_fn = observe_fn
         self.target = target
         self.duration_s = duration_s
@@ -195,7 +202,6 @@ class LiveLoop:
         self._t0 = 0.0
         self._ticks = 0
         self._first_fault = 0
-        self._blocked_since: float | None = None
         self._last_cmd = WheelCommand.stop()
         self._frame_times: list[float] = []
 
@@ -256,9 +262,8 @@ class LiveLoop:
     def rearm(self) -> None:
         """The operator's Re-arm: clear the latched fault (raises DriveError if the link cannot work)."""
         self.drive.rearm()
-        rearm_controller = getattr(self._controller(), "rearm", None)
-        if callable(rearm_controller):
-            rearm_controller()
+        self.controller.rearm()
+        self._last_result = None
         self._fault = None
         self._stop_request = None
         self._sent = (0.0, 0.0)
@@ -308,7 +313,7 @@ class LiveLoop:
                 # minimum range sees that too. While the navigator says so (it then never drives on), it has
                 # the say, for at most blocked_timeout_s - but only while some pixels stay valid: none valid
                 # for sensor_timeout_s is a stale sensor (DESIGN.md, Safety rules), as is a frame gap.
-                near = bool(getattr(self._controller(), "too_near_to_see", False))
+                near = self._last_result is not None and self._last_result.info.too_near
                 grace = self.params.supervisor.blocked_timeout_s + self.sensor_timeout_s
                 some = last_any is not None and now - last_any <= self.sensor_timeout_s
                 if near and some and last_valid is not None and now - last_valid <= grace:
@@ -379,7 +384,9 @@ class LiveLoop:
         self._t0 = self.clock()
         self._ticks = 0
         self._first_fault = len(self.faults)
-        self._blocked_since = None
+        self._last_result = None
+        if self.target is not None:
+            self.monitor = RunMonitor(self.params, self.target, self.tolerance_m, self.duration_s)
         self._begun, self._waited = True, False
         if self.recorder is not None and self.target is not None:
             self.recorder.event(self._t0, f"run: target {self.target[0]:.3f},{self.target[1]:.3f}")
@@ -461,46 +468,37 @@ class LiveLoop:
         pose = self.pose()
         if self.recorder is not None:
             self.recorder.pose(now, pose)
-        if math.hypot(target[0] - pose.x, target[1] - pose.y) <= self.tolerance_m:
-            self._send_stop("target reached", now)
-            return "reached", ""
-        if self.duration_s is not None and t >= self.duration_s:
-            self._send_stop("duration ended", now)
-            return "duration", ""
         obs = self._observation(pose, now)
         try:
-            cmd = self.step_fn(obs, pose, target, t)
-            if not isinstance(cmd, WheelCommand):
-                raise TypeError(f"step_fn returned {type(cmd).__name__}, not a WheelCommand")
+            res = self.controller.step(obs, pose, target, t)
+            if not isinstance(res, StepResult):
+                raise TypeError(f"the controller returned {type(res).__name__}, not a StepResult")
         except Exception as e:
             reason = f"controller error: {type(e).__name__}: {e}"
             self._stop("controller", reason, now)
             return "fault", reason
-        nav_fault = self._navigator_fault()
-        if nav_fault:
-            reason = f"controller fault: {nav_fault}"
+        self._last_result = res
+        cmd = res.command
+        if res.status == StepStatus.FAULT or not cmd.is_finite():
+            why = res.info.fault or res.info.reason or f"non-finite command ({cmd.v_left}, {cmd.v_right})"
+            reason = f"controller fault: {why}"
             self._stop("controller", reason, now)
             return "fault", reason
-        if not cmd.is_finite():
-            reason = f"controller error: non-finite command ({cmd.v_left}, {cmd.v_right})"
-            self._stop("controller", reason, now)
-            return "fault", reason
+        assert self.monitor is not None
+        verdict = self.monitor.update(t, pose, res)
+        if verdict is not None:
+            words = {RunEnd.REACHED: "target reached", RunEnd.TIME_LIMIT: "duration ended"}.get(verdict.end, verdict.reason)
+            self._send_stop(words, now)
+            outcome = {RunEnd.REACHED: "reached", RunEnd.TIME_LIMIT: "duration", RunEnd.NO_ROUTE: "no_route",
+                       RunEnd.BLOCKED: "blocked", RunEnd.FAULT: "fault"}[verdict.end]
+            return outcome, verdict.reason
         self._last_cmd = cmd
         self._ticks += 1
         if cmd.mode == Mode.STOP or cmd.is_stop:
             self._send_stop(cmd.reason or "navigator stop", now, cmd)
-            if "no route" in cmd.reason or "no_route" in cmd.reason:
-                return "no_route", cmd.reason
-            self._blocked_since = now if self._blocked_since is None else self._blocked_since
-            if now - self._blocked_since > self.params.supervisor.blocked_timeout_s:
-                return "blocked", f"blocked for {now - self._blocked_since:.1f} s" + (
-                    f" ({cmd.reason})" if cmd.reason else "")
             return "", ""
-        self._blocked_since = None
-        w = self.params.wheelchair
-        vl, vr = limit_wheel_speeds(self._sent, (cmd.v_left, cmd.v_right), w.max_wheel_speed,
-                                    w.max_accel, w.max_decel, self.period)
-        self._send(vl, vr, cmd, now)
+        # what the controller's gate sent, unchanged: the gate is the one limiter
+        self._send(cmd.v_left, cmd.v_right, cmd, now)
         return "", ""
 
     def _observation(self, pose: Pose, now: float) -> Observation:
@@ -538,21 +536,10 @@ class LiveLoop:
             self.recorder.command(now, WheelCommand.stop(reason))
             self.recorder.state(now, Mode.STOP.value, self._intrusion())
 
-    def _controller(self) -> object | None:
-        return getattr(self.step_fn, "__self__", None)
-
     def _intrusion(self) -> float:
-        """The navigator's last intrusion I (``Navigator.last.intrusion``), 0 for a plain function."""
-        owner = self._controller()
-        info = getattr(owner, "last", None)
-        value = getattr(info, "intrusion", None) if info is not None else getattr(owner, "last_intrusion", None)
-        return float(value) if isinstance(value, (int, float)) and math.isfinite(value) else 0.0
-
-    def _navigator_fault(self) -> str:
-        """A fault the navigator latched itself (it catches its own exceptions and stops)."""
-        info = getattr(self._controller(), "last", None)
-        fault = getattr(info, "fault", "")
-        return fault if isinstance(fault, str) else ""
+        """The controller's last intrusion I (0 before the first step)."""
+        value = self._last_result.info.intrusion if self._last_result is not None else 0.0
+        return float(value) if math.isfinite(value) else 0.0
 
     def _result(self, outcome: str, reason: str) -> LiveResult:
         code = {"reached": EXIT_OK, "duration": EXIT_OK, "fault": EXIT_FAULT, "blocked": EXIT_STOPPED,
@@ -576,12 +563,12 @@ class LiveLoop:
 
 
 # ----- wcnav run -------------------------------------------------------------------------
-def _default_step_fn(params: Params) -> StepFn:
+def _default_step_fn(params: Params) -> Controller:
     # the same controller as the preview: the route planner over the reactive FLC + DVZ, so a
     # target with no way to it ends as "no route to the target" (exit 4) instead of wandering
     from .planner import PlanningNavigator
 
-    return PlanningNavigator(params).step
+    return PlanningNavigator(params)
 
 
 def _default_observe_fn(params: Params) -> ObserveFn:
@@ -593,7 +580,7 @@ def _default_observe_fn(params: Params) -> ObserveFn:
 
 def run_main(*, sensor: str, drive: str, target: tuple[float, float], params: Params, duration: float | None = None,
              record: str | None = None, bench_test: bool = False, stderr: TextIO | None = None,
-             step_fn: StepFn | None = None, observe_fn: ObserveFn | None = None,
+             step_fn: Controller | StepFn | None = None, observe_fn: ObserveFn | None = None,
              install_signals: bool = True) -> int:
     """``wcnav run``: exit 0 reached or duration ended, 2 bad usage, 3 fault (reason on stderr),
     4 stopped without reaching, 130 Ctrl-C, 143 SIGTERM - always after a stop command was sent."""

@@ -1,50 +1,32 @@
-"""The one loop step (DESIGN.md, "The loop"): observation + pose + target -> WheelCommand.
+"""The reactive layer (DESIGN.md, "The loop"): observation + pose + target -> StepResult.
 
-Per step: obstacle memory update -> points relative to the zone origin O -> (th, ph) range grid ->
-I, S, J_a, F, G (dvz) -> FLC nominal command -> FLC/DVZ hysteresis -> avoidance law and its
-saturation -> swept-footprint check against the memory -> speed/accel limits. The simulator,
-the GUI and the live chair all call :meth:`Navigator.step`; target reached is the caller's call.
+Per step: the world model merges a new frame -> points relative to the zone origin O -> (th, ph) range
+grid -> I, S, J_a, F, G (dvz) -> FLC nominal command -> FLC/DVZ hysteresis -> avoidance law and its
+saturation -> *proposals* (the command, braking on its curvature, turning in place, creeping towards the
+free heading ...) -> the safety gate, which limits, rolls forward and checks each against the world model
+and sends the first safe one. The simulator, the GUI and the live chair all call :meth:`Navigator.step`
+(or a planning navigator that composes it); the run monitor decides when a run ends.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from collections.abc import Sequence
 
 import numpy as np
 
 from . import dvz
 from .config import Params, SupervisorParams, WheelchairParams
+from .control.contract import StepInfo, StepResult, StepStatus
+from .control.gate import V_STOPPED, W_STOPPED, GateScene, Proposal, SafetyGate, gate_points
 from .flc import FuzzyGoalTracker
-from .kinematics import body_to_wheels, wheels_to_body, wrap_angle
-from .memory import ObstacleMemory, SeenArea, sensor_blind_cone, sensor_view
-from .supervisor import Supervisor, swept_footprint_blocked, turn_room_blocked
+from .kinematics import wheels_to_body, wrap_angle
+from .supervisor import Supervisor
 from .types import Mode, Observation, Pose, Track, WheelCommand
+from .world_model import WorldModel
 
-_V_STOPPED = 0.02  # [m/s] below this (and |w| below 0.05 rad/s) the chair counts as stopped
-
-
-@dataclass(frozen=True)
-class StepInfo:
-    """What one step decided and why (for the GUI, logs and the simulator's result)."""
-
-    mode: Mode
-    intrusion: float
-    c_x: float  # [m]
-    v: float  # [m/s] commanded body speed
-    w: float  # [rad/s] commanded turn rate
-    blocked_s: float  # [s] how long the chair has been stopped by obstacles
-    fault: str
-    reason: str
-    t: float = 0.0
-    j_alpha: float = 0.0
-    f_x: float = 0.0
-    n_points: int = 0
-    tie_dir: int = 0
-    ranges: np.ndarray | None = field(default=None, repr=False, compare=False)
-    zone: np.ndarray | None = field(default=None, repr=False, compare=False)
-
+__all__ = ["Navigator", "StepInfo", "free_distances", "free_heading", "polar_histogram"]
 
 def polar_histogram(points_body: np.ndarray, reach: float, n_bins: int = 180) -> tuple[np.ndarray, np.ndarray]:
     """The points (N, 3, wheelchair frame) within ``reach`` [m] of the axle reduced to n_bins bearing bins
@@ -143,47 +125,41 @@ def free_heading(points_body: np.ndarray, phi_goal: float, d_goal: float, phi_pr
 
 
 class Navigator:
-    """FLC goal tracking + 3D DVZ avoidance + supervisor, one :meth:`step` per control period."""
+    """FLC goal tracking + 3D DVZ avoidance proposing, the safety gate deciding; one :meth:`step` per
+    control period. ``world``: the world model to read (a planning navigator shares its own); by default
+    the navigator keeps one of its own and updates it from the observations it is given."""
 
-    def __init__(self, params: Params, *, grid: dvz.RangeGrid | None = None, keep_arrays: bool = True) -> None:
+    def __init__(self, params: Params, *, grid: dvz.RangeGrid | None = None, keep_arrays: bool = True,
+                 world: WorldModel | None = None, gate: SafetyGate | None = None) -> None:
         self.params = params
         self.geometry = dvz.zone_geometry(params)
         self.grid = grid or dvz.RangeGrid.default(params.dvz)
         self.shape = dvz.zone_shape(self.geometry, self.grid)
         self.flc = FuzzyGoalTracker(params.flc)
-        self.memory = ObstacleMemory(params.dvz, params.wheelchair)
-        self.visible = sensor_view(params.sensor)
-        # An obstacle at the edge of the blind range fills the view: with its nearer part unmeasurable and
-        # the floor hidden behind it, the valid pixels fall below sensor.min_valid_fraction (a frame is
-        # then blind) while the chair is still 0.1-0.2 m off; remembered points up to 0.25 m beyond the
-        # minimum range explain such a frame.
-        self.blind_cone = sensor_blind_cone(params.sensor, beyond_m=0.25)
-        self.seen = SeenArea(params.sensor, params.wheelchair)
-        wc = params.wheelchair
-        xs = np.arange(-wc.axle_from_rear, wc.front + 1e-9, 0.05)
-        ys = np.arange(-0.5 * wc.width, 0.5 * wc.width + 1e-9, 0.05)
-        self._outline = np.concatenate([  # the body's outline, points 5 cm apart (wheelchair frame)
-            np.column_stack([xs, np.full_like(xs, ys[0])]), np.column_stack([xs, np.full_like(xs, ys[-1])]),
-            np.column_stack([np.full_like(ys, xs[0]), ys]), np.column_stack([np.full_like(ys, xs[-1]), ys])])
+        self._owns_world = world is None
+        self.world = world if world is not None else WorldModel(params)
+        self.gate = gate if gate is not None else SafetyGate(params)
         self.supervisor = Supervisor(params)
         self.keep_arrays = keep_arrays
         self.route: list[tuple[float, float]] = []
-        self._map_points = np.zeros((0, 3))  # a longer-lived map's obstacle points for the next step (body frame)
         self.timings_ms: dict[str, float] = {}
-        self._last_stamp = -math.inf  # the stamp of the last observation merged into the memory
-        self._tracks: tuple[Track, ...] = ()  # the tracks of that observation (its labels are in the memory)
+        self._frame_t = -math.inf  # when the newest frame was merged [s] (its age adds to the gate's latency)
+        self._obs_stamp = -math.inf  # the stamp of the last observation this layer was handed
         self._reset_state()
+
+    @property
+    def memory(self):
+        return self.world.memory
 
     def _reset_state(self) -> None:
         self._t_prev: float | None = None
         self._last_valid: float | None = None
-        self._v = 0.0
-        self._w = 0.0
         self._tie = 0
         self._blocked_since: float | None = None
         self._heading_world: float | None = None
         self._turn_side = 0  # the side of a turn on the spot in progress (+1 left, -1 right)
         self._too_near_since: float | None = None  # since when blind frames are explained by a near obstacle [s]
+        self.gate.reset()
         self.last = StepInfo(Mode.STOP, 0.0, self.geometry.c_xmin, 0.0, 0.0, 0.0, "", "not started")
 
     # -- operator actions ----------------------------------------------------------------------
@@ -203,29 +179,24 @@ class Navigator:
     @property
     def too_near_to_see(self) -> bool:
         """Whether the newest blind frames are explained by an obstacle nearer than the sensor's minimum
-        range (the chair does not drive on, and turns only where that is safe; see ``_step``), within
-        ``blocked_timeout_s`` of the first such frame. The live loop's sensor watchdog defers to this."""
+        range (the chair does not drive on, and turns only where that is safe), within
+        ``blocked_timeout_s`` of the first such frame."""
         since, now = self._too_near_since, self._t_prev
         return since is not None and now is not None and now - since <= self.params.supervisor.blocked_timeout_s
 
-    def set_map_points(self, points_body: np.ndarray) -> None:
-        """Obstacle points (N, 3) [m] in the wheelchair frame of the next step's pose that the next step
-        guards against besides its own memory: a map's occupied cells near the chair (the route planner's
-        local map). The memory forgets what left the view after ``memory_s``; a pole that slipped into the
-        0.5 m blind zone ahead of a slow chair expired there and its corner was driven onto it. Used by the
-        free heading and the swept-footprint checks (not the zone: a map cell is coarser than a point);
-        they hold for one step."""
-        self._map_points = np.asarray(points_body, dtype=float).reshape(-1, 3)
-
     # -- the loop step ------------------------------------------------------------------------
+    def _result(self, cmd: WheelCommand) -> StepResult:
+        status = StepStatus.FAULT if self.supervisor.faulted else StepStatus.RUNNING
+        return StepResult(cmd, self.last, status)
+
     def _stop(self, t: float, reason: str, intrusion: float = 0.0, c_x: float | None = None, mode: Mode = Mode.STOP,
               terms: dvz.ZoneTerms | None = None, ranges: np.ndarray | None = None, n_points: int = 0) -> WheelCommand:
-        self.supervisor.output((0.0, 0.0), 1.0)
-        self._v, self._w = 0.0, 0.0
+        self.gate.stop(reason)
         blocked = 0.0 if self._blocked_since is None else t - self._blocked_since
         self.last = StepInfo(mode, intrusion, c_x if c_x is not None else self.geometry.c_xmin, 0.0, 0.0, blocked,
                              self.supervisor.fault_reason, reason, t,
                              terms.j_alpha_eff if terms else 0.0, terms.f_x if terms else 0.0, n_points, self._tie,
+                             "", self._too_near_since is not None,
                              ranges if self.keep_arrays else None,
                              (terms.d if terms is not None else None) if self.keep_arrays else None)
         return WheelCommand.stop(reason)
@@ -236,39 +207,46 @@ class Navigator:
         gx, gy = self.route[0] if self.route else target
         return gx, gy
 
-    def step(self, observation: Observation, pose: Pose, target: tuple[float, float] | None, t: float) -> WheelCommand:
+    def step(self, observation: Observation, pose: Pose, target: tuple[float, float] | None, t: float, *,
+             first: Sequence[Proposal] = (), guard_points: np.ndarray | None = None) -> StepResult:
         """One control period at time t [s]: the command for the chair until the next step.
 
-        The same observation may come again (the simulator senses at 10 Hz and steps at 20 Hz; a
-        live loop may pass a frame twice): a repeated ``stamp`` is not merged into the memory again
-        (its points were seen from an earlier pose; the memory holds them in the world frame), and
-        the sensor counts as stale when no new valid frame has come for sensor_timeout_s."""
+        The same observation may come again (the simulator senses at 10 Hz and steps at 20 Hz; a live loop
+        may pass a frame twice): a repeated ``stamp`` is not merged into the world model again, and the
+        sensor counts as stale when no new valid frame has come for sensor_timeout_s.
+
+        ``first``: proposals from a layer above (a planner's recovery) tried before this layer's own.
+        ``guard_points``: further obstacle points (N, 3, wheelchair frame at ``pose``) the gate and the free
+        heading guard against this step (a planner's map cells)."""
         try:
-            return self._step(observation, pose, target, t)
+            cmd = self._step(observation, pose, target, t, tuple(first),
+                             np.zeros((0, 3)) if guard_points is None else np.asarray(guard_points, float).reshape(-1, 3))
         except Exception as e:  # a controller exception is a fault: stop and latch (Safety rules)
             self.fault(f"controller error: {type(e).__name__}: {e}")
-            return self._stop(t, self.supervisor.fault_reason)
+            cmd = self._stop(t, self.supervisor.fault_reason)
+        return self._result(cmd)
 
-    def _step(self, obs: Observation, pose: Pose, target: tuple[float, float] | None, t: float) -> WheelCommand:
+    def _step(self, obs: Observation, pose: Pose, target: tuple[float, float] | None, t: float,
+              first: tuple[Proposal, ...], map_pts: np.ndarray) -> WheelCommand:
         p = self.params
         tick = time.perf_counter
         t0 = tick()
         sup = self.supervisor
-        map_pts, self._map_points = self._map_points, np.zeros((0, 3))  # they hold for this step only
         dt_nom = 1.0 / p.supervisor.control_hz
         dt = dt_nom if self._t_prev is None else min(max(t - self._t_prev, 0.0), 4.0 * dt_nom)
         self._t_prev = t
-        new_frame = obs.stamp != self._last_stamp
+        new_frame = obs.stamp != self._obs_stamp
+        self._obs_stamp = obs.stamp
         if self._last_valid is None or (new_frame and not obs.blind):
             self._last_valid = t
         if new_frame and not obs.blind:
             self._too_near_since = None
-        elif new_frame and obs.valid_fraction > 0.0 and self._blind_explained(pose, t, map_pts):
-            # A frame with too few valid pixels (but some) while the memory holds an obstacle inside the view
-            # cone nearer than the 0.5 m minimum range: the sensor works and sees something too near to
-            # measure. Not a stale sensor: no forward motion, but turns the swept footprint allows (below).
-            # For at most blocked_timeout_s in a row; a sensor blind longer, blind with nothing near, or with
-            # no valid pixel at all (DESIGN.md: "none valid for 200 ms" is a stale sensor) latches.
+        elif new_frame and obs.valid_fraction > 0.0 and self.world.blind_explained(pose, t, map_pts):
+            # A frame with too few valid pixels (but some) while the world model holds an obstacle inside the
+            # view cone nearer than the minimum range: the sensor works and sees something too near to
+            # measure. Not a stale sensor: no forward motion, but turns the gate allows. For at most
+            # blocked_timeout_s in a row; a sensor blind longer, blind with nothing near, or with no valid
+            # pixel at all (DESIGN.md: "none valid for 200 ms" is a stale sensor) latches.
             if self._too_near_since is None:
                 self._too_near_since = t
             if t - self._too_near_since <= p.supervisor.blocked_timeout_s:
@@ -281,29 +259,27 @@ class Navigator:
         if t - self._last_valid > p.supervisor.sensor_timeout_s:
             self.fault(f"sensor stale: no new valid frame for {t - self._last_valid:.2f} s")
             return self._stop(t, sup.fault_reason)
-        # 1. memory: a new frame is merged at this pose (what the sensor sees now replaces memory
-        #    inside its view); every step then reads the memory alone, moved to this pose
-        if new_frame:
-            self._last_stamp = obs.stamp
-            if not obs.blind:
-                labels = obs.labels if (obs.labels is not None and obs.tracks) else None
-                self.memory.update(obs.points, pose, t, self.visible, labels)
-                self._tracks = obs.tracks if labels is not None else ()
-        self.seen.update(pose, new_frame and not obs.blind)
+        # 1. the world model merges a new frame at this pose (once per frame); every step then reads it
+        if self._owns_world:
+            self.world.update(obs, pose, t)
+        if new_frame and not obs.blind:
+            self._frame_t = t
+        tracks = self.world.tracks
         t1 = tick()
-        pts, lab = self.memory.points_and_labels(pose, t)
+        pts, lab = self.world.points_and_labels(pose, t)
         geo = self.geometry
         in_zone_height = (pts[:, 2] <= geo.zone_height) & (pts[:, 2] >= 0.0)  # drop-off markers lie at z = 0
         pts, lab = pts[in_zone_height], lab[in_zone_height]
         moving = lab >= 0
-        labels = lab if (self._tracks and moving.any()) else None
+        labels = lab if (tracks and moving.any()) else None
         rel = pts - geo.origin
         t2 = tick()
         ranges, label_grid = dvz.bin_points_and_labels(rel, labels, self.grid)
         t3 = tick()
-        v_prev, w_prev = self._v, self._w
+        v_prev, w_prev = self.gate.last_body
+        v_prev = max(v_prev, 0.0)
         c_x = geo.c_x(v_prev)
-        vel = np.array([tr.velocity for tr in self._tracks], dtype=float).reshape(-1, 3) if label_grid is not None else None
+        vel = np.array([tr.velocity for tr in tracks], dtype=float).reshape(-1, 3) if label_grid is not None else None
         terms = dvz.zone_terms(self.shape, ranges, c_x, label_grid, vel)
         t4 = tick()
         intrusion = terms.intrusion
@@ -341,112 +317,88 @@ class Navigator:
             self._tie = law.tie_dir
             v_cmd, w_cmd, _ = dvz.saturate(v_prev, w_prev, law.v_dot, law.w, dt, p.dvz, wc)
             reason = "avoiding"
-        # 3. limits, then the swept footprint of what would really be sent, against the memory (moving
-        #    obstacles also where they will be). Candidates in order: the command; braking as hard as
-        #    allowed on the same turn; turning in place; creeping towards the free heading; turning in
-        #    place towards it. A stop is always allowed at once.
-        guard = self._with_motion(pts, lab, spv.check_horizon_s)
-        if len(map_pts):
-            guard = np.concatenate([guard, map_pts])
-        # the swept checks count only points between the floor and the body's top: cut once, not per candidate
-        guard = guard[(guard[:, 2] <= wc.height) & (guard[:, 2] > 0.0)]
+        # 3. proposals, in order: the command; braking as hard as allowed on the same turn; turning in place;
+        #    creeping towards the free heading; turning in place towards it. The gate sends the first safe one
+        #    (a stop is always allowed at once).
         turn_dir = 1.0 if phi >= 0.0 else -1.0
-        creep = (min(max(v_nom, 0.0), spv.creep_speed), w_nom, "creeping towards the free heading")
-        turn = (0.0, turn_dir * spv.turn_rate, "turning in place towards the free heading")
-        candidates = [(v_cmd, w_cmd, reason), (max(0.0, v_prev - wc.max_decel * dt), w_cmd, "swept footprint: braking"),
-                      (0.0, w_cmd, "swept footprint: turning in place")]
-        if mode != Mode.FLC and v_cmd < _V_STOPPED and v_prev < _V_STOPPED:
+        cmd_mode = mode if mode != Mode.STOP else Mode.DVZ
+        creep = Proposal(min(max(v_nom, 0.0), spv.creep_speed), w_nom, "creeping towards the free heading", cmd_mode)
+        turn = Proposal(0.0, turn_dir * spv.turn_rate, "turning in place towards the free heading", cmd_mode)
+        own = [Proposal(v_cmd, w_cmd, reason, cmd_mode),
+               Proposal(max(0.0, v_prev - wc.max_decel * dt), w_cmd, "swept footprint: braking", cmd_mode),
+               Proposal(0.0, w_cmd, "swept footprint: turning in place", cmd_mode)]
+        if mode != Mode.FLC and v_cmd < V_STOPPED and v_prev < V_STOPPED:
             # The robust law never raises V from a standstill inside an intruded zone (dV_I/dt <= 0;
             # DVZ.md §4): in a passage narrower than the zone (1.25 m at rest) it would hold the chair
-            # forever. Progress along the free heading then comes first, guarded by the swept footprint.
-            candidates = ([creep] if abs(phi) < math.radians(25.0) else []) + [turn] + candidates
+            # forever. Progress along the free heading then comes first, guarded by the gate.
+            own = ([creep] if abs(phi) < math.radians(25.0) else []) + [turn] + own
         elif abs(phi) < math.radians(60.0):
-            candidates.append(creep)
-        candidates.append(turn)
-        candidates.append((0.0, -turn_dir * spv.turn_rate, "turning in place away from a blocked turn"))
-        if self._too_near_since is not None:
+            own.append(creep)
+        own.append(turn)
+        own.append(Proposal(0.0, -turn_dir * spv.turn_rate, "turning in place away from a blocked turn", cmd_mode))
+        too_near = self._too_near_since is not None
+        if too_near:
             # the view is filled by something too near to measure: turn (or stop), never drive on into it
-            candidates = [(0.0, w_c, f"too near to see: {why}") for v_c, w_c, why in candidates if v_c <= 0.0]
-        chosen: tuple[float, float, str] | None = None
-        for v_c, w_c, why in candidates:
-            if v_c < _V_STOPPED and abs(w_c) < 0.05 and not (v_c == v_cmd and w_c == w_cmd and mode == Mode.FLC):
-                continue
-            lim = sup.limited(body_to_wheels(v_c, w_c, wc.wheelbase), dt)
-            v_l, w_l = wheels_to_body(lim[0], lim[1], wc.wheelbase)
-            horizon = max(spv.check_horizon_s, max(v_l, 0.0) / wc.max_decel + dt)
-            if not swept_footprint_blocked(v_l, w_l, guard, wc, horizon, spv.safety_margin) and \
-                    not turn_room_blocked(v_l, w_l, guard, wc, horizon, spv.safety_margin) and \
-                    (v_l < _V_STOPPED or self._over_known_floor(v_l, w_l, pose, horizon)):
-                chosen = (v_l, w_l, why)
-                break
-        if chosen is None or (mode != Mode.FLC and chosen[0] < _V_STOPPED and abs(chosen[1]) < 0.05):
+            own = [Proposal(0.0, q.w, f"too near to see: {q.reason}", q.mode) for q in own if q.v <= 0.0]
+        # a no-motion proposal is a deliberate stop only as the FLC's own command (on the target); otherwise
+        # it is no candidate (the gate would stop on it before trying the turns after it)
+        deliberate = own[0] if (mode == Mode.FLC and not too_near) else None
+        candidates = [q for q in (*first, *own) if q.is_motion or q is deliberate]
+        scene = GateScene(self._guard_points(pts, lab, tracks, map_pts),
+                          lambda v, w, dur: self.world.floor_known_along(pose, v, w, dur),
+                          frame_age_s=t - self._frame_t, forward_allowed=not too_near)
+        decision = self.gate.decide(candidates, scene, dt, "no free way: swept footprint blocked")
+        chosen = decision.proposal
+        if chosen is None or (mode != Mode.FLC and not (abs(decision.v) >= V_STOPPED or abs(decision.w) >= W_STOPPED)):
             why = "no free way: swept footprint blocked" if chosen is None else "no free way: the zone leaves no motion"
             if self._blocked_since is None:
                 self._blocked_since = t
             cmd = self._stop(t, why, intrusion, c_x, Mode.STOP, terms, ranges, len(pts))
             self._record_times(t0, t1, t2, t3, t4)
             return cmd
-        v_l, w_l, reason = chosen
-        if v_l < _V_STOPPED and abs(w_l) >= 0.05 and self._turn_side == 0:
+        v_l, w_l = decision.v, decision.w
+        if chosen.source == "reactive" and v_l < V_STOPPED and abs(w_l) >= W_STOPPED and self._turn_side == 0:
             self._turn_side = 1 if w_l > 0.0 else -1
-        if abs(v_l) >= _V_STOPPED or abs(w_l) >= 0.05:
+        if abs(v_l) >= V_STOPPED or abs(w_l) >= W_STOPPED:
             self._blocked_since = None
-        out_l, out_r = sup.output(body_to_wheels(v_l, w_l, wc.wheelbase), dt)
-        self._v, self._w = wheels_to_body(out_l, out_r, wc.wheelbase)
-        self._v = max(self._v, 0.0)
         blocked = 0.0 if self._blocked_since is None else t - self._blocked_since
-        self.last = StepInfo(mode, intrusion, c_x, self._v, self._w, blocked, "", reason, t, terms.j_alpha_eff, terms.f_x,
-                             len(pts), self._tie, ranges if self.keep_arrays else None,
-                             terms.d if self.keep_arrays else None)
+        self.last = StepInfo(chosen.mode, intrusion, c_x, max(v_l, 0.0), w_l, blocked, "", chosen.reason, t,
+                             terms.j_alpha_eff, terms.f_x, len(pts), self._tie, chosen.source, too_near,
+                             ranges if self.keep_arrays else None, terms.d if self.keep_arrays else None)
         self._record_times(t0, t1, t2, t3, t4)
-        return WheelCommand(out_l, out_r, mode, reason)
+        return WheelCommand(decision.v_left, decision.v_right, chosen.mode, chosen.reason)
 
-    def _blind_explained(self, pose: Pose, t: float, map_pts: np.ndarray, min_points: int = 3) -> bool:
-        """Whether at least ``min_points`` remembered obstacle points (the memory's and the map's, above the
-        floor) lie in the sensor's view cone nearer than its minimum range (:func:`sensor_blind_cone`)."""
-        pts = self.memory.points_in_body_frame(pose, t)
+    def hold(self, t: float, reason: str, status: StepStatus = StepStatus.RUNNING) -> StepResult:
+        """A stop decided by a layer above (a planner with no route): sent through the gate, recorded as this
+        step's decision."""
+        self._t_prev = t
+        cmd = self._stop(t, reason)
+        return StepResult(cmd, self.last, StepStatus.FAULT if self.supervisor.faulted else status)
+
+    def floor_known_along(self, pose: Pose, v: float, w: float, duration_s: float) -> bool:
+        """The world model's :meth:`WorldModel.floor_known_along` (for a planner's recovery checks)."""
+        return self.world.floor_known_along(pose, v, w, duration_s)
+
+    def _guard_points(self, pts: np.ndarray, labels: np.ndarray, tracks: tuple[Track, ...], map_pts: np.ndarray,
+                      ) -> np.ndarray:
+        """The points the gate checks: the world model's (drop-off markers included) plus, for tracked
+        obstacles moving faster than 0.15 m/s, copies where they will be after horizon/2 and horizon (the
+        gate treats every point as still), plus the planner's map cells."""
+        horizon = self.params.supervisor.check_horizon_s
+        parts = [pts]
+        if tracks and (labels >= 0).any():
+            vel = np.array([tr.velocity for tr in tracks], dtype=float).reshape(-1, 3)
+            fast = np.hypot(vel[:, 0], vel[:, 1]) > 0.15
+            sel = labels >= 0
+            sel[sel] = fast[labels[sel]]
+            if sel.any():
+                mv = pts[sel]
+                v = vel[labels[sel]]
+                v[:, 2] = 0.0
+                parts += [mv + 0.5 * horizon * v, mv + horizon * v]
         if len(map_pts):
-            pts = np.concatenate([pts, map_pts])
-        pts = pts[pts[:, 2] > 0.0]
-        return bool(len(pts) >= min_points and np.count_nonzero(self.blind_cone(pts)) >= min_points)
-
-    def _over_known_floor(self, v: float, w: float, pose: Pose, horizon_s: float, n_steps: int = 5) -> bool:
-        """Whether the body's outline stays over known floor (:class:`SeenArea`) while driving at
-        (V, w) for ``horizon_s``: the sensor sees only ahead, so a turn while driving must not sweep
-        the body's side over floor never seen. (Turning on the spot is not held to it: right after
-        the start the sides have never been in view, and the chair could never turn.)"""
-        ts = np.linspace(horizon_s / n_steps, horizon_s, n_steps)
-        a = w * ts
-        if abs(w) < 1e-9:
-            tx, ty = v * ts, np.zeros_like(ts)
-        else:
-            tx, ty = v / w * np.sin(a), v / w * (1.0 - np.cos(a))
-        h = pose.heading + a
-        ch, sh = np.cos(h)[:, None], np.sin(h)[:, None]
-        c0, s0 = math.cos(pose.heading), math.sin(pose.heading)
-        px = pose.x + c0 * tx - s0 * ty
-        py = pose.y + s0 * tx + c0 * ty
-        ox, oy = self._outline[:, 0][None, :], self._outline[:, 1][None, :]
-        wx = px[:, None] + ch * ox - sh * oy
-        wy = py[:, None] + sh * ox + ch * oy
-        return self.seen.all_known(np.column_stack([wx.ravel(), wy.ravel()]))
-
-    def _with_motion(self, pts: np.ndarray, labels: np.ndarray, horizon_s: float) -> np.ndarray:
-        """The points for the swept-footprint check: the memory plus, for tracked obstacles moving
-        faster than 0.15 m/s, copies where they will be after horizon/2 and horizon (the check
-        itself treats every point as still)."""
-        if not self._tracks or not (labels >= 0).any():
-            return pts
-        vel = np.array([tr.velocity for tr in self._tracks], dtype=float).reshape(-1, 3)
-        fast = np.hypot(vel[:, 0], vel[:, 1]) > 0.15
-        sel = labels >= 0
-        sel[sel] = fast[labels[sel]]
-        if not sel.any():
-            return pts
-        mv = pts[sel]
-        v = vel[labels[sel]]
-        v[:, 2] = 0.0
-        return np.concatenate([pts, mv + 0.5 * horizon_s * v, mv + horizon_s * v])
+            parts.append(map_pts)
+        return gate_points(np.concatenate(parts) if len(parts) > 1 else pts, self.params.wheelchair)
 
     def _record_times(self, t0: float, t1: float, t2: float, t3: float, t4: float) -> None:
         t5 = time.perf_counter()

@@ -364,7 +364,8 @@ def parse_scenario(data: Mapping[str, Any], source: str, default_name: str = "sc
 def _check_placement(c: _Checker, s: Scenario, params: Params) -> None:
     """Refuse a start or target the chair cannot be at: outside the room, or inside an obstacle."""
     # Imported here: the collision module builds on these types.
-    from .sim.collision import body_solid_distances, inscribed_radius, point_solid_distances
+    from .geometry import inscribed_radius
+    from .sim.collision import body_solid_distances, point_solid_distances
 
     wc = params.wheelchair
     if s.room is not None:

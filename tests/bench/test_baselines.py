@@ -109,13 +109,13 @@ def test_commands_respect_the_limits_and_nan_stops(name: str) -> None:
     prev = (0.0, 0.0)
     for k in range(40):
         pts = np.column_stack([rng.uniform(1.0, 3.0, 200), rng.uniform(-1.5, 1.5, 200), rng.uniform(0.05, 1.0, 200)])
-        cmd = ctl.step(Observation(points=pts.astype(np.float32), stamp=k * dt), pose, (5.0, 0.5), k * dt)
+        cmd = ctl.step(Observation(points=pts.astype(np.float32), stamp=k * dt), pose, (5.0, 0.5), k * dt).command
         assert cmd.is_finite()
         assert max(abs(cmd.v_left), abs(cmd.v_right)) <= wc.max_wheel_speed + 1e-9
         for p, c in zip(prev, (cmd.v_left, cmd.v_right)):
             assert abs(c - p) <= max(wc.max_accel, wc.max_decel) * dt + 1e-9
         prev = (cmd.v_left, cmd.v_right)
-    nan_cmd = ctl.step(Observation.empty(40 * dt), Pose(math.nan, 0.0, 0.0), (5.0, 0.5), 40 * dt)
+    nan_cmd = ctl.step(Observation.empty(40 * dt), Pose(math.nan, 0.0, 0.0), (5.0, 0.5), 40 * dt).command
     assert nan_cmd.mode is Mode.STOP and nan_cmd.is_finite()
     assert abs(nan_cmd.v_left) < abs(prev[0]) + 1e-9 or prev[0] == 0.0  # braking, never speeding up
 

@@ -30,7 +30,7 @@ def drive_towards_edge(edge_x: float, step_depth: float, seconds: float = 6.0) -
         normal = (math.cos(pose.heading), -math.sin(pose.heading))
         frame = render_depth(intr, cam, step_at_x=edge_x - pose.x, step_depth=step_depth, step_normal=normal, stamp=t)
         obs = perception.fast(frame)
-        cmd = nav.step(obs, pose, (edge_x + 3.0, 0.0), t)
+        cmd = nav.step(obs, pose, (edge_x + 3.0, 0.0), t).command
         wheels = (cmd.v_left, cmd.v_right)
         pose = dead_reckon(pose, *wheels, p.wheelchair.wheelbase, dt)
         poses.append(pose)
@@ -41,7 +41,7 @@ def test_a_step_down_ahead_stops_the_chair_before_the_edge():
     p = Params()
     edge = 2.5
     poses = drive_towards_edge(edge, 0.3)
-    from wcnav_core.sim.collision import body_corners
+    from wcnav_core.geometry import body_corners
 
     front = max(float(np.max(body_corners(q, p.wheelchair)[:, 0])) for q in poses)
     assert front < edge, f"the chair's body reached x = {front:.2f} m, the edge is at {edge} m"

@@ -352,7 +352,7 @@ def test_real_perception_and_navigator_drive_to_a_target_in_an_empty_room():
     source = SyntheticSource(lambda seq, t: kin.render(holder["loop"].pose(), t).depth, kin.intrinsics, 10.0)
     nav = Navigator(params)
     perception = Perception(params)
-    loop = LiveLoop(source, drive, nav.step, params, observe_fn=perception.fast)
+    loop = LiveLoop(source, drive, nav, params, observe_fn=perception.fast)
     holder["loop"] = loop
     try:
         res = loop.run((1.5, 0.0), duration_s=40.0)

@@ -8,14 +8,12 @@ import numpy as np
 import pytest
 
 from wcnav_core.config import WheelchairParams
+from wcnav_core.geometry import body_corners, circumscribed_radius, inscribed_radius
 from wcnav_core.scenario import Obstacle, Room, Scenario, Target
 from wcnav_core.sim.collision import (
-    body_corners,
     body_solid_distances,
-    circumscribed_radius,
     clearance,
     collides,
-    inscribed_radius,
     swept_collision,
     swept_collision_and_clearance,
 )

@@ -38,7 +38,7 @@ def _drive(solids, start, target, params=None, duration=60.0, hfov=57.0):
     clearance, modes = math.inf, set()
     while t < duration:
         pts = sensor_points(solids, pose, hfov_deg=hfov, n_h=64, n_v=48)
-        cmd = nav.step(Observation(points=pts, stamp=t), pose, target, t)
+        cmd = nav.step(Observation(points=pts, stamp=t), pose, target, t).command
         assert cmd.is_finite()
         modes.add(cmd.mode)
         pose = integrate_arc(pose, cmd.v_left, cmd.v_right, p.wheelchair.wheelbase, dt)
@@ -73,16 +73,16 @@ def test_passes_under_what_is_above_the_zone_and_avoids_what_reaches_into_it():
 def test_no_target_stops_and_faults_latch_until_rearm():
     nav = Navigator(Params())
     obs = Observation.empty(0.0)
-    assert nav.step(obs, Pose(0, 0, 0), None, 0.0).is_stop
-    cmd = nav.step(obs, Pose(0, 0, 0), (3.0, 0.0), 0.05)
+    assert nav.step(obs, Pose(0, 0, 0), None, 0.0).command.is_stop
+    cmd = nav.step(obs, Pose(0, 0, 0), (3.0, 0.0), 0.05).command
     assert not cmd.is_stop
     nav.fault("link silent")
     for k in range(3):
-        c = nav.step(obs, Pose(0, 0, 0), (3.0, 0.0), 0.1 + 0.05 * k)
+        c = nav.step(obs, Pose(0, 0, 0), (3.0, 0.0), 0.1 + 0.05 * k).command
         assert c.is_stop and c.mode == Mode.STOP
     assert nav.last.fault == "link silent"
     nav.rearm()
-    assert not nav.step(obs, Pose(0, 0, 0), (3.0, 0.0), 0.3).is_stop
+    assert not nav.step(obs, Pose(0, 0, 0), (3.0, 0.0), 0.3).command.is_stop
 
 
 def test_blind_frames_for_longer_than_the_timeout_latch_a_fault():
@@ -92,15 +92,15 @@ def test_blind_frames_for_longer_than_the_timeout_latch_a_fault():
     t = 0.0
     while t < p.supervisor.sensor_timeout_s + 0.1:
         t += 0.05
-        cmd = nav.step(Observation(points=np.zeros((0, 3)), stamp=t, blind=True), Pose(0, 0, 0), (3.0, 0.0), t)
+        cmd = nav.step(Observation(points=np.zeros((0, 3)), stamp=t, blind=True), Pose(0, 0, 0), (3.0, 0.0), t).command
     assert cmd.is_stop and "sensor stale" in nav.last.fault
     # a good frame does not clear a latched fault
-    assert nav.step(Observation.empty(t + 0.05), Pose(0, 0, 0), (3.0, 0.0), t + 0.05).is_stop
+    assert nav.step(Observation.empty(t + 0.05), Pose(0, 0, 0), (3.0, 0.0), t + 0.05).command.is_stop
 
 
 def test_non_finite_pose_stops_and_latches():
     nav = Navigator(Params())
-    cmd = nav.step(Observation.empty(0.0), Pose(float("nan"), 0, 0), (3.0, 0.0), 0.0)
+    cmd = nav.step(Observation.empty(0.0), Pose(float("nan"), 0, 0), (3.0, 0.0), 0.0).command
     assert cmd.is_stop and nav.last.fault
 
 
@@ -130,7 +130,7 @@ def test_staleness_counts_from_the_last_new_frame_not_from_the_last_call():
         t += 0.05
     assert not nav.last.fault
     while t < p.supervisor.sensor_timeout_s + 0.1:  # ... and beyond it: stale, although never blind
-        cmd = nav.step(same, Pose(0, 0, 0), (3.0, 0.0), t)
+        cmd = nav.step(same, Pose(0, 0, 0), (3.0, 0.0), t).command
         t += 0.05
     assert cmd.is_stop and "sensor stale" in nav.last.fault
     fresh = Navigator(p)
@@ -160,7 +160,7 @@ def _blind_run(params: Params, seconds: float) -> tuple[Navigator, list]:
     while t < seconds:
         t += 0.05
         obs = Observation(points=np.zeros((0, 3)), stamp=round(t, 2), blind=True)
-        cmds.append(nav.step(obs, pose, (3.0, 0.0), t))
+        cmds.append(nav.step(obs, pose, (3.0, 0.0), t).command)
     return nav, cmds
 
 
@@ -185,7 +185,7 @@ def test_too_near_blind_frames_latch_a_stale_fault_after_the_blocked_timeout():
     assert cmds[-1].is_stop and "sensor stale" in nav.last.fault
 
 
-def test_map_points_guard_the_next_step_only():
+def test_guard_points_guard_their_own_step_only():
     p = Params()
     nav = Navigator(p)
     pose = Pose(0.0, 0.0, 0.0)
@@ -195,10 +195,9 @@ def test_map_points_guard_the_next_step_only():
     wall = np.stack([np.full(25, p.wheelchair.front + 0.05), ys, np.full(25, 0.5)], 1)
     from wcnav_core.kinematics import wheels_to_body
 
-    nav.set_map_points(wall)
-    c = nav.step(Observation.empty(0.05), pose, (3.0, 0.0), 0.05)
+    c = nav.step(Observation.empty(0.05), pose, (3.0, 0.0), 0.05, guard_points=wall).command
     assert wheels_to_body(c.v_left, c.v_right, p.wheelchair.wheelbase)[0] <= 1e-9
-    c = nav.step(Observation.empty(0.1), pose, (3.0, 0.0), 0.1)  # not set again: gone
+    c = nav.step(Observation.empty(0.1), pose, (3.0, 0.0), 0.1).command  # not given again: gone
     assert wheels_to_body(c.v_left, c.v_right, p.wheelchair.wheelbase)[0] > 0.0
 
 

@@ -42,7 +42,7 @@ def pen_plan(tmp: Path) -> Path:
 def test_plans_around_a_seen_wall_and_feeds_the_inner_navigator() -> None:
     nav = PlanningNavigator(PARAMS)
     obs = Observation(points=wall(2.0, -1.0, 1.0), stamp=0.0)
-    cmd = nav.step(obs, Pose(0.0, 0.0, 0.0), (4.0, 0.0), 0.0)
+    cmd = nav.step(obs, Pose(0.0, 0.0, 0.0), (4.0, 0.0), 0.0).command
     assert cmd.is_finite() and not nav.no_route
     route = nav.route
     assert route[0] == (0.0, 0.0) and route[-1] == (4.0, 0.0) and len(route) >= 3
@@ -74,14 +74,14 @@ def test_walled_in_target_from_a_floor_plan_stops_with_no_route(tmp_path: Path) 
     pose, target = Pose(-2.0, 0.0, 0.0), (3.0, 0.0)
     t, cmd = 0.0, None
     while t < nav.planner.no_route_confirm_s + 1.0:
-        cmd = nav.step(Observation.empty(t), pose, target, t)
+        cmd = nav.step(Observation.empty(t), pose, target, t).command
         t += DT
         if nav.no_route:
             break
     assert nav.no_route and cmd is not None
     assert t >= nav.planner.no_route_confirm_s  # it waited for the map to agree with itself
     assert cmd.is_stop and cmd.mode == Mode.STOP and cmd.reason == NO_ROUTE_REASON
-    again = nav.step(Observation.empty(t), pose, target, t)  # latched
+    again = nav.step(Observation.empty(t), pose, target, t).command  # latched
     assert again.is_stop and again.reason == NO_ROUTE_REASON
     # a reachable target clears it at once
     nav.step(Observation.empty(t + DT), pose, (-2.0, 3.0), t + DT)
@@ -97,7 +97,7 @@ def test_rearm_clears_no_route_and_the_search_runs_again(tmp_path: Path) -> None
     assert nav.no_route
     nav.rearm()
     assert not nav.no_route
-    cmd = nav.step(Observation.empty(t), pose, target, t)
+    cmd = nav.step(Observation.empty(t), pose, target, t).command
     assert not nav.no_route and cmd.reason != NO_ROUTE_REASON  # confirmation starts afresh
 
 
@@ -120,10 +120,10 @@ def test_a_blockage_shorter_than_the_confirmation_does_not_end_the_run() -> None
 def test_fault_latches_through_the_inner_navigator() -> None:
     nav = PlanningNavigator(PARAMS)
     nav.fault("drive link silent")
-    cmd = nav.step(Observation.empty(0.0), Pose(0.0, 0.0, 0.0), (2.0, 0.0), 0.0)
+    cmd = nav.step(Observation.empty(0.0), Pose(0.0, 0.0, 0.0), (2.0, 0.0), 0.0).command
     assert cmd.is_stop and nav.last.fault == "drive link silent"
     nav.rearm()
-    cmd = nav.step(Observation.empty(DT), Pose(0.0, 0.0, 0.0), (2.0, 0.0), DT)
+    cmd = nav.step(Observation.empty(DT), Pose(0.0, 0.0, 0.0), (2.0, 0.0), DT).command
     assert nav.last.fault == ""
 
 
@@ -136,10 +136,11 @@ class StalledNavigator(Navigator):
     """The real Navigator (memory, supervisor, limits) whose command is always a stop: the reactive layer
     held still by its zone, as in a dead end."""
 
-    def step(self, observation, pose, target, t):  # type: ignore[no-untyped-def]
-        super().step(observation, pose, target, t)
-        self.supervisor.output((0.0, 0.0), 1.0)
-        return WheelCommand.stop("no free way: the zone leaves no motion")
+    def step(self, observation, pose, target, t, *, first=(), guard_points=None):  # type: ignore[no-untyped-def]
+        res = super().step(observation, pose, target, t, first=first, guard_points=guard_points)
+        if res.info.source in ("recovery", "backoff"):  # a layer above's proposal, through the same gate
+            return res
+        return self.hold(t, "no free way: the zone leaves no motion")
 
 
 def run_stalled(points: np.ndarray, target: tuple[float, float], seconds: float) -> list[WheelCommand]:
@@ -147,7 +148,7 @@ def run_stalled(points: np.ndarray, target: tuple[float, float], seconds: float)
     pose = Pose(0.0, 0.0, 0.0)
     out, t = [], 0.0
     while t < seconds:
-        out.append(nav.step(Observation(points=points, stamp=round(t, 1)), pose, target, t))
+        out.append(nav.step(Observation(points=points, stamp=round(t, 1)), pose, target, t).command)
         t += DT
     return out
 
@@ -235,12 +236,12 @@ def test_standing_before_unseen_floor_it_backs_off_over_its_trail_then_drives_on
     # now 2 m to the left, facing the target 3 m ahead; the band ahead of the body was never in view
     pose = Pose(0.0, 2.0, 0.0)
     target = (3.0, 2.0)
-    nav.inner.seen.update(Pose(-0.6, 2.0, 0.0), new_frame=False)  # the trail it came along (the body was there)
-    nav.inner.seen.update(Pose(-0.3, 2.0, 0.0), new_frame=False)
+    nav.world.seen.update(Pose(-0.6, 2.0, 0.0), new_frame=False)  # the trail it came along (the body was there)
+    nav.world.seen.update(Pose(-0.3, 2.0, 0.0), new_frame=False)
     t, speeds, reasons = 0.0, [], []
     for _ in range(int(12.0 / DT)):
         t += DT
-        cmd = nav.step(Observation.empty(round(t, 2)), pose, target, t)
+        cmd = nav.step(Observation.empty(round(t, 2)), pose, target, t).command
         v, w = wheels_to_body(cmd.v_left, cmd.v_right, wb)
         speeds.append(v)
         reasons.append(cmd.reason)

@@ -10,7 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from wcnav_core.config import Params, WheelchairParams
-from wcnav_core.supervisor import Supervisor, limit_command, select_mode, swept_footprint_blocked
+from wcnav_core.control.gate import SafetyGate, gate_points, limit_command, swept_footprint_blocked
+from wcnav_core.supervisor import Supervisor, select_mode
 from wcnav_core.types import Mode
 
 WC = WheelchairParams()
@@ -54,15 +55,34 @@ def test_turning_in_place_swings_the_rear_into_a_post():
     ahead = np.array([[0.95, 0.0, 0.5]])
     assert swept_footprint_blocked(0.6, 0.0, ahead, WC, 0.5, 0.05)
     above = np.array([[0.95, 0.0, WC.height + 0.1]])
-    assert not swept_footprint_blocked(0.6, 0.0, above, WC, 0.5, 0.05)
+    assert len(gate_points(above, WC)) == 0  # the gate checks only what the body can reach
+    marker = np.array([[0.95, 0.0, 0.0]])  # a drop-off marker lies on the floor: it blocks like a solid
+    assert swept_footprint_blocked(0.6, 0.0, gate_points(marker, WC), WC, 0.5, 0.05)
 
 
 def test_faults_latch_until_rearmed():
     s = Supervisor(Params())
-    s.output((0.05, 0.05), 0.05)
     s.fault("link silent")
-    assert s.output((0.05, 0.05), 0.05) == (0.0, 0.0)
+    assert s.faulted
     s.fault("other")
     assert s.fault_reason == "link silent"
     s.rearm()
-    assert s.output((0.03, 0.03), 0.05) == (0.03, 0.03)
+    assert not s.faulted
+
+
+def test_the_gate_stops_at_once_and_forgets_on_reset():
+    gate = SafetyGate(Params())
+    gate.decide([], gate_scene(), 0.05)
+    assert gate.last_sent == (0.0, 0.0)
+    from wcnav_core.control.gate import Proposal
+
+    d = gate.decide([Proposal(0.5, 0.0, "go")], gate_scene(), 0.05)
+    assert 0.0 < d.v_left <= Params().wheelchair.max_accel * 0.05 + 1e-9  # limited from standstill
+    assert gate.last_sent == (d.v_left, d.v_right)
+    assert gate.stop("stop").is_stop and gate.last_sent == (0.0, 0.0)  # a stop is never rate-limited
+
+
+def gate_scene():
+    from wcnav_core.control.gate import GateScene
+
+    return GateScene(np.zeros((0, 3)))

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from wcnav_core.config import Params
+from wcnav_core.geometry import circumscribed_radius
 from wcnav_core.scenario import Obstacle, Room, Scenario, Target, load_scenario, loads_scenario, scenario_to_toml
-from wcnav_core.sim.collision import body_solid_distances, circumscribed_radius, point_solid_distances
+from wcnav_core.sim.collision import body_solid_distances, point_solid_distances
 from wcnav_core.sim.world import World
 from wcnav_core.sim.worldgen import (
     PASSABLE_MARGIN_M,

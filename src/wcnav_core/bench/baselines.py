@@ -48,6 +48,7 @@ import numpy as np
 from scipy import ndimage
 
 from ..config import Params, WheelchairParams
+from ..control.contract import StepInfo, StepResult, StepStatus
 from ..kinematics import body_to_wheels, integrate_arc, limit_wheel_speeds, wheels_to_body, wrap_angle
 from ..types import Mode, Observation, Pose, WheelCommand
 
@@ -175,16 +176,6 @@ def to_world(points_body: np.ndarray, pose: Pose) -> np.ndarray:
 # ----------------------------------------------------------------------------- the shared controller shell
 
 
-@dataclass
-class BaselineInfo:
-    """What the simulation reads from a controller after a step (like the Navigator's ``last``)."""
-
-    intrusion: float = 0.0
-    fault: str = ""
-    blocked_s: float = 0.0
-    note: str = ""
-
-
 def _memory_factory(params: Params) -> Any:
     from ..memory import ObstacleMemory
 
@@ -212,7 +203,7 @@ class BaselineController:
         self._visible = sensor_view(params.sensor)
         self._seen_stamp = -math.inf
         self.wheels = (0.0, 0.0)  # the last command sent (the drive applies exactly this: same limits)
-        self.last = BaselineInfo()
+        self.last = StepInfo(Mode.STOP, 0.0, 0.0, 0.0, 0.0, 0.0, "", "not started", source=self.name)
         self._still_since: float | None = None
         self._map: ClearanceMap | None = None
         self._map_key: tuple[float, float, float] | None = None
@@ -254,7 +245,7 @@ class BaselineController:
         return 0.02
 
     # -- the control step
-    def step(self, observation: Observation, pose: Pose, target: tuple[float, float] | None, t: float) -> WheelCommand:
+    def step(self, observation: Observation, pose: Pose, target: tuple[float, float] | None, t: float) -> StepResult:
         if target is None or not _finite_pose(pose) or not all(math.isfinite(c) for c in target):
             return self._send((0.0, 0.0), Mode.STOP, "no valid pose or target", t)
         if observation.blind:
@@ -314,7 +305,13 @@ class BaselineController:
                 return body_to_wheels(v_try, w_try, self.wc.wheelbase)
         return (0.0, 0.0)
 
-    def _send(self, wanted: tuple[float, float], mode: Mode, reason: str, t: float) -> WheelCommand:
+    def fault(self, reason: str) -> None:
+        """A baseline keeps no latch: the benchmark never re-arms one."""
+
+    def rearm(self) -> None:
+        self.wheels = (0.0, 0.0)
+
+    def _send(self, wanted: tuple[float, float], mode: Mode, reason: str, t: float) -> StepResult:
         wc = self.wc
         out = limit_wheel_speeds(self.wheels, wanted, wc.max_wheel_speed, wc.max_accel, wc.max_decel, self.dt)
         if not all(math.isfinite(x) for x in out):  # never reached: the limiter returns finite values
@@ -325,10 +322,12 @@ class BaselineController:
             self._still_since = t if self._still_since is None else self._still_since
         else:
             self._still_since = None
-        self.last = BaselineInfo(blocked_s=0.0 if self._still_since is None else t - self._still_since, note=reason)
         if mode is Mode.STOP or (out[0] == 0.0 and out[1] == 0.0):
-            return WheelCommand(out[0], out[1], Mode.STOP, reason)
-        return WheelCommand(out[0], out[1], mode, reason)
+            mode = Mode.STOP
+        blocked = 0.0 if self._still_since is None else t - self._still_since
+        # a baseline has its own limiter and guard: it is the reference wcnav's gate is compared against
+        self.last = StepInfo(mode, 0.0, 0.0, v, w, blocked, "", reason, t, source=self.name)
+        return StepResult(WheelCommand(out[0], out[1], mode, reason), self.last, StepStatus.RUNNING)
 
 
 def _goal_brake_speed(pose: Pose, target: tuple[float, float], decel: float) -> float:

@@ -97,7 +97,7 @@ def naive_points(frame: DepthFrame, params: Params) -> np.ndarray:
     frame and cropped at the zone's top, as the DVZ needs them.
     """
     from ..geometry import camera_to_wheelchair
-    from ..perception.pipeline import zone_height
+    from ..geometry import zone_top as zone_height
     from .perception import open3d_paper_chain
 
     pts_cam, _ = open3d_paper_chain(frame, params, cluster=False)

@@ -25,7 +25,7 @@ from functools import lru_cache
 import numpy as np
 
 from ..config import Params
-from ..geometry import camera_to_wheelchair, pixel_rays
+from ..geometry import camera_to_wheelchair, pixel_rays, zone_top
 from ..types import DepthFrame, Intrinsics, Observation, Pose, Track
 from .calibration import MountCheck, MountEstimate, check_mount, estimate_mount, transform_plane
 from .clusters import (
@@ -42,17 +42,6 @@ from .tracking import Tracker, TrackerSettings
 
 _CAMERA_UP = np.array([0.0, -1.0, 0.0])  # the optical frame's up (y points down)
 _CHAIR_UP = np.array([0.0, 0.0, 1.0])
-
-
-def zone_height(params: Params) -> float:
-    """Top of the security zone [m], as the DVZ resolves it (``dvz.zone_geometry``): ``dvz.zone_height``
-    or the body height + 0.05 when unset, never below the body height (the head stays covered)."""
-    try:
-        from ..dvz import zone_geometry
-    except ImportError:  # pragma: no cover - the controllers' module is part of the package
-        zone = params.dvz.zone_height if params.dvz.zone_height is not None else params.wheelchair.height + 0.05
-        return float(max(zone, params.wheelchair.height))
-    return float(zone_geometry(params).zone_height)
 
 
 def depth_sigma(z: np.ndarray) -> np.ndarray:
@@ -276,7 +265,7 @@ class Perception:
         self._chair_transform = camera_to_wheelchair(params.sensor)
         self._mount: MountEstimate | None = None
         self._frames_since_calibration = 0
-        self._zone_top = zone_height(params)
+        self._zone_top = zone_top(params)
 
     # ------------------------------------------------------------------ helpers
     def _geometry(self, intr: Intrinsics, k: int, transform: np.ndarray, body_front: float) -> _Geometry:

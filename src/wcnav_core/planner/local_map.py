@@ -22,7 +22,7 @@ import math
 import numpy as np
 
 from ..config import Params, SensorParams, WheelchairParams
-from ..geometry import camera_to_wheelchair
+from ..geometry import body_corners, camera_to_wheelchair, zone_top
 from ..types import Pose
 from .params import PlannerParams
 
@@ -37,12 +37,6 @@ _LOW_HIT_Z = 0.25  # [m] a hit below this height shows the obstacle stands on th
 _AZIMUTH_BIN_RAD = math.radians(1.0)  # 6 cm wide at 3.5 m: finer than a table leg's shadow needs
 
 
-def zone_top(params: Params) -> float:
-    """Top of the security zone [m] (DVZ.md §7): ``dvz.zone_height``, by default the body height + 0.05."""
-    zh = params.dvz.zone_height
-    return float(zh) if zh is not None else params.wheelchair.height + 0.05
-
-
 def chair_to_world(points_xy: np.ndarray, pose: Pose) -> np.ndarray:
     """Wheelchair-frame (x forward, y left) points (N, 2) [m] to the world frame at ``pose``."""
     c, s = math.cos(pose.heading), math.sin(pose.heading)
@@ -50,18 +44,6 @@ def chair_to_world(points_xy: np.ndarray, pose: Pose) -> np.ndarray:
     out[:, 0] = pose.x + c * points_xy[:, 0] - s * points_xy[:, 1]
     out[:, 1] = pose.y + s * points_xy[:, 0] + c * points_xy[:, 1]
     return out
-
-
-def body_corners(pose: Pose, wheelchair: WheelchairParams) -> np.ndarray:
-    """The body box's four corners (4, 2) in the world frame [m] (DESIGN.md, "The wheelchair body")."""
-    f, r, hw = wheelchair.front, wheelchair.axle_from_rear, wheelchair.width / 2
-    local = np.array([[f, hw], [f, -hw], [-r, -hw], [-r, hw]])
-    return chair_to_world(local, pose)
-
-
-def circumscribed_radius(wheelchair: WheelchairParams) -> float:
-    """Largest distance from the axle midpoint to a body corner [m]: turning on the spot sweeps this disc."""
-    return math.hypot(max(wheelchair.front, wheelchair.axle_from_rear), wheelchair.width / 2)
 
 
 class LocalMap:

@@ -18,19 +18,25 @@ from __future__ import annotations
 import math
 from collections import deque
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 from scipy import ndimage
 
 from ..config import Params
-from ..kinematics import body_to_wheels, wheels_to_body, wrap_angle
-from ..supervisor import swept_footprint_blocked
-from ..types import Mode, Observation, Pose, WheelCommand
+from ..control.contract import StepInfo, StepResult, StepStatus
+from ..control.gate import Proposal
+from ..geometry import circumscribed_radius, zone_top
+from ..kinematics import wrap_angle
+from ..types import Mode, Observation, Pose
+from ..world_model import WorldModel
 from .floorplan import FloorPlan, load_floor_plan
 from .grid_search import cheapest_path, cost_grid, segment_cells, shorten_path
-from .local_map import LocalMap, chair_to_world, circumscribed_radius, zone_top
+from .local_map import LocalMap, chair_to_world
 from .params import PlannerParams
+
+if TYPE_CHECKING:
+    from ..navigator import Navigator
 
 NO_ROUTE_REASON = "no route to the target"
 RECOVERY_REASON = "turning towards the route"
@@ -96,10 +102,11 @@ class PlanningNavigator:
         floor_plan: FloorPlan | str | Path | None = None,
         *,
         planner: PlannerParams | None = None,
-        inner: Any = None,
+        inner: Navigator | None = None,
     ) -> None:
         """``floor_plan``: a loaded plan or the path of a map_server YAML (used from the first step).
-        ``inner``: the reactive navigator to feed (default: a new ``Navigator(params)``)."""
+        ``inner``: the reactive navigator to compose (default: a new ``Navigator(params)`` reading this
+        navigator's world model; one given shares its own world model, which this navigator then updates)."""
         self.params = params
         self.planner = planner or PlannerParams()
         if isinstance(floor_plan, (str, Path)):
@@ -108,8 +115,9 @@ class PlanningNavigator:
         if inner is None:
             from ..navigator import Navigator
 
-            inner = Navigator(params)
-        self.inner = inner
+            inner = Navigator(params, world=WorldModel(params))
+        self.inner: Navigator = inner
+        self.world: WorldModel = inner.world  # one world model: updated here once per frame, read by every layer
         self.local_map: LocalMap | None = None
         self._route: list[tuple[float, float]] = []
         self._swath_key: tuple | None = None  # what _swaths were computed for
@@ -134,11 +142,11 @@ class PlanningNavigator:
         self._track_cells: dict[int, set[int]] = {}  # track id -> cells hit while it had a speed, not yet walking
         self._guard_memo: _GuardCells | None = None  # the last guard-cell search (_map_points_near)
 
-    # --- the Navigator interface ---------------------------------------------------------------------------
+    # --- the Controller interface ---------------------------------------------------------------------------
     @property
-    def last(self) -> Any:
-        """The inner navigator's StepInfo of the last step."""
-        return getattr(self.inner, "last", None)
+    def last(self) -> StepInfo:
+        """The reactive layer's StepInfo of the last step."""
+        return self.inner.last
 
     @property
     def route(self) -> list[tuple[float, float]]:
@@ -147,8 +155,8 @@ class PlanningNavigator:
 
     @property
     def too_near_to_see(self) -> bool:
-        """The inner navigator's :attr:`Navigator.too_near_to_see`."""
-        return bool(getattr(self.inner, "too_near_to_see", False))
+        """The reactive layer's :attr:`Navigator.too_near_to_see`."""
+        return self.inner.too_near_to_see
 
     @property
     def no_route(self) -> bool:
@@ -180,8 +188,9 @@ class PlanningNavigator:
         """Latch a fault stop (passed to the inner navigator, which owns the fault latch)."""
         self.inner.fault(reason)
 
-    def step(self, observation: Observation | None, pose: Pose, target: tuple[float, float] | None, t: float) -> WheelCommand:
-        """One control step: update the map, replan when needed, then the inner navigator's step."""
+    def step(self, observation: Observation | None, pose: Pose, target: tuple[float, float] | None, t: float) -> StepResult:
+        """One control step: the world model and the map take the new frame, replan when needed, then the
+        reactive layer's step with this layer's recovery proposals first; the gate decides."""
         self._poses.append((t, pose))
         if target is not None:
             target = (float(target[0]), float(target[1]))
@@ -189,66 +198,82 @@ class PlanningNavigator:
                 self._set_target(target, pose)
         self._ensure_map(pose, target)
         assert self.local_map is not None
+        obs = observation if observation is not None else Observation.empty(-math.inf)
         integrated = False
-        remembered = self._remembered_xy(pose, t)  # the inner memory as it stands before this step
-        if observation is not None and not observation.blind and observation.stamp != self._last_frame_stamp:
-            if math.isfinite(observation.stamp):
-                frame_pose = self._pose_at(observation.stamp, pose)
-                walking = self._walking_tracks(observation, frame_pose, t)
-                self.local_map.integrate(observation.points, frame_pose, self.params, remembered,
-                                         still=self._still_points(observation, walking))
-                self._note_moving(observation, frame_pose, t, walking=walking)
-                self._last_frame_stamp = observation.stamp
+        remembered = self._remembered_xy(pose, t)  # the world model as it stands before this frame
+        self.world.update(obs, pose, t)  # once per frame: the reactive layer reads the same model
+        if not obs.blind and obs.stamp != self._last_frame_stamp:
+            if math.isfinite(obs.stamp):
+                frame_pose = self._pose_at(obs.stamp, pose)
+                walking = self._walking_tracks(obs, frame_pose, t)
+                self.local_map.integrate(obs.points, frame_pose, self.params, remembered,
+                                         still=self._still_points(obs, walking))
+                self._note_moving(obs, frame_pose, t, walking=walking)
+                self._last_frame_stamp = obs.stamp
                 integrated = True
         # only a frame changes the map, and a plan starts from the chair's cells: the footprint is cleared
         # then (and before each plan), not on every control tick in between
         if integrated or self.plans == 0:
             self.local_map.clear_footprint(pose, self.params.wheelchair)
         if target is None:
-            return self.inner.step(observation, pose, target, t)
+            return self.inner.step(obs, pose, target, t)
         if self._no_route:
-            return WheelCommand.stop(NO_ROUTE_REASON)
+            return self._with_route(self.inner.hold(t, NO_ROUTE_REASON, StepStatus.NO_ROUTE))
         if self._needs_plan(pose, t):
             self._plan(pose, target, t)
             if self._no_route:
-                return WheelCommand.stop(NO_ROUTE_REASON)
-        sup = getattr(self.inner, "supervisor", None)
-        prev_sent = getattr(sup, "prev", None)
-        if hasattr(self.inner, "set_map_points"):
-            # the map remembers beyond the inner memory's few seconds: a pole that slipped into the blind
-            # zone ahead of a slow chair still guards its swept footprint
-            # (only cells with no remembered point in or next to them: where the memory holds the obstacle its
-            # points are exact, a 0.1 m cell's corners would stand up to 7 cm off it and close gaps that are there)
-            self.inner.set_map_points(self._map_points_near(pose, circumscribed_radius(self.params.wheelchair) + 0.5,
-                                                            remembered))
-        cmd = self.inner.step(observation, pose, target, t)
-        inner_sent = getattr(sup, "prev", None)
-        if sup is not None and prev_sent is not None:
-            sup.prev = prev_sent  # the recovery's checks limit its turn from what was really sent last tick
-        # while the view is filled by something too near to measure, the inner navigator alone decides
-        # (it only turns where the swept footprint is clear, or stops): no recovery on top of it
-        turn = None if self.too_near_to_see else self._recovery_turn(observation, pose, target, t)
-        v_rec, why = 0.0, RECOVERY_REASON
-        if turn is None and not self.too_near_to_see and not getattr(self.last, "fault", ""):
-            back = self._recovery_backoff(observation, pose, target, t)
+                return self._with_route(self.inner.hold(t, NO_ROUTE_REASON, StepStatus.NO_ROUTE))
+        # the map remembers beyond the memory's few seconds: a pole that slipped into the blind zone ahead of a
+        # slow chair still guards the gate's sweep (only cells with no remembered point in or next to them:
+        # where the memory holds the obstacle its points are exact, a 0.1 m cell's corners would stand up to
+        # 7 cm off it and close gaps that are there)
+        guard = self._map_points_near(pose, circumscribed_radius(self.params.wheelchair) + 0.5, remembered)
+        # while the view is filled by something too near to measure, the reactive layer alone proposes
+        first: list[Proposal] = []
+        near = self.inner.too_near_to_see
+        turn = None if near else self._recovery_turn(pose, target, t)
+        if turn is not None:
+            first = [Proposal(0.0, w, RECOVERY_REASON, Mode.FLC, "recovery") for w in turn]
+        elif not near and not self.last.fault:
+            back = self._recovery_backoff(pose, t)
             if back is not None:
-                v_rec, turn, why = back, 0.0, BACKOFF_REASON
-        if turn is None or sup is None or prev_sent is None or getattr(self.last, "fault", ""):
-            if sup is not None and inner_sent is not None:
-                sup.prev = inner_sent
-            return cmd
-        # the recovery replaces the inner command: limit it from what was really sent last tick
-        wl, wr = body_to_wheels(v_rec, turn, self.params.wheelchair.wheelbase)
-        out_l, out_r = sup.output((wl, wr), 1.0 / self.params.supervisor.control_hz)
-        return WheelCommand(out_l, out_r, Mode.FLC, why)
+                first = [Proposal(back, 0.0, BACKOFF_REASON, Mode.FLC, "backoff")]
+        res = self.inner.step(obs, pose, target, t, first=first, guard_points=guard)
+        self._after_recovery(first, res, pose, t)
+        return self._with_route(res)
 
-    # --- internals -------------------------------------------------------------------------------------------
-    def _recovery_turn(self, observation: Observation | None, pose: Pose, target: tuple[float, float], t: float) -> float | None:
+    def _with_route(self, res: StepResult) -> StepResult:
+        status = StepStatus.NO_ROUTE if self._no_route and res.status == StepStatus.RUNNING else res.status
+        return StepResult(res.command, res.info, status, tuple(self._route))
+
+    # --- recovery proposals ----------------------------------------------------------------------------------
+    def _after_recovery(self, proposed: list[Proposal], res: StepResult, pose: Pose, t: float) -> None:
+        """What the gate made of this tick's recovery proposals: a turn it let through keeps its side; a turn it
+        refused means the chair is boxed in here (the reactive layer's blocked timeout takes over, and no
+        at-once turn back again before the chair has moved); a refused back-off ends the back-off."""
+        if not proposed:
+            return
+        taken = res.info.source == proposed[0].source
+        if proposed[0].source == "recovery":
+            if taken:
+                self._recovery_side = 1 if res.info.w > 0 else -1
+            else:
+                self._recovering = None
+                self._turn_back_held = True
+                self._anchor = (t, pose)
+        elif taken:
+            if self._backing is None:
+                self._backing = (t, pose)
+        else:
+            self._backing = None
+            self._anchor = (t, pose)
+
+    def _recovery_turn(self, pose: Pose, target: tuple[float, float], t: float) -> tuple[float, ...] | None:
         """Rotate-to-route recovery: when the chair has stood still for ``stuck_s`` with the route's next point
-        well off its heading, turn on the spot towards it [rad/s] — but only where the supervisor's own swept
-        footprint check (DESIGN.md, Safety rules) says the turn touches nothing. None: leave the inner
-        navigator's command alone. The reactive DVZ cannot know the way on lies behind the chair (a dead end,
-        a wrong guess about unknown floor); the planner does."""
+        well off its heading, propose turning on the spot towards it (the turn rates [rad/s] to try, in order;
+        the gate decides whether either touches anything). None: nothing to propose. The reactive DVZ cannot
+        know the way on lies behind the chair (a dead end, a wrong guess about unknown floor); the planner
+        does."""
         p = self.planner
         anchor_t, anchor = self._anchor
         moved = math.hypot(pose.x - anchor.x, pose.y - anchor.y) > 0.15 or abs(wrap_angle(pose.heading - anchor.heading)) > math.radians(15)
@@ -260,7 +285,7 @@ class PlanningNavigator:
             if self._recovering is None:
                 return None
         goal = self._route[1] if len(self._route) > 1 else target
-        remaining = getattr(self.inner, "route", None)
+        remaining = self.inner.route
         if remaining:
             goal = remaining[0]
         phi = wrap_angle(math.atan2(goal[1] - pose.y, goal[0] - pose.x) - pose.heading)
@@ -276,37 +301,18 @@ class PlanningNavigator:
             self._recovering = None
             self._anchor = (t, pose)
             return None
-        pts = self._obstacle_points(observation, pose, t)
         side = float(self._recovery_side) or (1.0 if phi > 0 else -1.0)
         # once begun, a turn keeps its side: switching each tick as the two checks flicker holds the chair
         sides = (side,) if self._recovery_side else (side, -side)
-        wc, spv = self.params.wheelchair, self.params.supervisor
-        sup = getattr(self.inner, "supervisor", None)
-        dt = 1.0 / spv.control_hz
-        for w in (sd * p.recovery_turn_rate for sd in sides):
-            # check what would really be sent: a chair still moving brakes along an arc into the turn
-            v_l, w_l = 0.0, w
-            if sup is not None:
-                v_l, w_l = wheels_to_body(*sup.limited(body_to_wheels(0.0, w, wc.wheelbase), dt), wc.wheelbase)
-            horizon = max(spv.check_horizon_s, max(v_l, 0.0) / wc.max_decel + dt)
-            if not swept_footprint_blocked(v_l, w_l, pts, wc, horizon, spv.safety_margin) and \
-                    not swept_footprint_blocked(0.0, w, pts, wc, spv.check_horizon_s, spv.safety_margin):
-                self._recovery_side = 1 if w > 0 else -1
-                return w
-        self._recovering = None  # boxed in: leave it to the inner navigator (its blocked timeout)
-        self._turn_back_held = True  # and no at-once turn back again before the chair has moved
-        self._anchor = (t, pose)
-        return None
+        return tuple(sd * p.recovery_turn_rate for sd in sides)
 
-    def _recovery_backoff(self, observation: Observation | None, pose: Pose, target: tuple[float, float],
-                          t: float) -> float | None:
+    def _recovery_backoff(self, pose: Pose, t: float) -> float | None:
         """Back-off recovery: when the chair has stood still for ``stuck_s`` facing its route (the turn
-        recovery does not apply) and the inner navigator holds it because the floor just ahead is unknown,
-        back straight off at ``backoff_speed`` [m/s] for up to ``backoff_m``: the floor between the body's
-        front and the nearest floor in view (the 0.5 m blind zone, and what poles hid) can only be seen
-        from farther back. Only over known floor (the body's own trail, what was in view) and where the
-        swept footprint check against this frame, the memory and the map says the way back is clear.
-        None: leave the inner navigator's command alone. Returns the (negative) speed to send."""
+        recovery does not apply) and the reactive layer holds it because the floor just ahead is unknown,
+        propose backing straight off at ``backoff_speed`` [m/s] for up to ``backoff_m``: the floor between the
+        body's front and the nearest floor in view (the 0.5 m blind zone, and what poles hid) can only be
+        seen from farther back. The gate lets it through only over known floor (the body's own trail, what
+        was in view) and where the sweep is clear. None: nothing to propose. Returns the (negative) speed."""
         p = self.planner
         if self._backing is not None:
             since, start = self._backing
@@ -316,44 +322,16 @@ class PlanningNavigator:
                 return None
         else:
             anchor_t, _ = self._anchor
-            last = self.last
-            if t - anchor_t < p.stuck_s or last is None or getattr(last, "v", 0.0) > 0.02:
+            if t - anchor_t < p.stuck_s or self.last.v > 0.02:
                 return None
             if not self._unknown_ahead(pose):
                 return None
-        v = -p.backoff_speed
-        inner = self.inner
-        wc, spv = self.params.wheelchair, self.params.supervisor
-        horizon = max(spv.check_horizon_s, p.backoff_speed / wc.max_decel + 1.0 / spv.control_hz)
-        pts = self._obstacle_points(observation, pose, t)
-        known = getattr(inner, "_over_known_floor", None)
-        if swept_footprint_blocked(v, 0.0, pts, wc, horizon, spv.safety_margin) or \
-                (known is not None and not known(v, 0.0, pose, horizon)):
-            self._backing = None
-            self._anchor = (t, pose)
-            return None
-        if self._backing is None:
-            self._backing = (t, pose)
-        return v
+        return -p.backoff_speed
 
     def _unknown_ahead(self, pose: Pose) -> bool:
-        """Whether driving straight on for a moment would take the body over floor the inner navigator
-        does not know (its :class:`SeenArea`), which holds it where it stands."""
-        known = getattr(self.inner, "_over_known_floor", None)
-        if known is None:
-            return False
-        return not known(0.1, 0.0, pose, self.params.supervisor.check_horizon_s)
-
-    def _obstacle_points(self, observation: Observation | None, pose: Pose, t: float) -> np.ndarray:
-        """What the swept-footprint check must see: this frame's points and the inner navigator's memory."""
-        parts = []
-        if observation is not None and not observation.blind:
-            parts.append(np.asarray(observation.points, dtype=float).reshape(-1, 3))
-        memory = getattr(self.inner, "memory", None)
-        if memory is not None and hasattr(memory, "points_in_body_frame"):
-            parts.append(np.asarray(memory.points_in_body_frame(pose, t), dtype=float).reshape(-1, 3))
-        parts.append(self._map_points_near(pose, circumscribed_radius(self.params.wheelchair) + 0.5))
-        return np.concatenate(parts)
+        """Whether driving straight on for a moment would take the body over floor the world model does not
+        know, which holds the chair where it stands."""
+        return not self.world.floor_known_along(pose, 0.1, 0.0, self.params.supervisor.check_horizon_s)
 
     def _walking_tracks(self, observation: Observation, pose: Pose, t: float, keep_s: float = 30.0) -> np.ndarray:
         """Which of the observation's tracks count as walking (bool per track): a track counts only once its
@@ -542,20 +520,10 @@ class PlanningNavigator:
         if self.floor_plan is not None:
             self.floor_plan.apply_to(self.local_map)
 
-    def _remembered_xy(self, pose: Pose, t: float) -> np.ndarray | None:
-        """World (x, y) of the inner navigator's remembered obstacle points below the zone top, if it has a
-        memory (``ObstacleMemory.points_in_body_frame``)."""
-        memory = getattr(self.inner, "memory", None)
-        if memory is None:
-            return None
-        if hasattr(memory, "points_in_world_frame"):  # the memory keeps them in the world: no round trip
-            pts = memory.points_in_world_frame(pose, t)
-            return pts[(pts[:, 2] > 0.0) & (pts[:, 2] < zone_top(self.params)), :2]
-        if not hasattr(memory, "points_in_body_frame"):
-            return None
-        pts = np.asarray(memory.points_in_body_frame(pose, t), dtype=float).reshape(-1, 3)
-        pts = pts[(pts[:, 2] > 0.0) & (pts[:, 2] < zone_top(self.params))]
-        return chair_to_world(pts[:, :2], pose)
+    def _remembered_xy(self, pose: Pose, t: float) -> np.ndarray:
+        """World (x, y) of the world model's remembered obstacle points between the floor and the zone top."""
+        pts = self.world.points_in_world_frame(pose, t)
+        return pts[(pts[:, 2] > 0.0) & (pts[:, 2] < zone_top(self.params)), :2]
 
     def _pose_at(self, stamp: float, fallback: Pose) -> Pose:
         """The chair's pose when the frame was taken (the nearest control tick), so the map is not smeared."""

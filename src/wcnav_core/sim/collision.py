@@ -19,6 +19,7 @@ import math
 import numpy as np
 
 from ..config import WheelchairParams
+from ..geometry import circumscribed_radius
 from ..scenario import Obstacle
 from ..types import Pose
 from .world import BOX, CYLINDER, SPHERE, SolidSet, World
@@ -29,31 +30,6 @@ DEFAULT_SWEEP_STEP_M = 0.01  # no point of the body moves further than this betw
 def _body_dims(wc: WheelchairParams) -> tuple[float, float, float, float]:
     """(offset of the box centre ahead of the axle, half length, half width, height) [m]."""
     return (wc.front - wc.axle_from_rear) / 2.0, wc.length / 2.0, wc.width / 2.0, wc.height
-
-
-def inscribed_radius(wc: WheelchairParams) -> float:
-    """Radius of the largest disc about the axle midpoint that the body always covers [m]."""
-    return min(wc.width / 2.0, wc.axle_from_rear, wc.front)
-
-
-def circumscribed_radius(wc: WheelchairParams) -> float:
-    """Radius of the smallest disc about the axle midpoint holding the body (the swing of turning) [m]."""
-    return math.hypot(max(wc.front, wc.axle_from_rear), wc.width / 2.0)
-
-
-def body_corners(pose: Pose, wc: WheelchairParams) -> np.ndarray:
-    """The body's footprint corners in the world (4, 2) [m]: front-left, rear-left, rear-right, front-right."""
-    local = np.array(
-        [
-            [wc.front, wc.width / 2],
-            [-wc.axle_from_rear, wc.width / 2],
-            [-wc.axle_from_rear, -wc.width / 2],
-            [wc.front, -wc.width / 2],
-        ]
-    )
-    c, s = math.cos(pose.heading), math.sin(pose.heading)
-    rot = np.array([[c, -s], [s, c]])
-    return local @ rot.T + np.array([pose.x, pose.y])
 
 
 def _as_solidset(solids: SolidSet | tuple[Obstacle, ...] | list[Obstacle]) -> SolidSet:

@@ -1,34 +1,29 @@
-"""The closed loop in simulation: simulated Kinect -> the chair's perception -> the navigator ->
-the simulated drive (wheel-speed and acceleration limits) -> dead reckoning (Eq. 2), with the
-collision and clearance check of DESIGN.md at every control tick.
+"""The closed loop in simulation: simulated Kinect -> the chair's perception -> the controller (its
+proposals, the safety gate) -> the simulated chair (``drive.sim.SimulatedChair``: motor lag, acceleration and
+braking limits, exact arcs), with the collision and clearance check of DESIGN.md at every control tick and
+the run monitor's rulebook deciding when the run ends.
 
-The same ``Perception.fast`` and ``Navigator.step`` as the live chair run here; only the frame
-source and the drive are simulated. Same seed -> same trajectory.
+The same ``Perception.fast`` and controller as the live chair run here; only the frame source and the chair
+are simulated. Same seed -> same trajectory.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import Any, Protocol
 
 import numpy as np
 
 from ..config import Params
-from ..kinematics import dead_reckon, limit_wheel_speeds
+from ..control.contract import Controller, StepResult
+from ..drive.sim import SimulatedChair
+from ..run_monitor import RunEnd, RunMonitor
 from ..scenario import Scenario
-from ..types import DepthFrame, Observation, Pose, WheelCommand
+from ..types import DepthFrame, Observation, Pose
 from .collision import sweep_travel, swept_collision_and_clearance
 from .kinect import SimulatedKinect
-from .result import Sample, SimResult
+from .result import Contact, Sample, SimResult
 from .world import World
-
-
-class Controller(Protocol):
-    """What the loop drives: the Navigator, a planning navigator or a benchmark baseline."""
-
-    def step(self, observation: Observation, pose: Pose, target: tuple[float, float] | None, t: float) -> WheelCommand: ...
-
 
 ControllerFactory = Callable[[Params], Controller]
 
@@ -74,15 +69,19 @@ class SimSession:
         width, height = resolution or (params.sensor.width_px, params.sensor.height_px)
         self.kinect = SimulatedKinect(self.world, params.sensor, width, height, np.random.default_rng(seed))
         self.perception = Perception(params)
-        self.controller: Any = (controller_factory or _default_controller)(params)
+        self.controller: Controller = (controller_factory or _default_controller)(params)
         self.target = target if target is not None else (scenario.target.x, scenario.target.y)
         self.tolerance = scenario.target.tolerance_m
         self.dt = 1.0 / params.supervisor.control_hz
         self.frame_period = 1.0 / sensor_hz
         self.pose = scenario.start
+        self.chair = SimulatedChair(params, scenario.start)
+        self.monitor = RunMonitor(params, self.target, self.tolerance, scenario.duration_s)
         self.t = 0.0
         self.tick = 0
-        self.wheels = (0.0, 0.0)
+        self.wheels = (0.0, 0.0)  # the mean wheel speeds of the last tick [m/s]
+        self.last_step: StepResult | None = None
+        self._moved_t = -math.inf  # when the chair last moved (|v| > 0.02 m/s or |w| > 0.05 rad/s) [s]
         self.observation: Observation = Observation.empty(stamp=-math.inf)
         self.last_points_world: np.ndarray | None = None
         self.last_frame: DepthFrame | None = None  # the newest simulated depth frame (for views)
@@ -123,14 +122,12 @@ class SimSession:
         # the final pose, reached by the last applied speeds; the chair stands still from here
         last_i = self.result.samples[-1].intrusion if self.result.samples else 0.0
         self.result.samples.append(Sample(self.t, self.pose.x, self.pose.y, self.pose.heading, 0.0, 0.0, "STOP", last_i))
-        self._note_route()
         self.finished = True
 
-    def _note_route(self) -> None:
+    def _note_route(self, route: tuple[tuple[float, float], ...]) -> None:
         # The JSON's `route` is the first complete plan, made from the start: what the operator
         # previews. Replans along the way are counted, not kept.
-        route = getattr(self.controller, "route", None)
-        if route and route != self._last_route:
+        if route and list(route) != self._last_route:
             self._last_route = list(route)
             self.result.replans += 1
             if not self.result.route:
@@ -147,23 +144,25 @@ class SimSession:
         if self.t + 1e-9 >= self._next_frame_t:
             self._sense()
             self._next_frame_t += self.frame_period
-        cmd = self.controller.step(self.observation, self.pose, self.target, self.t)
-        # The chair cannot follow a command faster than its drive allows: it brakes at max_decel.
-        applied = limit_wheel_speeds(
-            self.wheels, (cmd.v_left, cmd.v_right), wc.max_wheel_speed, wc.max_accel, wc.max_decel, self.dt
-        )
-        self._note_route()
-        info = getattr(self.controller, "last", None)
-        intrusion = float(getattr(info, "intrusion", 0.0) or 0.0)
-        mode = cmd.mode.value if hasattr(cmd.mode, "value") else str(cmd.mode)
+        res = self.controller.step(self.observation, self.pose, self.target, self.t)
+        self.last_step = res
+        cmd = res.command
+        # the chair follows the command as its motors allow (lag, acceleration, braking at max_decel)
+        applied = self.chair.advance((cmd.v_left, cmd.v_right), self.dt)
+        new_pose = self.chair.pose
+        self._note_route(res.route)
+        intrusion = float(res.info.intrusion) if math.isfinite(res.info.intrusion) else 0.0
+        mode = cmd.mode.value
         sample = Sample(self.t, self.pose.x, self.pose.y, self.pose.heading, applied[0], applied[1], mode, intrusion)
         self.result.samples.append(sample)
         if self._last_mode is not None and mode != self._last_mode and "STOP" not in (mode, self._last_mode):
             self.result.mode_switches += 1
         self._last_mode = mode
         self.result.max_intrusion = max(self.result.max_intrusion, intrusion)
+        v, w = 0.5 * (applied[0] + applied[1]), (applied[1] - applied[0]) / wc.wheelbase
+        if abs(v) > 0.02 or abs(w) > 0.05:
+            self._moved_t = self.t + self.dt
 
-        new_pose = dead_reckon(self.pose, applied[0], applied[1], wc.wheelbase, self.dt)
         self.result.path_length_m += math.hypot(new_pose.x - self.pose.x, new_pose.y - self.pose.y)
         # The clearance changes by no more than the tick's travel: while the last measured one, less all the
         # travel since, stays above the run's minimum (and so above 0), the body touched nothing and the
@@ -182,22 +181,30 @@ class SimSession:
             self.t = self.tick * self.dt
             self.result.min_clearance_m = 0.0
             self.result.collision_t = float(hit_t)
-            self._finish("collision", f"the body touched an obstacle at t = {hit_t:.2f} s")
+            self.result.contacts.append(self._contact(float(hit_t), new_pose))
+            c = self.result.contacts[0]
+            self._finish("collision", f"the body touched {c.obstacle} at t = {hit_t:.2f} s ({c.kind.replace('_', ' ')})")
             return sample
         self.pose = new_pose
         self.t = self.tick * self.dt
         self.result.min_clearance_m = min(self.result.min_clearance_m, clear_m)
-        if math.hypot(self.pose.x - self.target[0], self.pose.y - self.target[1]) <= self.tolerance:
-            self._finish("reached")
-        elif getattr(self.controller, "no_route", False):
-            self._finish("no_route", "no route to the target")
-        elif info is not None and getattr(info, "fault", ""):
-            self._finish("stopped", str(info.fault))
-        elif info is not None and getattr(info, "blocked_s", 0.0) >= self.params.supervisor.blocked_timeout_s:
-            self._finish("stopped", f"blocked by obstacles for {info.blocked_s:.0f} s")
-        elif self.t >= self.duration_s - 1e-9:
-            self._finish("timeout", f"time limit {self.duration_s:.0f} s")
+        verdict = self.monitor.update(self.t, self.pose, res)
+        if verdict is not None:
+            outcome = {RunEnd.REACHED: "reached", RunEnd.FAULT: "stopped", RunEnd.NO_ROUTE: "no_route",
+                       RunEnd.BLOCKED: "blocked", RunEnd.TIME_LIMIT: "timeout"}[verdict.end]
+            self._finish(outcome, verdict.reason)
         return sample
+
+    def _contact(self, hit_t: float, pose: Pose) -> Contact:
+        """The first contact: when, with what (the solid nearest the body then), and whether the chair drove
+        into it (it moved at some time in the second before) or was struck while standing."""
+        from .collision import body_solid_distances
+
+        solids = self.world.solids_at(hit_t)
+        d = body_solid_distances(pose, solids, self.params.wheelchair)
+        name = solids.names[int(d.argmin())] if len(d) else "an obstacle"
+        kind = "driven_into" if hit_t - self._moved_t <= 1.0 + 1e-9 else "struck_while_standing"
+        return Contact(hit_t, name, kind)
 
 
 def simulate(

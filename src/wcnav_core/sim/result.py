@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-OUTCOMES = ("reached", "collision", "timeout", "no_route", "stopped")
+OUTCOMES = ("reached", "collision", "fell", "timeout", "no_route", "blocked", "stopped")
 
 
 @dataclass(frozen=True)
@@ -34,6 +34,20 @@ class Sample:
         }
 
 
+@dataclass(frozen=True)
+class Contact:
+    """A contact of the body with a solid: when [s], with what, and of which kind - ``driven_into`` (the chair
+    moved, |v| > 0.02 m/s or |w| > 0.05 rad/s, at some time in the second before) or
+    ``struck_while_standing`` (something moved into a chair that stood still)."""
+
+    t: float
+    obstacle: str
+    kind: str
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"t": round(self.t, 4), "obstacle": self.obstacle, "kind": self.kind}
+
+
 @dataclass
 class SimResult:
     scenario: str
@@ -48,6 +62,7 @@ class SimResult:
     samples: list[Sample] = field(default_factory=list)
     route: list[tuple[float, float]] = field(default_factory=list)  # the first plan, from the start
     replans: int = 0  # how many different routes the planner produced during the run
+    contacts: list[Contact] = field(default_factory=list)  # the first contact, if any
 
     @property
     def reached(self) -> bool:
@@ -64,7 +79,9 @@ class SimResult:
             "reached": "reached the target",
             "collision": f"COLLISION at t = {self.collision_t:.2f} s" if self.collision_t is not None else "COLLISION",
             "timeout": "did not reach the target in time",
+            "fell": "FELL over a drop-off",
             "no_route": "no route to the target",
+            "blocked": "blocked: no way on",
             "stopped": "stopped",
         }[self.outcome]
         extra = f" ({self.reason})" if self.reason else ""
@@ -87,5 +104,6 @@ class SimResult:
             "max_intrusion": self.max_intrusion,
             "route": [list(p) for p in self.route],
             "replans": self.replans,
+            "contacts": [c.to_dict() for c in self.contacts],
             "trajectory": [s.to_dict() for s in self.samples],
         }

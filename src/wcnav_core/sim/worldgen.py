@@ -17,9 +17,10 @@ from scipy import ndimage, sparse
 from scipy.sparse import csgraph
 
 from ..config import Params, WheelchairParams
+from ..geometry import circumscribed_radius
 from ..scenario import Obstacle, Room, Scenario, Target, loads_scenario, scenario_to_toml
 from ..types import Pose
-from .collision import body_solid_distances, circumscribed_radius, footprint_radius_below
+from .collision import body_solid_distances, footprint_radius_below
 from .world import BOX, SolidSet
 
 ROOM_BOUNDS = (-4.0, -4.0, 4.0, 4.0)

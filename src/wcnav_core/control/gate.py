@@ -1,0 +1,267 @@
+"""The safety gate (DESIGN.md, "Safety rules"): the one door to the wheels.
+
+Everything upstream - the FLC, the DVZ law, the planner's waypoints and its recoveries - only *proposes*
+(:class:`Proposal`). The gate is the only place that limits a command (speed and acceleration), the only
+holder of the command sent last, and the only judge of whether a command is safe:
+
+* each candidate is first limited from the command sent last (what the wheels would really be told);
+* it is then rolled forward: held for the latency budget (the frame's age + one control period +
+  ``wheelchair.latency_s``), then braked at ``wheelchair.stop_decel`` to a standstill on the same
+  curvature. Braking both wheels in proportion keeps the arc, so the swept path is the constant-(V, w) arc
+  over an *effective* duration latency + t_brake / 2 (:func:`rollout_duration`);
+* the body box grown by ``supervisor.safety_margin`` is swept along that arc against every obstacle point
+  the world model hands it (drop-off and no-return markers at z = 0 included: perception puts them on the
+  floor, and they block like any solid) and against moving tracks' predicted positions;
+* driving (|V| above a crawl) must keep the body's outline over known floor for the whole roll-out.
+
+A stop is always allowed, at once. Candidates are tried in the order given; the first safe one is sent.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..config import Params, WheelchairParams
+from ..kinematics import body_to_wheels, limit_wheel_speeds, wheels_to_body
+from ..types import Mode
+
+V_STOPPED = 0.02  # [m/s] below this (and |w| below W_STOPPED) the chair counts as stopped
+W_STOPPED = 0.05  # [rad/s]
+
+
+@dataclass(frozen=True)
+class Proposal:
+    """A body-velocity command somebody would like sent: V [m/s], w [rad/s], why, and who proposed it."""
+
+    v: float
+    w: float
+    reason: str
+    mode: Mode = Mode.FLC
+    source: str = "reactive"  # reactive | recovery | backoff | ...: which proposer (StepInfo.source)
+
+    @property
+    def is_motion(self) -> bool:
+        return abs(self.v) >= V_STOPPED or abs(self.w) >= W_STOPPED
+
+
+@dataclass(frozen=True)
+class GateScene:
+    """What one tick's candidates are checked against, in the wheelchair frame of this tick's pose.
+
+    ``points``: obstacle points (N, 3) [m] between the floor (z = 0: drop-off markers) and the body's top,
+    moving tracks' predicted positions already added. ``over_known_floor(v, w, duration_s)``: whether the
+    body's outline stays over floor the world model knows while driving that arc (None: not checked).
+    ``frame_age_s``: how old the newest frame is (it adds to the latency). ``forward_allowed``: False while
+    the view is filled by something too near to measure (turns and stops only)."""
+
+    points: np.ndarray
+    over_known_floor: Callable[[float, float, float], bool] | None = None
+    frame_age_s: float = 0.0
+    forward_allowed: bool = True
+
+
+@dataclass(frozen=True)
+class GateDecision:
+    """What the gate sent: wheel speeds [m/s], the body velocity they make, the proposal taken (None: a stop)
+    and why."""
+
+    v_left: float
+    v_right: float
+    v: float
+    w: float
+    proposal: Proposal | None
+    reason: str
+
+    @property
+    def is_stop(self) -> bool:
+        return self.v_left == 0.0 and self.v_right == 0.0
+
+
+def limit_command(prev: tuple[float, float], wanted: tuple[float, float], wc: WheelchairParams, dt: float) -> tuple[float, float]:
+    """The wheel speeds a request would really be sent as: an exact stop (0, 0), or a non-finite request
+    (treated as a stop), passes at once; anything else is limited to |v| <= max_wheel_speed and to
+    max_accel/max_decel from ``prev`` (``kinematics.limit_wheel_speeds``, which keeps the curvature).
+    Always finite."""
+    wl, wr = wanted
+    if not (math.isfinite(wl) and math.isfinite(wr)) or (wl == 0.0 and wr == 0.0):
+        return 0.0, 0.0
+    if not math.isfinite(dt) or dt <= 0.0:
+        return 0.0, 0.0
+    pl, pr = prev
+    if not (math.isfinite(pl) and math.isfinite(pr)):
+        pl, pr = 0.0, 0.0
+    out = limit_wheel_speeds((pl, pr), (wl, wr), wc.max_wheel_speed, wc.max_accel, wc.max_decel, dt)
+    if not (math.isfinite(out[0]) and math.isfinite(out[1])):  # pragma: no cover - defensive
+        return 0.0, 0.0
+    return out
+
+
+def rollout_duration(v_left: float, v_right: float, wc: WheelchairParams, latency_s: float) -> float:
+    """The effective duration [s] of the roll-out of wheel speeds (v_left, v_right): held for ``latency_s``,
+    then both wheels braked at ``stop_decel`` in proportion (the faster one takes t_b = max|v| / stop_decel),
+    which keeps the curvature. Along the arc the chair then covers what the constant command covers in
+    latency_s + t_b / 2."""
+    t_brake = max(abs(v_left), abs(v_right)) / wc.stop_decel
+    return latency_s + 0.5 * t_brake
+
+
+def _outside(local: np.ndarray, wc: WheelchairParams) -> np.ndarray:
+    """Signed 2D box distance proxy: > 0 outside the footprint, max of the per-axis excesses [m]."""
+    ex = np.maximum(-wc.axle_from_rear - local[..., 0], local[..., 0] - wc.front)
+    ey = np.abs(local[..., 1]) - 0.5 * wc.width
+    return np.maximum(ex, ey)
+
+
+def _arc_samples(v: float, w: float, duration_s: float, step_m: float = 0.04, step_rad: float = 0.06,
+                 min_steps: int = 4) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Poses (tx, ty, heading) along the constant (V, w) arc from the origin, at most ``step_m`` of travel and
+    ``step_rad`` of turn apart (finely enough that no body point jumps a thin pole), the end included."""
+    n = max(min_steps, math.ceil(abs(v) * duration_s / step_m), math.ceil(abs(w) * duration_s / step_rad))
+    ts = np.linspace(duration_s / n, duration_s, n)
+    a = w * ts
+    if abs(w) < 1e-9:
+        return v * ts, np.zeros_like(ts), a
+    r = v / w
+    return r * np.sin(a), r * (1.0 - np.cos(a)), a
+
+
+def swept_footprint_blocked(v: float, w: float, points_body: np.ndarray, wc: WheelchairParams, duration_s: float,
+                            margin: float) -> bool:
+    """Would driving at (V [m/s], w [rad/s]) for ``duration_s`` bring the body box, grown by ``margin``,
+    onto an obstacle point (N, 3, wheelchair frame, z between the floor and the body's top), or a point
+    already within the margin closer? A point the body already overlaps or grazes may be left (it only
+    counts when the motion brings the body nearer), so a chair that stopped close can still leave.
+    Turning in place swings the rear, so the whole box is swept, not only the front."""
+    if points_body.size == 0 or (v == 0.0 and w == 0.0) or duration_s <= 0.0:
+        return False
+    p = points_body
+    reach = math.hypot(max(wc.front, wc.axle_from_rear), 0.5 * wc.width) + margin + abs(v) * duration_s
+    p = p[np.abs(p[:, 0]) <= reach]
+    p = p[np.hypot(p[:, 0], p[:, 1]) <= reach]
+    if p.size == 0:
+        return False
+    tx, ty, a = _arc_samples(v, w, duration_s)
+    c, s = np.cos(a)[:, None], np.sin(a)[:, None]
+    dx = p[None, :, 0] - tx[:, None]
+    dy = p[None, :, 1] - ty[:, None]
+    local = np.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1)
+    s_k = _outside(local, wc).min(axis=0)
+    s_0 = _outside(p[:, :2], wc)
+    return bool(np.any((s_k < margin) & (s_k < s_0 - 1e-4)))
+
+
+def turn_room_blocked(v: float, w: float, points_body: np.ndarray, wc: WheelchairParams, duration_s: float,
+                      margin: float) -> bool:
+    """Would driving forward at (V, w) for ``duration_s`` bring a point ahead of the bumper (N, 3, wheelchair
+    frame) inside the circle the front corners sweep when turning on the spot (radius hypot(front, width/2)
+    + margin about the axle)? Then the chair could neither go on nor turn away: it must stop before. Only
+    points that come closer to the axle count, so a chair already that close may still leave."""
+    if v <= 0.0 or points_body.size == 0:
+        return False
+    half = 0.5 * wc.width
+    radius = math.hypot(wc.front, half) + margin
+    p = points_body[np.hypot(points_body[:, 0], points_body[:, 1]) <= radius + abs(v) * duration_s]
+    if p.size == 0:
+        return False
+    a = w * duration_s
+    if abs(w) < 1e-9:
+        tx, ty = v * duration_s, 0.0
+    else:
+        tx, ty = v / w * math.sin(a), v / w * (1.0 - math.cos(a))
+    c, s = math.cos(a), math.sin(a)
+    dx, dy = p[:, 0] - tx, p[:, 1] - ty
+    x, y = c * dx + s * dy, -s * dx + c * dy
+    r_now = np.hypot(p[:, 0], p[:, 1])
+    r_new = np.hypot(x, y)
+    bad = (x > wc.front - 0.02) & (np.abs(y) <= half + margin) & (r_new < radius) & (r_new < r_now - 1e-4)
+    return bool(bad.any())
+
+
+def gate_points(points_body: np.ndarray, wc: WheelchairParams) -> np.ndarray:
+    """The points the gate checks: between the floor (z = 0, where perception puts drop-off and no-return
+    markers) and the body's top; non-finite points dropped."""
+    p = np.asarray(points_body, dtype=float).reshape(-1, 3)
+    keep = (p[:, 2] >= 0.0) & (p[:, 2] <= wc.height) & np.isfinite(p).all(axis=1)
+    return p[keep]
+
+
+class SafetyGate:
+    """The one door to the wheels: limits, rolls forward and checks every candidate; holds the last command.
+
+    Nobody else limits a command or remembers what was sent: :attr:`last_sent` is read-only, and only
+    :meth:`decide` and :meth:`stop` change it."""
+
+    def __init__(self, params: Params) -> None:
+        self.params = params
+        self._prev: tuple[float, float] = (0.0, 0.0)
+
+    @property
+    def last_sent(self) -> tuple[float, float]:
+        """The wheel speeds [m/s] of the command sent last."""
+        return self._prev
+
+    @property
+    def last_body(self) -> tuple[float, float]:
+        """(V [m/s], w [rad/s]) of the command sent last."""
+        return wheels_to_body(self._prev[0], self._prev[1], self.params.wheelchair.wheelbase)
+
+    def reset(self) -> None:
+        """Forget the last command (Re-arm: the chair is standing, a new run starts from rest)."""
+        self._prev = (0.0, 0.0)
+
+    def stop(self, reason: str) -> GateDecision:
+        """A stop: always allowed, at once, never rate-limited."""
+        self._prev = (0.0, 0.0)
+        return GateDecision(0.0, 0.0, 0.0, 0.0, None, reason)
+
+    def limited(self, v: float, w: float, dt: float) -> tuple[float, float]:
+        """The body velocity (V, w) that proposing (v, w) now would really send (limits from the last command)."""
+        wb = self.params.wheelchair.wheelbase
+        out = limit_command(self._prev, body_to_wheels(v, w, wb), self.params.wheelchair, dt)
+        return wheels_to_body(out[0], out[1], wb)
+
+    def latency_s(self, scene: GateScene, dt: float) -> float:
+        """The latency budget [s]: the frame's age, one control period and the chair's own latency."""
+        age = scene.frame_age_s if math.isfinite(scene.frame_age_s) else 0.0
+        return max(age, 0.0) + dt + self.params.wheelchair.latency_s
+
+    def is_safe(self, v: float, w: float, scene: GateScene, dt: float) -> bool:
+        """Whether body velocity (V, w), as it would really be sent now, passes the roll-out checks."""
+        wc, spv = self.params.wheelchair, self.params.supervisor
+        if not (math.isfinite(v) and math.isfinite(w)):
+            return False
+        if v >= V_STOPPED and not scene.forward_allowed:
+            return False
+        wl, wr = body_to_wheels(v, w, wc.wheelbase)
+        duration = max(rollout_duration(wl, wr, wc, self.latency_s(scene, dt)), spv.check_horizon_s)
+        pts = scene.points
+        if swept_footprint_blocked(v, w, pts, wc, duration, spv.safety_margin):
+            return False
+        if turn_room_blocked(v, w, pts, wc, duration, spv.safety_margin):
+            return False
+        if abs(v) >= V_STOPPED and scene.over_known_floor is not None and not scene.over_known_floor(v, w, duration):
+            return False
+        return True
+
+    def decide(self, proposals: Sequence[Proposal], scene: GateScene, dt: float, stop_reason: str = "no safe motion"
+               ) -> GateDecision:
+        """Send the first proposal that is safe as it would really be sent (limited from the last command);
+        a proposal that is no motion is a deliberate stop. None safe: a stop."""
+        for prop in proposals:
+            if not prop.is_motion:
+                self._prev = (0.0, 0.0)
+                return GateDecision(0.0, 0.0, 0.0, 0.0, prop, prop.reason)
+            v, w = self.limited(prop.v, prop.w, dt)
+            if not (abs(v) >= V_STOPPED or abs(w) >= W_STOPPED):
+                continue  # the limiter leaves no motion of it (braking through zero): not what was proposed
+            if self.is_safe(v, w, scene, dt):
+                wb = self.params.wheelchair.wheelbase
+                out = limit_command(self._prev, body_to_wheels(prop.v, prop.w, wb), self.params.wheelchair, dt)
+                self._prev = out
+                vv, ww = wheels_to_body(out[0], out[1], wb)
+                return GateDecision(out[0], out[1], vv, ww, prop, prop.reason)
+        return self.stop(stop_reason)
