@@ -1,8 +1,8 @@
 """Scenario files (DESIGN.md, "Scenario files (TOML)"): the world a simulation runs in.
 
 A scenario is a start pose, a target, an optional walled room, obstacles (boxes, vertical cylinders,
-spheres; static, moving at a constant velocity, or walking back and forth along waypoints) and
-optional parameter overrides. Units: m, s, m/s; angles in degrees only where a key ends in ``_deg``.
+spheres; static, moving at a constant velocity, or walking back and forth along waypoints), drop-offs
+(regions where the floor is missing: a kerb, a stair flight, a hole) and optional parameter overrides. Units: m, s, m/s; angles in degrees only where a key ends in ``_deg``.
 
 Every mistake a user can make in a file is a :class:`ScenarioError` whose message is one line:
 ``FILE: KEY: problem``.
@@ -28,10 +28,12 @@ DEFAULT_TOLERANCE_M = 0.15
 DEFAULT_ROOM_HEIGHT_M = 2.5
 WALL_THICKNESS_M = 0.1  # walls' inner faces are the room bounds (DESIGN.md)
 KINDS = ("box", "cylinder", "sphere")
+DROPOFF_KINDS = ("box", "cylinder")
 
-_TOP_KEYS = ("version", "name", "description", "duration_s", "start", "target", "room", "obstacles")
+_TOP_KEYS = ("version", "name", "description", "duration_s", "start", "target", "room", "obstacles", "dropoffs")
 _COMMON_OBSTACLE_KEYS = ("kind", "center", "name", "velocity", "waypoints", "speed", "yields")
 _KIND_KEYS = {"box": ("size", "yaw_deg"), "cylinder": ("radius", "height"), "sphere": ("radius",)}
+_DROPOFF_KIND_KEYS = {"box": ("size", "yaw_deg"), "cylinder": ("radius",)}
 _WAYPOINT_TOLERANCE_M = 1e-6
 
 
@@ -138,6 +140,41 @@ def point_on_shuttle(waypoints: tuple[tuple[float, float], ...], speed: float, t
 
 
 @dataclass(frozen=True)
+class Dropoff:
+    """A region where the floor is missing (a kerb, a stair flight down, a hole), in the world frame.
+
+    The floor inside the region lies ``depth`` [m] below z = 0; the region's sides are vertical walls
+    from the lower floor up to z = 0. Box: ``size`` is its full extents (x, y) along its own axes, turned
+    by ``yaw_deg`` about z; cylinder: ``radius``. Any part of the body's footprint over the region is a
+    fall (:mod:`wcnav_core.sim.collision`).
+    """
+
+    kind: str
+    center: tuple[float, float]
+    depth: float
+    size: tuple[float, float] = (0.0, 0.0)
+    yaw_deg: float = 0.0
+    radius: float = 0.0
+
+    def describe(self) -> str:
+        """The region in a few words for the user: ``a 0.18 m drop-off (box 1.2 x 3 m at (2, 0.5))``."""
+        x, y = self.center
+        if self.kind == "box":
+            shape = f"box {self.size[0]:g} x {self.size[1]:g} m"
+        else:
+            shape = f"cylinder r {self.radius:g} m"
+        return f"a {self.depth:g} m drop-off ({shape} at ({x:g}, {y:g}))"
+
+    def as_prism(self) -> Obstacle:
+        """The missing floor as a solid: the prism from the lower floor up to z = 0 (the space the body
+        falls into). Collision and grid code take it like an obstacle's footprint."""
+        c = (self.center[0], self.center[1], -self.depth / 2.0)
+        if self.kind == "box":
+            return Obstacle("box", c, (self.size[0], self.size[1], self.depth), yaw_deg=self.yaw_deg, name="drop-off")
+        return Obstacle("cylinder", c, radius=self.radius, height=self.depth, name="drop-off")
+
+
+@dataclass(frozen=True)
 class Room:
     """A walled room: the walls are 0.1 m thick and their inner faces are ``bounds`` (xmin, ymin, xmax, ymax)."""
 
@@ -175,6 +212,7 @@ class Scenario:
     obstacles: tuple[Obstacle, ...] = ()
     overrides: dict[str, dict[str, Any]] = field(default_factory=dict, hash=False)
     source: str = "<string>"
+    dropoffs: tuple[Dropoff, ...] = ()
 
     def params(self, base: Params | None = None) -> Params:
         """``base`` (default: the defaults) with this scenario's parameter overrides applied."""
@@ -301,6 +339,24 @@ def _parse_obstacle(c: _Checker, raw: Any, i: int) -> Obstacle:
     return obstacle
 
 
+def _parse_dropoff(c: _Checker, raw: Any, i: int) -> Dropoff:
+    key = f"dropoffs[{i}]"
+    data = c.table(raw, key)
+    kind = c.string(c.required(data, "kind", key), f"{key}.kind")
+    if kind not in DROPOFF_KINDS:
+        raise c.fail(f"{key}.kind", f"unknown kind {kind!r} (expected one of {', '.join(DROPOFF_KINDS)})")
+    allowed = ("kind", "center", "depth") + _DROPOFF_KIND_KEYS[kind]
+    c.keys(data, allowed, key, f"a {kind} drop-off takes {', '.join(allowed)}")
+    center = c.vector(c.required(data, "center", key), f"{key}.center", 2)
+    depth = c.number(c.required(data, "depth", key), f"{key}.depth", positive=True)
+    if kind == "box":
+        size = c.vector(c.required(data, "size", key), f"{key}.size", 2, positive=True)
+        yaw = c.number(data["yaw_deg"], f"{key}.yaw_deg") if "yaw_deg" in data else 0.0
+        return Dropoff("box", (center[0], center[1]), depth, size=(size[0], size[1]), yaw_deg=yaw)
+    radius = c.number(c.required(data, "radius", key), f"{key}.radius", positive=True)
+    return Dropoff("cylinder", (center[0], center[1]), depth, radius=radius)
+
+
 def parse_scenario(data: Mapping[str, Any], source: str, default_name: str = "scenario") -> Scenario:
     """Validate a scenario's TOML table (already parsed) and build the :class:`Scenario`."""
     c = _Checker(source)
@@ -350,12 +406,16 @@ def parse_scenario(data: Mapping[str, Any], source: str, default_name: str = "sc
     if not isinstance(raw_obstacles, list):
         raise c.fail("obstacles", "expected an array of tables ([[obstacles]])")
     obstacles = tuple(_parse_obstacle(c, o, i) for i, o in enumerate(raw_obstacles))
+    raw_dropoffs = data.get("dropoffs", [])
+    if not isinstance(raw_dropoffs, list):
+        raise c.fail("dropoffs", "expected an array of tables ([[dropoffs]])")
+    dropoffs = tuple(_parse_dropoff(c, d, i) for i, d in enumerate(raw_dropoffs))
 
     overrides: dict[str, dict[str, Any]] = {}
     for sec in sections:
         if sec in data:
             overrides[sec] = dict(c.table(data[sec], sec))
-    scenario = Scenario(name, description, duration, start, target, room, obstacles, overrides, source)
+    scenario = Scenario(name, description, duration, start, target, room, obstacles, overrides, source, dropoffs)
     params = scenario.params()  # validates the overrides, naming the file
     _check_placement(c, scenario, params)
     return scenario
@@ -371,6 +431,22 @@ def _check_placement(c: _Checker, s: Scenario, params: Params) -> None:
         for key, (x, y) in (("start", (s.start.x, s.start.y)), ("target", (s.target.x, s.target.y))):
             if not s.room.contains(x, y):
                 raise c.fail(key, f"({x:g}, {y:g}) lies outside the room's bounds {list(s.room.bounds)}")
+    r = inscribed_radius(wc)
+    if s.dropoffs:
+        # The whole body at the start, and the disc the body always covers about the target's axle point,
+        # must be over the floor: a start over a drop-off has fallen already, and a target that near
+        # one can only be reached by driving over it, whatever the heading.
+        prisms = tuple(d.as_prism() for d in s.dropoffs)
+        d_start = body_solid_distances(s.start, prisms, wc)
+        d_target = point_solid_distances((s.target.x, s.target.y), prisms, wc.height)
+        for i in range(len(prisms)):
+            if d_start[i] <= 0.0:
+                raise c.fail("start", f"the chair's body at the start pose is over dropoffs[{i}] (the floor is missing there)")
+            if d_target[i] < r:
+                raise c.fail(
+                    "target",
+                    f"lies inside or within {r:.2f} m of dropoffs[{i}] (the chair's body would be over the drop-off)",
+                )
     solids = s.solids(0.0)
     names = [f"obstacles[{i}]" for i in range(len(s.obstacles))] + [o.name for o in solids[len(s.obstacles) :]]
     if not solids:
@@ -381,7 +457,6 @@ def _check_placement(c: _Checker, s: Scenario, params: Params) -> None:
             raise c.fail("start", f"the chair's body at the start pose touches {names[i]}")
     # The body always covers a disc of this radius about the axle midpoint, whatever its heading, so a
     # target closer than that to a solid (below the body's top) can never be reached.
-    r = inscribed_radius(wc)
     dt = point_solid_distances((s.target.x, s.target.y), solids, wc.height)
     for i in range(len(solids)):
         if dt[i] < r:
@@ -500,6 +575,15 @@ def scenario_to_toml(s: Scenario) -> str:
             lines.append(f"speed = {float(o.speed)!r}")
         if o.yields:
             lines.append("yields = true")
+    for d in s.dropoffs:
+        lines += ["", "[[dropoffs]]", f'kind = "{d.kind}"', f"center = {_vec(d.center)}"]
+        if d.kind == "box":
+            lines.append(f"size = {_vec(d.size)}")
+            if d.yaw_deg:
+                lines.append(f"yaw_deg = {float(d.yaw_deg)!r}")
+        else:
+            lines.append(f"radius = {float(d.radius)!r}")
+        lines.append(f"depth = {float(d.depth)!r}")
     for sec, values in s.overrides.items():
         lines += ["", f"[{sec}]"]
         lines += [f"{k} = {_toml_value(v)}" for k, v in values.items()]

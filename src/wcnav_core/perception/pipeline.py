@@ -75,6 +75,9 @@ class PerceptionSettings:
     dropoff_half_width_m: float = 1.0  # ... and this far left and right of the centre line
     dropoff_step_m: float = 0.06  # a return this far below the floor (plus the guard) is a step down
     dropoff_min_px: int = 3  # holes narrower than this many pooled pixels are speckle, not a hazard
+    # False: no drop-off / no-return markers at all. Never on a chair: it exists for the test that must
+    # see the chair fall without them (tests/integration/test_dropoff_worlds.py), or that test proves nothing
+    dropoff_markers: bool = True
     dead_band_fraction: float = 0.9  # an image column / row this empty is the sensor's dead border
     mount_tolerance_m: float = 0.05  # warn when the measured floor is this far from the mount ...
     mount_tolerance_deg: float = 3.0  # ... or tilted this much
@@ -338,9 +341,9 @@ class Perception:
 
     def _dropoffs(self, d: np.ndarray, g: _Geometry) -> np.ndarray:
         """Markers on the floor where it should be seen and is not: no return, or a return below it."""
-        if g.watch.size == 0:
-            return np.zeros((0, 3), dtype=np.float32)
         s = self.settings
+        if g.watch.size == 0 or not s.dropoff_markers:
+            return np.zeros((0, 3), dtype=np.float32)
         dw = d[g.watch]
         zw = np.float32(g.origin[2]) + dw * g.watch_rz  # height of what the watched pixel sees
         below = zw < -(np.float32(s.dropoff_step_m) + np.float32(s.guard_sigmas) * depth_sigma(dw))

@@ -10,6 +10,10 @@ Every solid here is a vertical prism (a turned box or a vertical cylinder) or a 
 is a vertical prism too, so the distance between body and prism is exact and cheap:
 ``sqrt(d_xy² + d_z²)`` with d_xy the distance between their footprints and d_z the gap between their
 height intervals (the distance between two Cartesian products of convex sets).
+
+A fall (issue 15) is any part of the body's footprint over a drop-off region: the region is taken as
+the prism of missing floor below z = 0, which the body (z from 0) touches exactly when the footprints
+overlap (:func:`swept_fall`).
 """
 
 from __future__ import annotations
@@ -346,3 +350,57 @@ def _sweep(
         else:
             lo = mid[0]
     return float(t_a + hi * (t_b - t_a)), 0.0
+
+
+def dropoff_distances(pose: Pose, world: World, wc: WheelchairParams) -> np.ndarray:
+    """Horizontal distance [m] from the body's footprint at ``pose`` to each drop-off region of the
+    world (M,), 0 when the footprint is over it (a fall); empty without drop-offs."""
+    pits = world.pit_solids
+    if pits is None:
+        return np.zeros(0)
+    return body_solid_distances(pose, pits, wc)
+
+
+def swept_fall(
+    pose_a: Pose,
+    pose_b: Pose,
+    world: World,
+    t_a: float,
+    t_b: float,
+    wc: WheelchairParams,
+    step_m: float = DEFAULT_SWEEP_STEP_M,
+) -> tuple[float, int] | None:
+    """(time [s], index into ``Scenario.dropoffs``) of the first moment the body's footprint is over a
+    drop-off while it moves from ``pose_a`` to ``pose_b``, or None. Interpolated and refined as in
+    :func:`swept_collision` (no body point moves more than ``step_m`` between two checks)."""
+    pits = world.pit_solids
+    if pits is None:
+        return None
+    dth = math.remainder(pose_b.heading - pose_a.heading, 2.0 * math.pi)
+    travel = math.hypot(pose_b.x - pose_a.x, pose_b.y - pose_a.y) + abs(dth) * circumscribed_radius(wc)
+    if float(np.min(body_solid_distances(pose_b, pits, wc))) > travel:
+        return None  # no body point came nearer a region than its end distance less the travel: over none
+    n = max(1, math.ceil(travel / step_m))
+    centers = pits.center[None]
+
+    def over(f: np.ndarray) -> np.ndarray:
+        px, py = pose_a.x + f * (pose_b.x - pose_a.x), pose_a.y + f * (pose_b.y - pose_a.y)
+        d = _distance_matrix(px, py, pose_a.heading + f * dth, pits, np.broadcast_to(centers, (f.shape[0], *pits.center.shape)), wc, "contact")
+        return d <= 0.0
+
+    fr = np.linspace(0.0, 1.0, n + 1)
+    hits = over(fr)
+    rows = np.flatnonzero(hits.any(axis=1))
+    if not rows.size:
+        return None
+    k = int(rows[0])
+    if k == 0:
+        return t_a, int(np.argmax(hits[0]))
+    lo, hi = fr[k - 1], fr[k]
+    for _ in range(6):  # bisection: the footprint goes over the edge between a clear and an over sample
+        mid = (lo + hi) / 2.0
+        if over(np.array([mid]))[0].any():
+            hi = mid
+        else:
+            lo = mid
+    return float(t_a + hi * (t_b - t_a)), int(np.argmax(over(np.array([hi]))[0]))

@@ -8,7 +8,8 @@ generator passed in, so a seed gives the same frames.
 
 Speed: the rays are computed once per resolution in the wheelchair frame with unit optical depth,
 so a hit's ray parameter *is* the pixel's depth; per frame they are only turned by the chair's
-heading. The floor's depth does not depend on the pose at all (precomputed), the walls use the
+heading. The floor's depth does not depend on the pose at all (precomputed; a drop-off replaces it
+only on the floor pixels within range whose crossing lies in the region), the walls use the
 room-interior exit test, and each obstacle is tested only on the image rectangle its bounding box
 projects to (and not at all when beyond range or behind the camera).
 """
@@ -22,7 +23,7 @@ import numpy as np
 from ..config import SensorParams
 from ..geometry import camera_to_wheelchair, pixel_rays, sensor_intrinsics
 from ..types import DepthFrame, Intrinsics, Pose
-from .world import World, _inside_room, ray_room_interior, ray_solid
+from .world import World, _inside_room, pit_floor, ray_room_interior, ray_solid
 
 # Edge dropouts: a pixel whose 4-neighbour is nearer by more than this jump in inverse depth [1/m]
 # (1.5 m in front of 1.7 m trips it, 3.5 m in front of 3.8 m does not) is behind a depth edge; each
@@ -74,6 +75,8 @@ class SimulatedKinect:
         with np.errstate(divide="ignore"):
             floor = np.where(self._dz < 0, -sensor.mount_z / self._dz, np.inf)
         self._floor = floor.astype(np.float32)
+        # the floor pixels a drop-off can change: beyond the range a pit's floor is farther still (no return)
+        self._floor_near = np.flatnonzero(self._floor.ravel() <= sensor.max_range)
         with np.errstate(divide="ignore"):
             self._inv_dz = 1.0 / self._dz
         self._ray_len_max = float(np.sqrt(self._dx**2 + self._dy**2 + self._dz**2).max())
@@ -97,6 +100,15 @@ class SimulatedKinect:
         dy = s * self._dx + c * self._dy
         dz = self._dz
         depth = self._floor.copy()
+        reach = self.sensor.max_range * self._ray_len_max
+        pits = self.world.pits
+        if pits is not None:
+            near = self._floor_near
+            flat = depth.reshape(-1)
+            pit = pit_floor(pits, ox, oy, oz, dx.reshape(-1)[near], dy.reshape(-1)[near], dz.reshape(-1)[near],
+                            flat[near], reach)
+            if pit is not None:
+                flat[near] = pit
         with np.errstate(divide="ignore"):  # the room and every unturned box share the rays' inverses
             inv = (1.0 / dx, 1.0 / dy, self._inv_dz)
         solids = self.world.solids_at(t)
@@ -105,7 +117,6 @@ class SimulatedKinect:
         if room is not None and _inside_room(room.bounds, room.height, ox, oy, oz):
             np.minimum(depth, ray_room_interior(room.bounds, room.height, ox, oy, oz, dx, dy, dz, inv), out=depth)
             walls_done = True
-        reach = self.sensor.max_range * self._ray_len_max
         intr = self.intrinsics
         # every solid's bounding box (turned with a box's yaw) in the optical frame, all at once
         todo = np.flatnonzero(~solids.is_wall) if walls_done else np.arange(len(solids))

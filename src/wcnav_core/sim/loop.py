@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -18,10 +18,13 @@ from ..config import Params
 from ..kinematics import dead_reckon, limit_wheel_speeds
 from ..scenario import Scenario
 from ..types import DepthFrame, Observation, Pose, WheelCommand
-from .collision import sweep_travel, swept_collision_and_clearance
+from .collision import sweep_travel, swept_collision_and_clearance, swept_fall
 from .kinect import SimulatedKinect
 from .result import Sample, SimResult
 from .world import World
+
+if TYPE_CHECKING:
+    from ..perception.pipeline import PerceptionSettings
 
 
 class Controller(Protocol):
@@ -65,6 +68,7 @@ class SimSession:
         sensor_hz: float = 10.0,
         target: tuple[float, float] | None = None,
         controller_factory: ControllerFactory | None = None,
+        perception: PerceptionSettings | None = None,
     ) -> None:
         from ..perception.pipeline import Perception
 
@@ -73,7 +77,7 @@ class SimSession:
         self.world = World(scenario)
         width, height = resolution or (params.sensor.width_px, params.sensor.height_px)
         self.kinect = SimulatedKinect(self.world, params.sensor, width, height, np.random.default_rng(seed))
-        self.perception = Perception(params)
+        self.perception = Perception(params, settings=perception)
         self.controller: Any = (controller_factory or _default_controller)(params)
         self.target = target if target is not None else (scenario.target.x, scenario.target.y)
         self.tolerance = scenario.target.tolerance_m
@@ -175,8 +179,17 @@ class SimSession:
         else:
             hit_t, clear_m = swept_collision_and_clearance(self.pose, new_pose, self.world, self.t, self.t + self.dt, wc)
             self._clear_bound = clear_m
+        # a drop-off under the footprint is a fall (issue 15), judged like a contact: whichever comes first
+        fall = swept_fall(self.pose, new_pose, self.world, self.t, self.t + self.dt, wc)
+        if fall is not None and (hit_t is None or fall[0] < hit_t):
+            hit_t = None
         self.wheels = applied
         self.tick += 1
+        if fall is not None and hit_t is None:
+            self.pose, self.t, self.result.collision_t = new_pose, self.tick * self.dt, fall[0]
+            d = self.scenario.dropoffs[fall[1]]
+            self._finish("fell", f"the body went over dropoffs[{fall[1]}], {d.describe()}, at t = {fall[0]:.2f} s")
+            return sample
         if hit_t is not None:
             self.pose = new_pose
             self.t = self.tick * self.dt
@@ -211,8 +224,11 @@ def simulate(
     cancel: Callable[[], bool] | None = None,
     target: tuple[float, float] | None = None,
     controller_factory: ControllerFactory | None = None,
+    perception: PerceptionSettings | None = None,
 ) -> SimResult:
-    """Run a scenario to its end (reached, collision, timeout, no route, stopped or cancelled)."""
+    """Run a scenario to its end (reached, collision, fell, timeout, no route, stopped or cancelled).
+
+    ``perception``: the perception pipeline's settings (default: its defaults)."""
     session = SimSession(
         scenario,
         params,
@@ -221,6 +237,7 @@ def simulate(
         sensor_hz=sensor_hz,
         target=target,
         controller_factory=controller_factory,
+        perception=perception,
     )
     every = max(1, round(0.5 / session.dt))
     while not session.finished:

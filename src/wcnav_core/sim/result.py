@@ -5,7 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-OUTCOMES = ("reached", "collision", "timeout", "no_route", "stopped")
+# "fell": part of the body's footprint went over a drop-off (a kerb, a stair, a hole); a safety failure
+# like "collision", and counted with the collisions wherever runs are tallied
+OUTCOMES = ("reached", "collision", "fell", "timeout", "no_route", "stopped")
 
 
 @dataclass(frozen=True)
@@ -44,7 +46,7 @@ class SimResult:
     min_clearance_m: float = float("inf")
     mode_switches: int = 0
     max_intrusion: float = 0.0
-    collision_t: float | None = None
+    collision_t: float | None = None  # [s] the first contact, or the moment the body went over a drop-off
     samples: list[Sample] = field(default_factory=list)
     route: list[tuple[float, float]] = field(default_factory=list)  # the first plan, from the start
     replans: int = 0  # how many different routes the planner produced during the run
@@ -55,7 +57,12 @@ class SimResult:
 
     @property
     def collided(self) -> bool:
-        return self.outcome == "collision"
+        """The run failed safety: the body touched a solid, or went over a drop-off (``fell``)."""
+        return self.outcome in ("collision", "fell")
+
+    @property
+    def fell(self) -> bool:
+        return self.outcome == "fell"
 
     def verdict(self) -> str:
         """One line for the user, with units."""
@@ -64,6 +71,7 @@ class SimResult:
             "reached": "reached the target",
             "collision": f"COLLISION at t = {self.collision_t:.2f} s" if self.collision_t is not None else "COLLISION",
             "timeout": "did not reach the target in time",
+            "fell": f"FELL over a drop-off at t = {self.collision_t:.2f} s" if self.collision_t is not None else "FELL",
             "no_route": "no route to the target",
             "stopped": "stopped",
         }[self.outcome]
@@ -80,6 +88,7 @@ class SimResult:
             "reason": self.reason,
             "reached": self.reached,
             "collided": self.collided,
+            "fell": self.fell,
             "time_s": self.time_s,
             "path_length_m": self.path_length_m,
             "min_clearance_m": None if self.min_clearance_m == float("inf") else self.min_clearance_m,

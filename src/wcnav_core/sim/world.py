@@ -1,7 +1,9 @@
 """The simulated 3D world: a scenario's solids at time t, and a vectorised raycast against them.
 
 Solids are boxes (turned about z), vertical cylinders (with caps) and spheres, plus the floor z = 0
-and the room's walls (0.1 m boxes whose inner faces are the room bounds). A ray is ``o + s * d``;
+and the room's walls (0.1 m boxes whose inner faces are the room bounds). Drop-offs (pits) cut holes
+in the floor: a ray whose floor crossing lies inside one goes on down to the pit's lower floor or its
+vertical side, whichever it meets first (:func:`pit_floor`). A ray is ``o + s * d``;
 distances are in units of ``|d|`` (metres for unit directions; the simulated Kinect passes rays
 whose optical-axis component is 1, so the distance it gets back is the depth z itself).
 """
@@ -15,7 +17,7 @@ from functools import cached_property
 import numpy as np
 
 from ..config import WheelchairParams
-from ..scenario import Obstacle, Scenario
+from ..scenario import Dropoff, Obstacle, Scenario
 from ..types import Pose
 
 BOX, CYLINDER, SPHERE = 0, 1, 2
@@ -84,6 +86,99 @@ class SolidSet:
         return out
 
 
+@dataclass(frozen=True)
+class PitSet:
+    """Drop-off regions as arrays (M,) / (M, 2): the holes in the floor, in ``Scenario.dropoffs`` order.
+
+    ``half`` is a box's half extents (x, y) along its own axes (a cylinder: r, r), ``yaw`` [rad] turns a
+    box, ``radius`` is a cylinder's (0 for boxes), ``depth`` how far below z = 0 the lower floor lies.
+    """
+
+    is_box: np.ndarray
+    center: np.ndarray
+    half: np.ndarray
+    yaw: np.ndarray
+    radius: np.ndarray
+    depth: np.ndarray
+
+    @staticmethod
+    def from_dropoffs(dropoffs: tuple[Dropoff, ...] | list[Dropoff]) -> PitSet:
+        m = len(dropoffs)
+        return PitSet(
+            is_box=np.array([d.kind == "box" for d in dropoffs], dtype=bool),
+            center=np.array([d.center for d in dropoffs], dtype=float).reshape(m, 2),
+            half=np.array(
+                [(d.size[0] / 2, d.size[1] / 2) if d.kind == "box" else (d.radius, d.radius) for d in dropoffs],
+                dtype=float,
+            ).reshape(m, 2),
+            yaw=np.array([math.radians(d.yaw_deg) for d in dropoffs], dtype=float),
+            radius=np.array([d.radius for d in dropoffs], dtype=float),
+            depth=np.array([d.depth for d in dropoffs], dtype=float),
+        )
+
+    def __len__(self) -> int:
+        return int(self.is_box.shape[0])
+
+    @cached_property
+    def footprint_radius(self) -> np.ndarray:
+        """Radius of the disc about each centre that holds the region [m]."""
+        return np.where(self.is_box, np.hypot(self.half[:, 0], self.half[:, 1]), self.radius)
+
+
+def pit_floor(pits: PitSet, ox, oy, oz, dx, dy, dz, s_floor: np.ndarray, reach: float = math.inf) -> np.ndarray | None:
+    """Distances along rays (1-D arrays) whose floor crossing ``s_floor`` lies inside a drop-off: to the
+    pit's lower floor or side wall, whichever the ray meets first. Returns a new array of the distances
+    (``s_floor`` where no pit is crossed), or None when no ray enters a pit (the floor stands).
+
+    ``ox, oy, oz`` are scalars or per-ray arrays; pits farther than ``reach`` from a (scalar) origin are
+    skipped. Regions should not overlap: each pit's sides are walls even where another region touches.
+    """
+    with np.errstate(invalid="ignore"):  # inf * 0 for rays that never meet the floor: NaN, inside nothing
+        fx = ox + s_floor * dx
+        fy = oy + s_floor * dy
+    out = None
+    scalar = np.ndim(ox) == 0
+    for j in range(len(pits)):
+        cx, cy = float(pits.center[j, 0]), float(pits.center[j, 1])
+        if scalar and math.hypot(cx - ox, cy - oy) - float(pits.footprint_radius[j]) > reach:
+            continue
+        lx, ly = fx - cx, fy - cy
+        hx, hy = float(pits.half[j, 0]), float(pits.half[j, 1])
+        with np.errstate(invalid="ignore"):
+            if pits.is_box[j]:
+                c, s = math.cos(pits.yaw[j]), math.sin(pits.yaw[j])
+                inside = (np.abs(c * lx + s * ly) <= hx) & (np.abs(-s * lx + c * ly) <= hy)
+            else:
+                inside = lx * lx + ly * ly <= hx * hx
+        idx = np.flatnonzero(inside)
+        if not idx.size:
+            continue
+        rdx, rdy, rdz = dx[idx], dy[idx], dz[idx]
+        rox = ox if scalar else ox[idx]
+        roy = oy if scalar else oy[idx]
+        roz = oz if scalar else oz[idx]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            exit_s = (-float(pits.depth[j]) - roz) / rdz  # the lower floor
+            if pits.is_box[j]:
+                # the far side of each slab along the box's own axes (the ray is inside the box there)
+                qx, qy = c * (rox - cx) + s * (roy - cy), -s * (rox - cx) + c * (roy - cy)
+                ux, uy = c * rdx + s * rdy, -s * rdx + c * rdy
+                sx = (np.copysign(hx, ux) - qx) / ux
+                sy = (np.copysign(hy, uy) - qy) / uy
+                exit_s = np.fmin(exit_s, np.fmin(np.where(ux != 0, sx, np.inf), np.where(uy != 0, sy, np.inf)))
+            else:
+                qx, qy = rox - cx, roy - cy
+                a = rdx * rdx + rdy * rdy
+                b = qx * rdx + qy * rdy
+                disc = b * b - a * (qx * qx + qy * qy - hx * hx)
+                side = (-b + np.sqrt(np.maximum(disc, 0.0))) / a
+                exit_s = np.fmin(exit_s, np.where(a > 1e-18, side, np.inf))
+        if out is None:
+            out = np.array(s_floor, dtype=float, copy=True)
+        out[idx] = np.maximum(exit_s, s_floor[idx])  # never nearer than the opening (rounding at its rim)
+    return out
+
+
 class _WalkerClock:
     """A yielding walker's own clock tau(t): piecewise linear in t with slope +1 (walking on along its
     path), -1 (walking back) or 0 (waiting); its centre at t is its free path's centre at tau(t)."""
@@ -140,6 +235,12 @@ class World:
                 cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
                 self._shuttle[i] = (pts[:, 0], pts[:, 1], cum, o.speed)
         self._clocks = {i: _WalkerClock() for i in self._moving if scenario.obstacles[i].yields}
+        self.dropoffs = scenario.dropoffs
+        self.pits: PitSet | None = PitSet.from_dropoffs(scenario.dropoffs) if scenario.dropoffs else None
+        # the same regions as prisms below the floor, for the fall check (sim.collision.swept_fall)
+        self.pit_solids: SolidSet | None = (
+            SolidSet.from_obstacles(tuple(d.as_prism() for d in scenario.dropoffs)) if scenario.dropoffs else None
+        )
 
     @property
     def has_moving(self) -> bool:
@@ -248,6 +349,9 @@ class World:
             raise ValueError(f"origins must be (3,) or {d.shape}, got {o.shape}")
         dx, dy, dz = d[:, 0], d[:, 1], d[:, 2]
         best = ray_floor(oz, dz)
+        if self.pits is not None:
+            pit = pit_floor(self.pits, ox, oy, oz, dx, dy, dz, best)
+            best = best if pit is None else pit
         solids = self.solids_at(t)
         walls_done = False
         if self.room is not None and _inside_room(self.room.bounds, self.room.height, ox, oy, oz):
