@@ -87,10 +87,13 @@ def load_world(source: str) -> Any:
 
 def verdict_text(result: Any) -> str:
     """The verdict line of a preview. A preview with no route says so first, in plain words: the chair
-    would not move, and Execute stays disabled (``Preview.safe`` needs "reached")."""
+    would not move, and Execute stays disabled (``Preview.safe`` needs "reached"); a preview that fell names
+    the drop-off it went over."""
     if result.outcome == "no_route":
         return (f"No route to the target: the planner finds no way there ({result.scenario}, "
                 f"stopped after {result.time_s:.1f} s). Move the target or change the world, then preview again.")
+    if result.outcome == "fell":
+        return f"FELL over a drop-off: {result.reason} ({result.scenario}). Execute stays disabled."
     return str(result.verdict())
 
 

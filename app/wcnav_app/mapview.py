@@ -1,5 +1,5 @@
-"""The top-down map: room, obstacles, start, target, the previewed path coloured by mode, the planned route
-(dashed teal), the chair.
+"""The top-down map: room, obstacles, drop-offs (dark patches with a yellow edge), start, target, the previewed
+path coloured by mode, the planned route (dashed teal), the chair.
 
 A left click on the map sets the target (the model validates and broadcasts it). Obstacles that are
 entirely above the chair body are drawn dashed: the chair may pass under them.
@@ -19,9 +19,12 @@ from wcnav_core.config import Params
 
 from .models import Preview, SessionModel, Telemetry
 from .scene import (
+    DROPOFF_EDGE,
+    DROPOFF_FILL,
     MODE_COLORS,
     ROUTE_COLOR,
     body_corners,
+    dropoff_outline,
     grid_extent,
     obstacle_footprint,
     obstacle_z_range,
@@ -52,6 +55,7 @@ class QtMapView(pg.PlotWidget):
         self.room_item = pg.PlotDataItem(pen=_pen((0.2, 0.2, 0.2, 1.0), 3))
         self.addItem(self.room_item)
         self.obstacle_items: list[QGraphicsPolygonItem] = []
+        self.dropoff_items: list[QGraphicsPolygonItem] = []  # one per scenario [[dropoffs]] region
         self.path_items = {m: pg.PlotDataItem(pen=_pen(c, 3), connect="finite") for m, c in MODE_COLORS.items()}
         for item in self.path_items.values():
             self.addItem(item)
@@ -109,6 +113,7 @@ class QtMapView(pg.PlotWidget):
             self.start_item.setData([], [])
             self.chair_item.setData([], [])
         self._redraw_obstacles()
+        self._redraw_dropoffs()
         for item in self.path_items.values():
             item.setData([], [])
         self.clear_route()
@@ -134,6 +139,24 @@ class QtMapView(pg.PlotWidget):
             item.setBrush(pg.mkBrush(120, 120, 120, 40 if above else 140))
             item.setVisible(True)
         for item in self.obstacle_items[len(obstacles):]:
+            item.setVisible(False)
+
+    def _redraw_dropoffs(self) -> None:
+        regions = list(getattr(self.model.scenario, "dropoffs", ()) or ())
+        while len(self.dropoff_items) < len(regions):
+            item = QGraphicsPolygonItem()
+            item.setZValue(-1)  # under the path and the chair, which may be drawn over its edge
+            self.addItem(item)
+            self.dropoff_items.append(item)
+        for item, d in zip(self.dropoff_items, regions):
+            item.setPolygon(QPolygonF([QPointF(float(px), float(py)) for px, py in dropoff_outline(d)]))
+            pen = _pen(DROPOFF_EDGE, 2.5)
+            pen.setCosmetic(True)
+            item.setPen(pen)
+            item.setBrush(pg.mkBrush(tuple(int(255 * c) for c in DROPOFF_FILL)))
+            item.setToolTip(d.describe() if hasattr(d, "describe") else "drop-off")
+            item.setVisible(True)
+        for item in self.dropoff_items[len(regions):]:
             item.setVisible(False)
 
     def clear_route(self) -> None:

@@ -30,6 +30,11 @@ BLIND_RANGE_M = 0.5  # the Kinect v1 sees nothing closer (DESIGN.md); the sensor
 #: OpenGL each point costs the GUI thread about 0.5 us per frame, so 30,000 points are about 14 ms a frame
 CLOUD_MAX_POINTS = 30_000
 CLOUD_Z_RANGE_M = (0.0, 2.0)  # the height colour ramp of the live cloud: blue at the floor, red at 2 m
+#: a drop-off (scenario ``[[dropoffs]]``): a dark patch where the floor is missing, its edge in warning yellow
+#: (the colour of a stair nosing), in the map and in the 3D view alike
+DROPOFF_FILL: tuple[float, float, float, float] = (0.08, 0.08, 0.10, 0.85)
+DROPOFF_EDGE: tuple[float, float, float, float] = (1.0, 0.78, 0.0, 1.0)
+DROPOFF_PATCH_Z_M = 0.004  # just above the floor grid (no z-fighting), below the driven path (0.02 m)
 
 
 def rot2(yaw: float) -> np.ndarray:
@@ -64,6 +69,39 @@ def obstacle_footprint(ob: Any, t: float = 0.0, segments: int = 32) -> np.ndarra
     a = np.linspace(0.0, 2 * math.pi, segments + 1)
     r = float(ob.radius)
     return np.column_stack([cx + r * np.cos(a), cy + r * np.sin(a)])
+
+
+def dropoff_outline(d: Any, segments: int = 48) -> np.ndarray:
+    """The edge (M, 2) of a drop-off region seen from above, closed (first point repeated)."""
+    cx, cy = float(d.center[0]), float(d.center[1])
+    if d.kind == "box":
+        sx, sy = float(d.size[0]) / 2, float(d.size[1]) / 2
+        pts = np.array([[sx, sy], [-sx, sy], [-sx, -sy], [sx, -sy], [sx, sy]])
+        return pts @ rot2(math.radians(float(getattr(d, "yaw_deg", 0.0) or 0.0))).T + np.array([cx, cy])
+    a = np.linspace(0.0, 2 * math.pi, segments + 1)
+    r = float(d.radius)
+    return np.column_stack([cx + r * np.cos(a), cy + r * np.sin(a)])
+
+
+def dropoff_patch(d: Any, z: float = DROPOFF_PATCH_Z_M) -> tuple[np.ndarray, np.ndarray]:
+    """The region as a flat mesh at height ``z``: vertices (V, 3) (the centre, then the outline) and a
+    triangle fan (F, 3) (every region is convex)."""
+    ring = dropoff_outline(d)[:-1]
+    n = len(ring)
+    v = np.vstack([[float(d.center[0]), float(d.center[1])], ring])
+    v = np.column_stack([v, np.full(n + 1, z)])
+    k = np.arange(n)
+    faces = np.column_stack([np.zeros(n, dtype=np.int32), 1 + k, 1 + (k + 1) % n]).astype(np.int32)
+    return v, faces
+
+
+def dropoff_edge_lines(d: Any, z: float = DROPOFF_PATCH_Z_M + 0.002) -> np.ndarray:
+    """The region's edge as line segments (2K, 3) at height ``z`` (GL "lines" mode)."""
+    ring = dropoff_outline(d)
+    a, b = ring[:-1], ring[1:]
+    seg = np.empty((2 * len(a), 3), dtype=np.float32)
+    seg[0::2, :2], seg[1::2, :2], seg[:, 2] = a, b, z
+    return seg
 
 
 def obstacle_z_range(ob: Any) -> tuple[float, float]:
@@ -369,4 +407,8 @@ def grid_extent(scenario: Any) -> tuple[float, float, float, float]:
         for ob in scenario.obstacles:
             xs.append(float(ob.center[0]))
             ys.append(float(ob.center[1]))
+        for d in getattr(scenario, "dropoffs", ()) or ():
+            ring = dropoff_outline(d)
+            xs += [float(ring[:, 0].min()), float(ring[:, 0].max())]
+            ys += [float(ring[:, 1].min()), float(ring[:, 1].max())]
     return min(xs) - 1.0, min(ys) - 1.0, max(xs) + 1.0, max(ys) + 1.0

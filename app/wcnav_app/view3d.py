@@ -1,4 +1,4 @@
-"""The 3D view (pyqtgraph.opengl): floor grid, obstacles, the chair, the DVZ zone, the path, the planned route,
+"""The 3D view (pyqtgraph.opengl): floor grid, obstacles, drop-offs (dark floor patches with a yellow edge), the chair, the DVZ zone, the path, the planned route,
 the live cloud, and what the sensor mount sees and cannot see.
 
 Shapes come from :mod:`wcnav_app.scene` (pure numpy); this module only owns GL items and updates each with
@@ -27,11 +27,15 @@ from .models import Preview, SessionModel, Telemetry
 from .panels import fix_label_size
 from .scene import (
     CLOUD_MAX_POINTS,
+    DROPOFF_EDGE,
+    DROPOFF_FILL,
     MODE_COLORS,
     ROUTE_COLOR,
     blind_floor_polygon,
     chair_mesh,
     cloud_for_view,
+    dropoff_edge_lines,
+    dropoff_patch,
     dvz_zone,
     ellipsoid_mesh,
     frustum_lines,
@@ -122,6 +126,7 @@ class QtView3D(QWidget):
         self.grid = gl.GLGridItem(color=(120, 120, 120, 120))
         self.view.addItem(self.grid)
         self.obstacle_items: list[gl.GLMeshItem] = []
+        self.dropoff_items: list[Any] = []  # per region: its dark patch, then its edge lines
         # flat colours with dark edges: software GL has no nice lighting, and flat reads better at a glance
         self.chair = gl.GLMeshItem(color=(0.25, 0.45, 0.9, 1.0), smooth=False, shader=None, drawEdges=True,
                                    edgeColor=(0.05, 0.1, 0.35, 1.0), glOptions="opaque")
@@ -214,6 +219,18 @@ class QtView3D(QWidget):
                                  edgeColor=(0.2, 0.2, 0.25, 1.0), glOptions="translucent" if above else "opaque")
             self.view.addItem(item)
             self.obstacle_items.append(item)
+        for item in self.dropoff_items:
+            self.view.removeItem(item)
+        self.dropoff_items = []
+        for d in list(getattr(scenario, "dropoffs", ()) or ()):
+            v, f = dropoff_patch(d)
+            patch = gl.GLMeshItem(vertexes=v, faces=f, color=DROPOFF_FILL, shader=None, smooth=False,
+                                  glOptions="translucent")
+            edge = gl.GLLinePlotItem(pos=dropoff_edge_lines(d), mode="lines", width=3, color=DROPOFF_EDGE,
+                                     glOptions="translucent")
+            for item in (patch, edge):
+                self.view.addItem(item)
+                self.dropoff_items.append(item)
         room = getattr(scenario, "room", None) if scenario is not None else None
         if room is not None:  # walls as outlines: solid walls would hide the room from most viewpoints
             item = gl.GLLinePlotItem(pos=_walls_outline(room), mode="lines", width=2, color=(0.3, 0.3, 0.35, 1.0),

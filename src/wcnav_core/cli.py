@@ -137,7 +137,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--suite",
-        choices=("speed", "paper", "random", "barn", "all"),
+        choices=("speed", "paper", "random", "barn", "dropoffs", "all"),
         action="append",
         default=None,
         help="which suite (repeatable; default: speed and paper)",
@@ -145,7 +145,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", metavar="FILE", help="write the results as JSON")
     p.add_argument("--all", dest="all_worlds", action="store_true", help="barn: all 300 worlds, not the 50 test ones")
     p.add_argument(
-        "--runs", type=int, default=None, help="random: number of worlds (default 100); barn: the first N test worlds"
+        "--runs", type=int, default=None,
+        help="random: number of worlds (default 100); barn: the first N test worlds; dropoffs: worlds per family (default 4)"
     )
     p.add_argument("--jobs", type=int, default=None, help="worker processes (default: the number of cores)")
     p.add_argument("--controllers", default=None, help="comma-separated controllers (default: all)")
@@ -271,7 +272,7 @@ def cmd_bench(args: argparse.Namespace, params: Params) -> int:
 
     suites = args.suite or ["speed", "paper"]
     if "all" in suites:
-        suites = ["speed", "paper", "random", "barn"]
+        suites = ["speed", "paper", "random", "barn", "dropoffs"]
     if args.runs is not None and args.runs < 1:
         raise UsageError("--runs: must be at least 1")
     if args.jobs is not None and args.jobs < 1:

@@ -5,10 +5,15 @@ Suites (issue 8):
 - ``paper``: the five built-in paper scenarios;
 - ``random``: ``runs`` (default 100) worlds of :func:`wcnav_core.sim.worldgen.random_world`, seeds
   ``RANDOM_SEED0``, ``RANDOM_SEED0 + 1``, ...;
-- ``barn``: the BARN worlds (:mod:`wcnav_core.bench.barn`), the 50 test worlds or all 300.
+- ``barn``: the BARN worlds (:mod:`wcnav_core.bench.barn`), the 50 test worlds or all 300;
+- ``dropoffs``: ``runs`` (default 4) worlds of each drop-off family of
+  :mod:`wcnav_core.sim.dropoff_worlds` (a stair landing beside the route, a kerb across the way with a gap,
+  a hole in a corridor, a drop-off behind the chair in its blind band, and a world whose only way crosses
+  a drop-off, where "no route" or blocked is the right answer and the run counts as stopped), seeds 0, 1, ...
 
 A run succeeds when the target is reached in time with no collision. Per controller the suite reports
-``runs``, ``success`` (a rate in [0, 1]), ``collisions`` and ``timeouts`` (counts), ``stopped`` (runs
+``runs``, ``success`` (a rate in [0, 1]), ``collisions`` (counts; a fall over a drop-off is one, and
+``falls`` counts those apart in the JSON) and ``timeouts``, ``stopped`` (runs
 that ended blocked or without a route), ``mean_time_s`` and ``mean_path_ratio`` (means over the
 successful runs; ``null`` when there are none) and ``score``, the mean over all runs of the BARN score
 (:func:`wcnav_core.bench.barn.barn_score`). The reference of the score: for ``barn`` the official one
@@ -37,12 +42,13 @@ from ..scenario import Scenario, builtin_scenarios, load_scenario
 from .barn import barn_scenario, barn_score, barn_worlds, official_path_length
 from .baselines import BASELINES, BaselineFactory
 
-SUITES = ("paper", "random", "barn")
+SUITES = ("paper", "random", "barn", "dropoffs")
 # "wcnav" is the product's default (route planner over the reactive FLC + DVZ); "wcnav-reactive" the
 # paper's reactive system alone, so the planner's contribution shows in the same table.
 CONTROLLERS = ("wcnav", "wcnav-reactive", *BASELINES)
 RANDOM_SEED0 = 1000  # first seed of the random suite
 RANDOM_RUNS = 100
+DROPOFF_RUNS = 4  # worlds per drop-off family
 SIM_SEED = 0  # the simulated Kinect's noise seed of every run
 
 
@@ -55,7 +61,7 @@ class WorldSpec:
     """One world of a suite, cheap to send to a worker: the worker builds the scenario itself."""
 
     suite: str
-    key: str  # paper: the scenario name; random: the seed; barn: the world index
+    key: str  # paper: the scenario name; random: the seed; barn: the world index; dropoffs: FAMILY-SEED
 
     def scenario(self, params: Params) -> Scenario:
         if self.suite == "paper":
@@ -66,6 +72,10 @@ class WorldSpec:
             return random_world(int(self.key), params)
         if self.suite == "barn":
             return barn_scenario(int(self.key))
+        if self.suite == "dropoffs":
+            from ..sim.dropoff_worlds import dropoff_world, family_of
+
+            return dropoff_world(*family_of(f"dropoffs-{self.key}"), params)
         raise BenchError(f"unknown suite {self.suite!r}")
 
 
@@ -81,6 +91,11 @@ def suite_worlds(suite: str, *, runs: int | None = None, all_worlds: bool = Fals
         if runs is not None:
             worlds = worlds[:runs]
         return [WorldSpec("barn", str(i)) for i in worlds]
+    if suite == "dropoffs":
+        from ..sim.dropoff_worlds import FAMILIES
+
+        n = DROPOFF_RUNS if runs is None else runs
+        return [WorldSpec("dropoffs", f"{family}-{seed}") for family in FAMILIES for seed in range(n)]
     raise BenchError(f"unknown suite {suite!r} (known: {', '.join(SUITES)})")
 
 
@@ -172,7 +187,9 @@ def summarize(records: list[dict[str, Any]], controllers: Sequence[str]) -> dict
         out[name] = {
             "runs": len(rs),
             "success": len(ok) / len(rs) if rs else 0.0,
-            "collisions": sum(r["outcome"] == "collision" for r in rs),
+            # a fall over a drop-off is a collision with the world in every table (issue 15)
+            "collisions": sum(r["outcome"] in ("collision", "fell") for r in rs),
+            "falls": sum(r["outcome"] == "fell" for r in rs),
             "timeouts": sum(r["outcome"] == "timeout" for r in rs),
             "stopped": sum(r["outcome"] in ("stopped", "no_route") for r in rs),
             "errors": sum(r["outcome"] == "error" for r in rs),
@@ -264,8 +281,9 @@ def run_suite(
 
 
 def _key_of(world_name: str) -> str:
-    """The WorldSpec key of a record's world name (for ordering): 'barn-12' -> '12', 'random-1003' -> '1003'."""
-    for prefix in ("barn-", "random-"):
+    """The WorldSpec key of a record's world name (for ordering): 'barn-12' -> '12', 'random-1003' -> '1003',
+    'dropoffs-kerb-gap-2' -> 'kerb-gap-2'."""
+    for prefix in ("barn-", "random-", "dropoffs-"):
         if world_name.startswith(prefix):
             return world_name[len(prefix) :]
     return world_name

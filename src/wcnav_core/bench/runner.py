@@ -54,7 +54,7 @@ def bench_main(
     jobs: int | None,
     controllers: list[str] | None,
 ) -> int:
-    """Run ``suites`` (``speed`` and any of ``paper``, ``random``, ``barn``) and report; the exit code.
+    """Run ``suites`` (``speed`` and any of ``paper``, ``random``, ``barn``, ``dropoffs``) and report; the exit code.
 
     Bad requests (unknown suite or controller, unwritable JSON path, missing BARN data) raise
     :class:`ConfigError` before anything long starts, so the CLI prints one line and exits 2.

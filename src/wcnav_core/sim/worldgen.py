@@ -176,7 +176,8 @@ def _plan_bounds(scenario: Scenario) -> tuple[float, float, float, float]:
 def route(
     scenario: Scenario, params: Params | None = None, cell: float = 0.05, margin: float | None = None
 ) -> tuple[float, list[tuple[float, float]]]:
-    """Shortest route of the axle midpoint between the static solids reaching below the body's top,
+    """Shortest route of the axle midpoint between the static solids reaching below the body's top
+    and the drop-off regions,
     for the body's width inflated by ``margin`` [m] a side (default ``supervisor.safety_margin``):
     every point of the route is at least ``width / 2 + margin`` from every such footprint and wall.
 
@@ -188,7 +189,8 @@ def route(
     wc = p.wheelchair
     margin = p.supervisor.safety_margin if margin is None else margin
     bounds = _plan_bounds(scenario)
-    static = tuple(o for o in scenario.obstacles if not o.is_moving)
+    # drop-off regions are as impassable as a wall: their prisms below the floor mark their footprints
+    static = tuple(o for o in scenario.obstacles if not o.is_moving) + tuple(d.as_prism() for d in scenario.dropoffs)
     grid = occupancy_grid(static, bounds, cell, wc.height)
     # Every footprint point lies within half a cell diagonal of a marked centre: inflating by that much
     # more guarantees each free centre is at least width/2 + margin from every footprint.
