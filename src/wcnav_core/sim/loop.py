@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -20,10 +21,14 @@ from ..drive.sim import SimulatedChair
 from ..run_monitor import RunEnd, RunMonitor
 from ..scenario import Scenario
 from ..types import DepthFrame, Observation, Pose
-from .collision import sweep_travel, swept_collision_and_clearance
+from .collision import sweep_travel, swept_collision_and_clearance, swept_fall
 from .kinect import SimulatedKinect
 from .result import Contact, Sample, SimResult
 from .world import World
+
+if TYPE_CHECKING:
+    from ..perception.pipeline import PerceptionSettings
+
 
 ControllerFactory = Callable[[Params], Controller]
 
@@ -60,6 +65,7 @@ class SimSession:
         sensor_hz: float = 10.0,
         target: tuple[float, float] | None = None,
         controller_factory: ControllerFactory | None = None,
+        perception: PerceptionSettings | None = None,
     ) -> None:
         from ..perception.pipeline import Perception
 
@@ -68,7 +74,7 @@ class SimSession:
         self.world = World(scenario)
         width, height = resolution or (params.sensor.width_px, params.sensor.height_px)
         self.kinect = SimulatedKinect(self.world, params.sensor, width, height, np.random.default_rng(seed))
-        self.perception = Perception(params)
+        self.perception = Perception(params, settings=perception)
         self.controller: Controller = (controller_factory or _default_controller)(params)
         self.target = target if target is not None else (scenario.target.x, scenario.target.y)
         self.tolerance = scenario.target.tolerance_m
@@ -174,8 +180,17 @@ class SimSession:
         else:
             hit_t, clear_m = swept_collision_and_clearance(self.pose, new_pose, self.world, self.t, self.t + self.dt, wc)
             self._clear_bound = clear_m
+        # a drop-off under the footprint is a fall (issue 15), judged like a contact: whichever comes first
+        fall = swept_fall(self.pose, new_pose, self.world, self.t, self.t + self.dt, wc)
+        if fall is not None and (hit_t is None or fall[0] < hit_t):
+            hit_t = None
         self.wheels = applied
         self.tick += 1
+        if fall is not None and hit_t is None:
+            self.pose, self.t, self.result.collision_t = new_pose, self.tick * self.dt, fall[0]
+            d = self.scenario.dropoffs[fall[1]]
+            self._finish("fell", f"the body went over dropoffs[{fall[1]}], {d.describe()}, at t = {fall[0]:.2f} s")
+            return sample
         if hit_t is not None:
             self.pose = new_pose
             self.t = self.tick * self.dt
@@ -218,8 +233,11 @@ def simulate(
     cancel: Callable[[], bool] | None = None,
     target: tuple[float, float] | None = None,
     controller_factory: ControllerFactory | None = None,
+    perception: PerceptionSettings | None = None,
 ) -> SimResult:
-    """Run a scenario to its end (reached, collision, timeout, no route, stopped or cancelled)."""
+    """Run a scenario to its end (reached, collision, fell, timeout, no route, stopped or cancelled).
+
+    ``perception``: the perception pipeline's settings (default: its defaults)."""
     session = SimSession(
         scenario,
         params,
@@ -228,6 +246,7 @@ def simulate(
         sensor_hz=sensor_hz,
         target=target,
         controller_factory=controller_factory,
+        perception=perception,
     )
     every = max(1, round(0.5 / session.dt))
     while not session.finished:
