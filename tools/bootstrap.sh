@@ -44,6 +44,7 @@ case "$job" in
     ;;
   test)
     .venv/bin/ruff check .
+    .venv/bin/lint-imports --no-cache | tail -n 6  # the layer contracts (pyproject.toml); pipefail keeps its verdict
     # Qt fixes its platform per process: widget and core tests run offscreen, the OpenGL views under Xvfb
     # with Mesa's software renderer (the offscreen platform cannot create an OpenGL context).
     rc=0

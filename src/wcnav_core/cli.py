@@ -137,7 +137,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--suite",
-        choices=("speed", "paper", "random", "barn", "dropoffs", "all"),
+        choices=("speed", "paper", "random", "barn", "dropoffs", "people", "suspended", "deadends", "all"),
         action="append",
         default=None,
         help="which suite (repeatable; default: speed and paper)",
@@ -272,7 +272,7 @@ def cmd_bench(args: argparse.Namespace, params: Params) -> int:
 
     suites = args.suite or ["speed", "paper"]
     if "all" in suites:
-        suites = ["speed", "paper", "random", "barn", "dropoffs"]
+        suites = ["speed", "paper", "random", "barn", "dropoffs", "people", "suspended", "deadends"]
     if args.runs is not None and args.runs < 1:
         raise UsageError("--runs: must be at least 1")
     if args.jobs is not None and args.jobs < 1:

@@ -315,7 +315,9 @@ class SupervisorParams(_Section):
     link_timeout_s: float = param(0.3, "s", "A silent drive link for this long stops the chair", lo=0.0, hi=HARD_MAX_LINK_TIMEOUT, lo_open=True)
     blocked_timeout_s: float = param(15.0, "s", "Stopped by obstacles for this long ends the run as blocked", lo=0.5, hi=3600.0)
     safety_margin: float = param(0.05, "m", "Clearance the swept-footprint check keeps around the body", lo=0.0, hi=1.0)
-    check_horizon_s: float = param(0.5, "s", "How far ahead the swept-footprint check looks", lo=0.05, hi=5.0)
+    check_horizon_s: float = param(0.5, "s", "How far ahead the swept-footprint check looks (at least; the gate's roll-out to a standstill may be longer)", lo=0.05, hi=5.0)
+    # a walker's speed and heading change: the gate grows a track's predicted footprint by this much per second
+    track_uncertainty: float = param(0.2, "m/s", "Growth of a moving track's predicted footprint with the time ahead", lo=0.0, hi=2.0)
     # The heading selection (navigator.free_heading): the reactive FLC + DVZ alone drove head-on into
     # the paper's table/ball scene and wedged in a corner (stop "blocked" after 0.7 m), since the
     # FLC aims at the target through the obstacle and the DVZ only pushes away. The FLC now aims at

@@ -19,7 +19,7 @@ import numpy as np
 from . import dvz
 from .config import Params, SupervisorParams, WheelchairParams
 from .control.contract import StepInfo, StepResult, StepStatus
-from .control.gate import V_STOPPED, W_STOPPED, GateScene, Proposal, SafetyGate, gate_points
+from .control.gate import V_STOPPED, W_STOPPED, GateScene, MovingObstacle, Proposal, SafetyGate, gate_points
 from .flc import FuzzyGoalTracker
 from .kinematics import wheels_to_body, wrap_angle
 from .supervisor import Supervisor
@@ -344,9 +344,10 @@ class Navigator:
         # it is no candidate (the gate would stop on it before trying the turns after it)
         deliberate = own[0] if (mode == Mode.FLC and not too_near) else None
         candidates = [q for q in (*first, *own) if q.is_motion or q is deliberate]
-        scene = GateScene(self._guard_points(pts, lab, tracks, map_pts),
+        scene = GateScene(self._guard_points(pts, map_pts),
                           lambda v, w, dur: self.world.floor_known_along(pose, v, w, dur),
-                          frame_age_s=t - self._frame_t, forward_allowed=not too_near)
+                          frame_age_s=t - self._frame_t, forward_allowed=not too_near,
+                          moving=self._movers(pts, lab, tracks))
         decision = self.gate.decide(candidates, scene, dt, "no free way: swept footprint blocked")
         chosen = decision.proposal
         if chosen is None or (mode != Mode.FLC and not (abs(decision.v) >= V_STOPPED or abs(decision.w) >= W_STOPPED)):
@@ -379,26 +380,29 @@ class Navigator:
         """The world model's :meth:`WorldModel.floor_known_along` (for a planner's recovery checks)."""
         return self.world.floor_known_along(pose, v, w, duration_s)
 
-    def _guard_points(self, pts: np.ndarray, labels: np.ndarray, tracks: tuple[Track, ...], map_pts: np.ndarray,
-                      ) -> np.ndarray:
-        """The points the gate checks: the world model's (drop-off markers included) plus, for tracked
-        obstacles moving faster than 0.15 m/s, copies where they will be after horizon/2 and horizon (the
-        gate treats every point as still), plus the planner's map cells."""
-        horizon = self.params.supervisor.check_horizon_s
-        parts = [pts]
-        if tracks and (labels >= 0).any():
-            vel = np.array([tr.velocity for tr in tracks], dtype=float).reshape(-1, 3)
-            fast = np.hypot(vel[:, 0], vel[:, 1]) > 0.15
-            sel = labels >= 0
-            sel[sel] = fast[labels[sel]]
-            if sel.any():
-                mv = pts[sel]
-                v = vel[labels[sel]]
-                v[:, 2] = 0.0
-                parts += [mv + 0.5 * horizon * v, mv + horizon * v]
-        if len(map_pts):
-            parts.append(map_pts)
-        return gate_points(np.concatenate(parts) if len(parts) > 1 else pts, self.params.wheelchair)
+    def _guard_points(self, pts: np.ndarray, map_pts: np.ndarray) -> np.ndarray:
+        """The points the gate checks as still: the world model's (drop-off markers and the moving tracks' points
+        where they are now included) plus the planner's map cells."""
+        both = np.concatenate([pts, map_pts]) if len(map_pts) else pts
+        return gate_points(both, self.params.wheelchair)
+
+    @staticmethod
+    def _movers(pts: np.ndarray, labels: np.ndarray, tracks: tuple[Track, ...], min_speed: float = 0.15,
+                cell: float = 0.1) -> tuple[MovingObstacle, ...]:
+        """The tracked obstacles moving faster than ``min_speed`` [m/s] for the gate's prediction: each one's
+        points thinned to one per ``cell`` [m] (its footprint's outline is what matters, not every voxel)."""
+        if not tracks or not len(labels) or not (labels >= 0).any():
+            return ()
+        out = []
+        for k, tr in enumerate(tracks):
+            if math.hypot(tr.velocity[0], tr.velocity[1]) <= min_speed:
+                continue
+            p = pts[labels == k, :2]
+            if not len(p):
+                continue
+            _, first = np.unique(np.floor(p / cell).astype(np.int64), axis=0, return_index=True)
+            out.append(MovingObstacle(p[first], (float(tr.velocity[0]), float(tr.velocity[1]))))
+        return tuple(out)
 
     def _record_times(self, t0: float, t1: float, t2: float, t3: float, t4: float) -> None:
         t5 = time.perf_counter()

@@ -8,9 +8,9 @@ The monitor reads only the controller's :class:`StepResult` and the chair's pose
 * **no_route**: the planner confirmed there is no way to the target;
 * **blocked**: no progress *along the route* for ``supervisor.blocked_timeout_s``. Progress is the
   remaining route length (from the point of the route nearest the chair to the target; the straight line
-  when there is no route), so a detour that leads away from the target is progress; a new plan re-bases
-  the measure without restarting the clock, so a chair that flickers between plans in a dead end does not
-  count as moving on;
+  when there is no route), so a detour that leads away from the target is progress; a new plan carries
+  the progress made over (neither progress nor a loss of it), so a chair that flickers between plans in a
+  dead end does not count as moving on, and one that drives on through replans does;
 * **time limit**: the run's own limit (a scenario's duration, ``run --duration``).
 
 Collisions and falls are the simulator's judgement of the world, not the controller's; the simulator
@@ -105,16 +105,18 @@ class RunMonitor:
         if result is not None and result.status == StepStatus.NO_ROUTE:
             return Verdict(RunEnd.NO_ROUTE, "no route to the target")
         route = result.route if result is not None else ()
-        if route != self._route:
-            if self._route is not None:
-                self._best = math.inf  # a new plan: a new measure (the clock runs on)
-            self._route = route
         remaining = remaining_route_m(pose, route, self.target)
+        if route != self._route and self._route is not None and math.isfinite(self._best):
+            # a new plan measures the way differently: carry the progress made over (the best so far moves by
+            # what the new plan adds or saves here), so a replan is neither progress nor a loss of it
+            self._best += remaining - remaining_route_m(pose, self._route, self.target)
+        self._route = route
         self.remaining_m = remaining
-        if remaining < self._best - PROGRESS_M or not math.isfinite(self._best):
-            if remaining < self._best - PROGRESS_M:
-                self._since = t
-            self._best = min(self._best, remaining)
+        if not math.isfinite(self._best):
+            self._best = remaining  # the first measure: no progress yet
+        elif remaining < self._best - PROGRESS_M:
+            self._since = t
+            self._best = remaining
         timeout = self.params.supervisor.blocked_timeout_s
         if t - self._since >= timeout:
             why = result.info.reason if result is not None and result.info.reason else "no free way"

@@ -42,13 +42,15 @@ from ..scenario import Scenario, builtin_scenarios, load_scenario
 from .barn import barn_scenario, barn_score, barn_worlds, official_path_length
 from .baselines import BASELINES, BaselineFactory
 
-SUITES = ("paper", "random", "barn", "dropoffs")
+SUITES = ("paper", "random", "barn", "dropoffs", "people", "suspended", "deadends")
 # "wcnav" is the product's default (route planner over the reactive FLC + DVZ); "wcnav-reactive" the
 # paper's reactive system alone, so the planner's contribution shows in the same table.
 CONTROLLERS = ("wcnav", "wcnav-reactive", *BASELINES)
 RANDOM_SEED0 = 1000  # first seed of the random suite
 RANDOM_RUNS = 100
 DROPOFF_RUNS = 4  # worlds per drop-off family
+PEOPLE_RUNS = 8  # worlds per people family (five families)
+SCENE_RUNS = 10  # suspended boxes and dead ends: worlds per suite
 SIM_SEED = 0  # the simulated Kinect's noise seed of every run
 
 
@@ -76,6 +78,10 @@ class WorldSpec:
             from ..sim.dropoff_worlds import dropoff_world, family_of
 
             return dropoff_world(*family_of(f"dropoffs-{self.key}"), params)
+        if self.suite in ("people", "suspended", "deadends"):
+            from ..sim import scene_worlds
+
+            return scene_worlds.scene_world(*scene_worlds.family_of(self.key), params)
         raise BenchError(f"unknown suite {self.suite!r}")
 
 
@@ -96,6 +102,15 @@ def suite_worlds(suite: str, *, runs: int | None = None, all_worlds: bool = Fals
 
         n = DROPOFF_RUNS if runs is None else runs
         return [WorldSpec("dropoffs", f"{family}-{seed}") for family in FAMILIES for seed in range(n)]
+    if suite == "people":
+        from ..sim.scene_worlds import PEOPLE_FAMILIES
+
+        n = PEOPLE_RUNS if runs is None else runs
+        return [WorldSpec("people", f"{family}-{seed}") for family in PEOPLE_FAMILIES for seed in range(n)]
+    if suite in ("suspended", "deadends"):
+        n = SCENE_RUNS if runs is None else runs
+        family = "suspended" if suite == "suspended" else "dead-end"
+        return [WorldSpec(suite, f"{family}-{seed}") for seed in range(n)]
     raise BenchError(f"unknown suite {suite!r} (known: {', '.join(SUITES)})")
 
 
@@ -152,8 +167,10 @@ def run_world(spec: WorldSpec, controllers: Sequence[str], base: Params, seed: i
             outcome, time_s, path_m = res.outcome, res.time_s, res.path_length_m
             clearance = res.min_clearance_m if math.isfinite(res.min_clearance_m) else None
             reason = res.reason
+            contact = res.contacts[0].kind if res.contacts else ""
         except Exception as e:  # a controller that raises fails its run; the suite goes on and says why
             outcome, time_s, path_m, clearance, reason = "error", math.nan, math.nan, None, f"{type(e).__name__}: {e}"
+            contact = ""
         success = outcome == "reached"
         out.append(
             {
@@ -161,6 +178,7 @@ def run_world(spec: WorldSpec, controllers: Sequence[str], base: Params, seed: i
                 "controller": name,
                 "outcome": outcome,
                 "reason": reason,
+                "contact": contact,  # the first contact's kind: driven_into | struck_while_standing | ""
                 "success": success,
                 "time_s": time_s if math.isfinite(time_s) else None,
                 "path_length_m": path_m if math.isfinite(path_m) else None,
@@ -190,8 +208,12 @@ def summarize(records: list[dict[str, Any]], controllers: Sequence[str]) -> dict
             # a fall over a drop-off is a collision with the world in every table (issue 15)
             "collisions": sum(r["outcome"] in ("collision", "fell") for r in rs),
             "falls": sum(r["outcome"] == "fell" for r in rs),
+            # who moved: the chair into something, or something into a chair that stood still (issue 13)
+            "driven_into": sum(r.get("contact") == "driven_into" for r in rs),
+            "struck_while_standing": sum(r.get("contact") == "struck_while_standing" for r in rs),
+            "blocked": sum(r["outcome"] == "blocked" for r in rs),
             "timeouts": sum(r["outcome"] == "timeout" for r in rs),
-            "stopped": sum(r["outcome"] in ("stopped", "no_route") for r in rs),
+            "stopped": sum(r["outcome"] in ("stopped", "no_route", "blocked") for r in rs),
             "errors": sum(r["outcome"] == "error" for r in rs),
             "mean_time_s": _mean([r["time_s"] for r in ok]),
             "mean_path_ratio": _mean([r["path_ratio"] for r in ok if r["path_ratio"] is not None]),
@@ -207,11 +229,13 @@ def _fmt(v: Any, spec: str) -> str:
 
 def format_table(suite: str, summary: dict[str, dict[str, Any]]) -> str:
     """The suite's figures as a plain-text table."""
-    head = f"{'controller':<10} {'runs':>5} {'success':>8} {'collisions':>10} {'timeouts':>8} {'stopped':>7} {'mean_time_s':>11} {'path_ratio':>10} {'score':>6}"
+    head = (f"{'controller':<10} {'runs':>5} {'success':>8} {'collisions':>10} {'driven_into':>11} {'struck':>6} "
+            f"{'timeouts':>8} {'stopped':>7} {'mean_time_s':>11} {'path_ratio':>10} {'score':>6}")
     lines = [f"suite {suite}", head, "-" * len(head)]
     for name, s in summary.items():
         lines.append(
-            f"{name:<10} {s['runs']:>5d} {s['success']:>8.2f} {s['collisions']:>10d} {s['timeouts']:>8d} "
+            f"{name:<10} {s['runs']:>5d} {s['success']:>8.2f} {s['collisions']:>10d} {s['driven_into']:>11d} "
+            f"{s['struck_while_standing']:>6d} {s['timeouts']:>8d} "
             f"{s['stopped'] + s['errors']:>7d} {_fmt(s['mean_time_s'], '11.1f')} {_fmt(s['mean_path_ratio'], '10.2f')} "
             f"{s['score']:>6.3f}"
         )

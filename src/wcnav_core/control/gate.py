@@ -11,7 +11,8 @@ holder of the command sent last, and the only judge of whether a command is safe
   over an *effective* duration latency + t_brake / 2 (:func:`rollout_duration`);
 * the body box grown by ``supervisor.safety_margin`` is swept along that arc against every obstacle point
   the world model hands it (drop-off and no-return markers at z = 0 included: perception puts them on the
-  floor, and they block like any solid) and against moving tracks' predicted positions;
+  floor, and they block like any solid), and, in real time, against each moving track's predicted footprint
+  (constant velocity, grown with its uncertainty): no closer than standing still would leave it;
 * driving (|V| above a crawl) must keep the body's outline over known floor for the whole roll-out.
 
 A stop is always allowed, at once. Candidates are tried in the order given; the first safe one is sent.
@@ -49,6 +50,16 @@ class Proposal:
 
 
 @dataclass(frozen=True)
+class MovingObstacle:
+    """A tracked moving obstacle for the gate: its points (M, 2) [m] in the wheelchair frame now and its velocity
+    (2,) [m/s] along the chair's axes. The gate predicts it at constant velocity over the roll-out, its footprint
+    grown by ``supervisor.track_uncertainty`` [m/s] times the time ahead."""
+
+    points: np.ndarray
+    velocity: tuple[float, float]
+
+
+@dataclass(frozen=True)
 class GateScene:
     """What one tick's candidates are checked against, in the wheelchair frame of this tick's pose.
 
@@ -62,6 +73,7 @@ class GateScene:
     over_known_floor: Callable[[float, float, float], bool] | None = None
     frame_age_s: float = 0.0
     forward_allowed: bool = True
+    moving: tuple[MovingObstacle, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -181,6 +193,44 @@ def turn_room_blocked(v: float, w: float, points_body: np.ndarray, wc: Wheelchai
     return bool(bad.any())
 
 
+def moving_blocked(v: float, w: float, movers: Sequence[MovingObstacle], wc: WheelchairParams, latency_s: float,
+                   margin: float, uncertainty: float, step_s: float = 0.05) -> bool:
+    """Would the roll-out of (V, w) - held for ``latency_s``, then braked at stop_decel on the same arc, in
+    real time - bring the body, grown by ``margin``, nearer a moving obstacle's predicted footprint than
+    standing still would, and within the margin? Each obstacle walks on at its velocity, its footprint grown by
+    ``uncertainty`` [m/s] times the time ahead. Standing still is the reference: a walker who walks into a
+    chair that stopped is not the chair's doing, and a motion that gets out of the way is let through."""
+    if not movers or (v == 0.0 and w == 0.0):
+        return False
+    wl, wr = body_to_wheels(v, w, wc.wheelbase)
+    t_b = max(abs(wl), abs(wr)) / wc.stop_decel
+    total = latency_s + t_b
+    n = max(4, math.ceil(total / step_s))
+    ts = np.linspace(total / n, total, n)
+    # the arc parameter: the constant command's time until the braking starts, then slowing linearly to zero
+    over = np.maximum(ts - latency_s, 0.0)
+    s_eff = np.minimum(ts, latency_s) + over - (over * over / (2.0 * t_b) if t_b > 0.0 else 0.0)
+    a = w * s_eff
+    if abs(w) < 1e-9:
+        tx, ty = v * s_eff, np.zeros_like(s_eff)
+    else:
+        tx, ty = v / w * np.sin(a), v / w * (1.0 - np.cos(a))
+    c, s = np.cos(a)[:, None], np.sin(a)[:, None]
+    grow = uncertainty * ts[:, None]
+    for m in movers:
+        p = np.asarray(m.points, dtype=float).reshape(-1, 2)
+        if not len(p):
+            continue
+        qx = p[None, :, 0] + m.velocity[0] * ts[:, None]
+        qy = p[None, :, 1] + m.velocity[1] * ts[:, None]
+        dx, dy = qx - tx[:, None], qy - ty[:, None]
+        moving = _outside(np.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1), wc) - grow
+        standing = _outside(np.stack([qx, qy], axis=-1), wc) - grow
+        if np.any((moving < margin) & (moving < standing - 1e-4)):
+            return True
+    return False
+
+
 def gate_points(points_body: np.ndarray, wc: WheelchairParams) -> np.ndarray:
     """The points the gate checks: between the floor (z = 0, where perception puts drop-off and no-return
     markers) and the body's top; non-finite points dropped."""
@@ -244,6 +294,9 @@ class SafetyGate:
         if turn_room_blocked(v, w, pts, wc, duration, spv.safety_margin):
             return False
         if abs(v) >= V_STOPPED and scene.over_known_floor is not None and not scene.over_known_floor(v, w, duration):
+            return False
+        if scene.moving and moving_blocked(v, w, scene.moving, wc, self.latency_s(scene, dt), spv.safety_margin,
+                                           spv.track_uncertainty):
             return False
         return True
 
