@@ -9,9 +9,12 @@ from __future__ import annotations
 import json
 import os
 import re
+import signal
 import subprocess
 import sys
 import textwrap
+import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +30,7 @@ from wcnav_core.sensors.fakenect import (
     read_index,
     write_dump,
 )
+from wcnav_core.types import WheelCommand
 
 LIBDIR = Path("/usr/lib/x86_64-linux-gnu")
 FAKE_DIR = LIBDIR / "fakenect"
@@ -147,7 +151,7 @@ def test_our_dump_replays_through_the_real_libfreenect(tmp_path):
 
 
 @needs_lib
-def test_nyu_dump_gives_20_frames_then_the_watchdog_stops_the_chair():
+def test_nyu_dump_gives_20_frames_then_the_end_stops_the_chair():
     assert len(read_index(NYU_DUMP)) == 20
     r = run_child("""
         import json
@@ -167,12 +171,11 @@ def test_nyu_dump_gives_20_frames_then_the_watchdog_stops_the_chair():
                           "speed_after": drive.wheel_speeds(), "commanded": drive.status().commanded,
                           "kind": res.faults[-1].kind}), flush=True)
     """, NYU_DUMP)
-    # the process exits although a libfreenect call is blocked for ever in the worker thread
     assert r.returncode == 0, r.stderr
     res = result_of(r)
     assert res["frames"] == 20 and res["valid"] == 20
     assert res["outcome"] == "fault" and res["code"] == 3 and res["kind"] == "sensor"
-    assert "sensor stale" in res["reason"]
+    assert res["reason"] == "sensor ended: the source has no more frames"  # the driver saw the dump end
     assert res["commanded"] == [0.0, 0.0]  # the stop was sent
 
 
@@ -238,3 +241,253 @@ def test_accelerometer_and_tilt_through_the_real_libfreenect(tmp_path):
     got = result_of(r)
     assert got["accel"] == pytest.approx([12 * 9.80665 / 819, -9.80665, 40 * 9.80665 / 819])
     assert got["tilt"] == -6.0
+
+
+# ----- the Kinect driver in its child process (issue 14) ----------------------------------------
+def open_scene_frames(n: int) -> list[np.ndarray]:
+    """A still chair on an open floor (with our simulated Kinect's noise). Nothing to avoid: these tests
+    are about the driver, and a replayed scene that stays put while the simulated chair moves would give
+    the navigator a world that moves with it."""
+    from wcnav_core.scenario import loads_scenario
+    from wcnav_core.sim.kinect import SimulatedKinect
+    from wcnav_core.sim.world import World
+    from wcnav_core.types import Pose
+
+    sc = loads_scenario(textwrap.dedent("""
+        [start]
+        x = 0.0
+        y = 0.0
+        heading_deg = 0
+        [target]
+        x = 2.0
+        y = 0.0
+    """))
+    kin = SimulatedKinect(World(sc), S, rng=np.random.default_rng(2))
+    return [kin.render(Pose(0.0, 0.0, 0.0), i / 30).depth for i in range(n)]
+
+
+def dump_ending_on_depth(directory: Path, frames: list[np.ndarray]) -> Path:
+    """A paced fakenect dump (30 Hz) whose INDEX.txt ends on its last depth frame, as a recording cut
+    at any moment may: the case in which libfreenect_sync freed the buffer being copied."""
+    write_dump(directory, frames, rate_hz=30.0, a=A, b=B)
+    index = directory / "INDEX.txt"
+    lines = index.read_text().splitlines()
+    last_depth = max(i for i, n in enumerate(lines) if n.startswith("d-"))
+    index.write_text("".join(f"{n}\n" for n in lines[: last_depth + 1]))
+    return directory
+
+
+@pytest.fixture(scope="module")
+def dump60(tmp_path_factory) -> Path:
+    return dump_ending_on_depth(tmp_path_factory.mktemp("dump60"), open_scene_frames(60))
+
+
+@pytest.fixture(scope="module")
+def dump90(tmp_path_factory) -> Path:
+    one = open_scene_frames(1)[0]
+    return dump_ending_on_depth(tmp_path_factory.mktemp("dump90"), [one] * 90)
+
+
+def fake_env(dump: Path) -> dict[str, str]:
+    env = dict(os.environ)
+    env["LD_LIBRARY_PATH"] = f"{FAKE_DIR}:{env.get('LD_LIBRARY_PATH', '')}".rstrip(":")
+    env["FAKENECT_PATH"] = str(dump)
+    env.pop("WCNAV_DRIVER_LOG", None)
+    return env
+
+
+def shm_of(pid: int) -> list[str]:
+    return [n for n in os.listdir("/dev/shm") if n.startswith("wcnav-") and f"-{pid}-" in n]
+
+
+def driver_logs() -> set[Path]:
+    import tempfile
+
+    return set(Path(tempfile.gettempdir()).glob("wcnav-freenect-driver-*.log"))
+
+
+def check_recording(path: Path, n_frames: int) -> dict[str, list]:
+    """The recording is complete (summary and footer written) and holds every frame; its messages by topic."""
+    from mcap.reader import make_reader
+
+    from wcnav_core.record import iter_messages
+
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None and summary.statistics is not None, "no summary: the recording was not closed"
+    by_topic: dict[str, list] = {}
+    for m in iter_messages(path):
+        by_topic.setdefault(m.topic, []).append(m.data)
+    seqs = [d["seq"] for d in by_topic.get("/depth", [])]
+    if n_frames:
+        assert seqs == list(range(1, n_frames + 1))
+    counts = {c.topic: summary.statistics.channel_message_counts.get(cid, 0) for cid, c in summary.channels.items()}
+    assert counts["/depth"] == len(seqs)
+    return by_topic
+
+
+@needs_lib
+def test_five_paced_replays_in_a_row_end_in_exit_3_with_a_stop_and_a_whole_recording(dump60, tmp_path):
+    logs_before = driver_logs()
+    for run in range(5):
+        rec = tmp_path / f"R{run}.mcap"
+        p = subprocess.Popen([sys.executable, "-m", "wcnav_core.cli", "run", "--sensor", "freenect", "--drive", "sim",
+                              "--target", "2,0", "--record", str(rec)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                             text=True, env=fake_env(dump60))
+        out, err = p.communicate(timeout=120)
+        assert p.returncode == 3, (run, p.returncode, out, err)
+        assert err.splitlines() == ["wcnav run: stopped: sensor ended: the source has no more frames"], err
+        # libfreenect's and fakenect's own lines stay in the driver's log
+        assert "Warning" not in out + err and "Invalid index" not in out + err
+        topics = check_recording(rec, 60)
+        faults = topics["/fault"]
+        assert faults[-1]["source"] == "sensor" and "no more frames" in faults[-1]["reason"]
+        last_cmd = topics["/cmd"][-1]
+        assert (last_cmd["v_left"], last_cmd["v_right"], last_cmd["mode"]) == (0.0, 0.0, "STOP")
+        assert shm_of(p.pid) == []
+    assert driver_logs() == logs_before  # a driver that ended well leaves no log behind
+
+
+@needs_lib
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGSEGV])
+def test_a_killed_kinect_driver_is_a_latched_sensor_fault_within_the_timeout(dump90, monkeypatch, sig):
+    from waiting import wait_until
+
+    from wcnav_core.drive.sim import SimDrive
+    from wcnav_core.live import LiveLoop
+    from wcnav_core.sensors import open_source
+
+    for k, v in fake_env(dump90).items():
+        monkeypatch.setenv(k, v)
+    p = Params()
+    drive = SimDrive(p)
+    src = open_source("freenect", p)
+    loop = LiveLoop(src, drive, lambda obs, pose, target, t: WheelCommand(0.3, 0.3), p)
+    killed: list[float] = []
+
+    def killer() -> None:
+        if wait_until(lambda: loop.frames_seen >= 15, 30.0):
+            killed.append(time.monotonic())
+            os.kill(src.pid, sig)
+
+    th = threading.Thread(target=killer, daemon=True)
+    th.start()
+    try:
+        res = loop.run((100.0, 0.0), duration_s=30.0)
+    finally:
+        loop.close()
+        th.join(1.0)
+    assert killed, "the driver never delivered 15 frames"
+    name = signal.Signals(sig).name
+    assert res.outcome == "fault" and res.exit_code == 3
+    assert res.reason.startswith(f"sensor failed: the Kinect driver crashed (signal {int(sig)}, {name})"), res.reason
+    ev = res.faults[-1]
+    assert ev.kind == "sensor" and loop.fault is ev  # latched until re-armed
+    latency = ev.stopped - killed[0]
+    print(f"{name}: the chair stopped {1000 * latency:.0f} ms after the kill")
+    assert 0 <= latency <= p.supervisor.sensor_timeout_s
+    assert drive.status().commanded == (0.0, 0.0) or list(drive.status().commanded) == [0.0, 0.0]
+    assert 15 <= loop.frames_seen < 90
+    assert shm_of(os.getpid()) == []
+    assert src.log_path is not None and src.log_path.exists()  # kept, and named in the reason
+    if sig == signal.SIGSEGV:
+        assert "Segmentation fault" in src.log_path.read_text()
+    src.log_path.unlink()
+
+
+@needs_lib
+def test_a_stopped_kinect_driver_is_a_stale_sensor_and_is_ended(dump90, monkeypatch):
+    from waiting import wait_until
+
+    from wcnav_core.drive.sim import SimDrive
+    from wcnav_core.live import LiveLoop
+    from wcnav_core.sensors import open_source
+
+    for k, v in fake_env(dump90).items():
+        monkeypatch.setenv(k, v)
+    p = Params()
+    drive = SimDrive(p)
+    src = open_source("freenect", p)
+    loop = LiveLoop(src, drive, lambda obs, pose, target, t: WheelCommand(0.3, 0.3), p)
+    stopped: list[float] = []
+
+    def freezer() -> None:
+        if wait_until(lambda: loop.frames_seen >= 15, 30.0):
+            stopped.append(time.monotonic())
+            os.kill(src.pid, signal.SIGSTOP)
+
+    th = threading.Thread(target=freezer, daemon=True)
+    th.start()
+    try:
+        res = loop.run((100.0, 0.0), duration_s=30.0)
+    finally:
+        loop.close()
+        th.join(1.0)
+    assert stopped
+    assert res.outcome == "fault" and res.reason.startswith("sensor stale: no frame"), res.reason
+    ev = res.faults[-1]
+    assert ev.kind == "sensor" and loop.fault is ev
+    print(f"SIGSTOP: the chair stopped {1000 * (ev.stopped - stopped[0]):.0f} ms after the driver froze")
+    assert ev.stopped - stopped[0] <= p.supervisor.sensor_timeout_s + 1.0 / p.supervisor.control_hz + 0.15
+    assert drive.status().commanded == (0.0, 0.0) or list(drive.status().commanded) == [0.0, 0.0]
+    assert src._proc.returncode == -signal.SIGKILL  # close() ended the frozen child
+    assert shm_of(os.getpid()) == []
+
+
+def _driver_child_of(pid: int) -> int | None:
+    try:
+        kids = Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
+    except FileNotFoundError:
+        return None
+    for k in kids:
+        try:
+            if b"wcnav_core.sensors.driverproc" in Path(f"/proc/{k}/cmdline").read_bytes():
+                return int(k)
+        except FileNotFoundError:
+            continue
+    return None
+
+
+def _bytes_read(pid: int) -> int:
+    try:
+        for line in Path(f"/proc/{pid}/io").read_text().splitlines():
+            if line.startswith("rchar:"):
+                return int(line.split()[1])
+    except (FileNotFoundError, PermissionError):
+        pass
+    return 0
+
+
+@needs_lib
+def test_wcnav_run_says_in_one_line_that_the_kinect_driver_crashed(dump90, tmp_path):
+    from waiting import wait_until
+
+    rec = tmp_path / "R.mcap"
+    proc = subprocess.Popen([sys.executable, "-m", "wcnav_core.cli", "run", "--sensor", "freenect", "--drive", "sim",
+                             "--target", "2,0", "--record", str(rec)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=fake_env(dump90))
+    try:
+        child: list[int] = []
+        assert wait_until(lambda: bool(child.append(c) or True) if (c := _driver_child_of(proc.pid)) else False,
+                          60.0, 0.01), "no driver child"
+        # the replay is under way once the child has read some 40 frames' worth (614 kB each; its imports count too)
+        assert wait_until(lambda: _bytes_read(child[0]) > 40 * 614_400, 60.0, 0.01)
+        os.kill(child[0], signal.SIGSEGV)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 3, (out, err)
+    lines = err.splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith("wcnav run: stopped: sensor failed: the Kinect driver crashed (signal 11, SIGSEGV); "
+                               "its output is in "), err
+    log = Path(lines[0].rsplit(" ", 1)[1])
+    assert "Segmentation fault" in log.read_text()
+    log.unlink()
+    assert "Warning" not in out and "Traceback" not in err
+    topics = check_recording(rec, 0)
+    assert 5 <= len(topics["/depth"]) < 90
+    assert "crashed (signal 11" in topics["/fault"][-1]["reason"]
+    assert topics["/cmd"][-1]["v_left"] == 0.0 and topics["/cmd"][-1]["v_right"] == 0.0
+    assert shm_of(proc.pid) == []

@@ -1,7 +1,9 @@
 """Frame sources: the one interface between a depth camera (real, replayed or simulated) and the loop.
 
 A source delivers ``DepthFrame``s (metres, NaN = no return). ``read(timeout_s)`` returns the
-newest frame not returned before, or None when none came within the timeout; the loop's sensor
+newest frame not returned before (a source with a backlog, such as a driver child's, the oldest
+of the few frames it holds, so that a reader a little behind loses none), or None when none came
+within the timeout; the loop's sensor
 watchdog decides what "stale" means, not the source. Finite sources (a replay, a fakenect dump)
 set ``ended`` after their last frame.
 
@@ -14,6 +16,7 @@ from __future__ import annotations
 
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -49,7 +52,8 @@ class FrameSource:
         """Begin producing frames (idempotent). May raise SensorError / NoDeviceError."""
 
     def read(self, timeout_s: float) -> DepthFrame | None:
-        """The newest frame not returned before, waiting up to ``timeout_s`` [s]; None if none came."""
+        """The newest frame not returned before (see the module doc for a backlog), waiting up to
+        ``timeout_s`` [s]; None if none came."""
         raise NotImplementedError
 
     @property
@@ -72,14 +76,19 @@ class ThreadedSource(FrameSource):
     """A source whose frames come from a blocking producer run in a worker thread.
 
     ``_produce()`` returns the next frame (blocking as long as it must), or None when the
-    source has ended. The worker is a daemon thread: a producer stuck in a C call (fakenect after
-    its last frame) never keeps the process from exiting.
+    source has ended. The worker is a daemon thread: a producer stuck in a C call never keeps the
+    process from exiting.
+
+    ``backlog`` frames are held for the reader: 1 (the default) gives it the newest frame only;
+    more lets a reader that fell a few frames behind (a loaded machine) still get every frame, in
+    order - what a recording wants - and never more than ``backlog`` frames late. Beyond that
+    the oldest is dropped (``frames_dropped``).
     """
 
-    def __init__(self) -> None:
+    def __init__(self, backlog: int = 1) -> None:
         self._cond = threading.Condition()
-        self._latest: DepthFrame | None = None
-        self._fresh = False
+        self._queue: deque[DepthFrame] = deque()
+        self.backlog = max(1, backlog)
         self._ended = False
         self._error: BaseException | None = None
         self._closed = threading.Event()
@@ -100,9 +109,10 @@ class ThreadedSource(FrameSource):
                 if frame is None:
                     break
                 with self._cond:
-                    if self._fresh:
+                    if len(self._queue) >= self.backlog:
+                        self._queue.popleft()
                         self.frames_dropped += 1
-                    self._latest, self._fresh = frame, True
+                    self._queue.append(frame)
                     self.frames_produced += 1
                     self._cond.notify_all()
         except BaseException as e:  # reported to the reader, which raises it in its thread
@@ -116,7 +126,7 @@ class ThreadedSource(FrameSource):
     def read(self, timeout_s: float) -> DepthFrame | None:
         deadline = time.monotonic() + max(0.0, timeout_s)
         with self._cond:
-            while not self._fresh:
+            while not self._queue:
                 if self._error is not None:
                     err, self._error = self._error, None
                     if isinstance(err, SensorError):
@@ -128,13 +138,12 @@ class ThreadedSource(FrameSource):
                 if left <= 0:
                     return None
                 self._cond.wait(left)
-            self._fresh = False
-            return self._latest
+            return self._queue.popleft()
 
     @property
     def ended(self) -> bool:
         with self._cond:
-            return self._ended and not self._fresh
+            return self._ended and not self._queue
 
     def close(self) -> None:
         self._closed.set()

@@ -116,10 +116,11 @@ def write_dump(directory: str | Path, frames: Iterable[np.ndarray], rate_hz: flo
         names.append(p.name)
     if len(written) < 2:
         raise SensorError(f"{out_dir}: a fakenect dump needs at least two frames")
-    # Trailing non-depth records: at the end of the index fakenect's thread shuts down, and if
-    # that happens while a caller still copies the last depth buffer, it reads freed memory (seen
-    # as a segfault in ~25 % of runs with a dump that ends on a depth frame). Ending with tilt
-    # records one and two frame periods later keeps the last frame's buffer alive long enough.
+    # Trailing non-depth records: at the end of the index libfreenect_sync's thread frees its
+    # buffers, and a caller still copying the last depth frame reads freed memory (a segfault in
+    # 3 of 5 runs with a dump that ends on a depth frame). Our Kinect driver does not use the sync
+    # API and replays such dumps safely (tests/integration/test_freenect.py), but other programs
+    # replaying our dumps may: tilt records one and two frame periods later keep them safe too.
     last = written[-1]
     for k in (1, 2):
         wall = last.walltime + k / rate_hz
