@@ -120,7 +120,7 @@ def build_parser() -> argparse.ArgumentParser:
         "For live sensors the target is in the odometry frame of the start pose (x forward, y left); "
         "write negative values as --target=-1,2.",
     )
-    p.add_argument("--sensor", required=True, help="sim[:SCENARIO] | freenect | replay:PATH")
+    p.add_argument("--sensor", required=True, help="sim[:SCENARIO] | freenect[:INDEX] | realsense[:SERIAL|:FILE.db3] | replay:PATH")
     p.add_argument("--drive", required=True, help="sim | bridge:PORT | whill:PORT")
     p.add_argument("--target", required=True, metavar="X,Y", help="target [m]")
     p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds")

@@ -216,6 +216,12 @@ class SensorParams(_Section):
     )
     disparity_a: float = param(-0.0030711, "1/m", "Raw 11-bit disparity to depth: 1/z = a*raw + b (a)", lo=-1.0, hi=1.0)
     disparity_b: float = param(3.3309495, "1/m", "Raw 11-bit disparity to depth: 1/z = a*raw + b (b)", lo=-100.0, hi=100.0)
+    # The RealSense's own filters (sensors/realsense.py), all off: hole filling and temporal filtering paint over
+    # the no-return pixels that mark a drop-off or a glass door, and smear a walker
+    rs_decimation: int = param(1, "", "RealSense decimation filter's block size (1 = off; 2..8)", lo=1, hi=8)
+    rs_spatial: bool = param(False, "", "RealSense spatial (edge-preserving smoothing) filter")
+    rs_temporal: bool = param(False, "", "RealSense temporal filter (off: it smears moving people)")
+    rs_hole_filling: bool = param(False, "", "RealSense hole filling (off: it hides drop-offs and glass)")
 
     def _check(self) -> None:
         if self.min_range >= self.max_range:

@@ -245,9 +245,9 @@ def test_accelerometer_and_tilt_through_the_real_libfreenect(tmp_path):
 
 # ----- the Kinect driver in its child process (issue 14) ----------------------------------------
 def open_scene_frames(n: int) -> list[np.ndarray]:
-    """A still chair on an open floor (with our simulated Kinect's noise). Nothing to avoid: these tests
-    are about the driver, and a replayed scene that stays put while the simulated chair moves would give
-    the navigator a world that moves with it."""
+    """A still chair on an open floor, without the simulated noise. Nothing to avoid: these tests are
+    about the driver, and in a replayed view that stays put while the simulated chair moves, noise and
+    obstacles move with the chair: the navigator may then rightly find no route."""
     from wcnav_core.scenario import loads_scenario
     from wcnav_core.sim.kinect import SimulatedKinect
     from wcnav_core.sim.world import World
@@ -262,7 +262,8 @@ def open_scene_frames(n: int) -> list[np.ndarray]:
         x = 2.0
         y = 0.0
     """))
-    kin = SimulatedKinect(World(sc), S, rng=np.random.default_rng(2))
+    kin = SimulatedKinect(World(sc), Params().with_sections({"sensor": {"noise": False}}).sensor,
+                          rng=np.random.default_rng(2))
     return [kin.render(Pose(0.0, 0.0, 0.0), i / 30).depth for i in range(n)]
 
 

@@ -8,7 +8,7 @@ watchdog decides what "stale" means, not the source. Finite sources (a replay, a
 set ``ended`` after their last frame.
 
 Sources are chosen by name (DESIGN.md's ``--sensor``): ``sim[:SCENARIO]``, ``freenect``,
-``replay:PATH``; ``register_source`` adds or replaces one (the simulator plugs its Kinect in
+``realsense[:SERIAL|:FILE.db3]``, ``replay:PATH``; ``register_source`` adds or replaces one (the simulator plugs its Kinect in
 under ``sim``).
 """
 
@@ -211,12 +211,16 @@ def source_names() -> list[str]:
 
 
 def is_live_source(spec: str) -> bool:
-    """True for a sensor that sees the real room (not ``sim`` or ``replay``)."""
-    return spec.partition(":")[0] not in ("sim", "replay", "synthetic")
+    """True for a sensor that sees the real room (not ``sim``, ``replay`` or a camera's recording)."""
+    name, _, arg = spec.partition(":")
+    if name == "realsense" and arg.lower().endswith((".db3", ".bag")):
+        return False
+    return name not in ("sim", "replay", "synthetic")
 
 
 def open_source(spec: str, params: Params, context: SourceContext | None = None) -> FrameSource:
-    """Open a frame source by name: ``sim[:SCENARIO]``, ``freenect``, ``replay:PATH``.
+    """Open a frame source by name: ``sim[:SCENARIO]``, ``freenect[:INDEX]``, ``realsense[:SERIAL|:FILE.db3]``,
+    ``replay:PATH``.
 
     The source is returned unstarted; ``start()`` (or ``with``) opens the device.
     """
@@ -234,7 +238,7 @@ def _sim_not_wired(arg: str, params: Params, context: SourceContext) -> FrameSou
 def _ensure_builtin() -> None:
     if "freenect" in _SOURCES:
         return
-    from . import freenect, replay  # noqa: F401 - registration side effect
+    from . import freenect, realsense, replay  # noqa: F401 - registration side effect
 
     if "sim" not in _SOURCES:
         _SOURCES["sim"] = _sim_not_wired
