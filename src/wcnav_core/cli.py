@@ -103,7 +103,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "perceive", help="perception on one depth frame", description="Run perception on one depth frame."
     )
-    p.add_argument("frame", help="depth frame (.png/.pgm/.tiff/.pcd/.npy)")
+    p.add_argument("frame", help="depth frame (.png/.pgm/.tiff/.pcd/.npy), or a RealSense recording (.db3/.bag)")
+    p.add_argument("--frame", dest="frame_index", type=int, default=0, metavar="N",
+                   help="which frame of a RealSense recording (0 = the first, the default)")
     p.add_argument("--json", metavar="FILE", help="write the result as JSON")
     p.add_argument(
         "--depth-format",
@@ -246,7 +248,7 @@ def cmd_perceive(args: argparse.Namespace, params: Params) -> int:
     from .perception.cli import perceive_main
 
     mount_given = bool(args.profile) or any(s.strip().startswith("sensor.") for s in args.sets)
-    return perceive_main(args.frame, args.json, args.depth_format, params, mount_given)
+    return perceive_main(args.frame, args.json, args.depth_format, params, mount_given, frame_index=args.frame_index)
 
 
 def cmd_run(args: argparse.Namespace, params: Params) -> int:

@@ -185,3 +185,29 @@ def test_the_filters_run_in_the_child_when_asked(tmp_path):
     assert f.intrinsics.fx == pytest.approx(S.fx / 2, rel=1e-3)
     assert np.allclose(f.depth, 2.0)
 
+
+
+def test_perceive_reads_frame_n_of_a_recording(floor60, tmp_path):
+    import json
+
+    from wcnav_core.perception.readers import FrameError, read_depth_file
+
+    f0 = read_depth_file(floor60)
+    f7 = read_depth_file(floor60, frame_index=7)
+    assert f0.depth.shape == f7.depth.shape == (480, 640)
+    assert f7.seq == 1  # the child sent that one frame only
+    assert (f0.intrinsics.fx, f0.intrinsics.cx) == pytest.approx((S.fx, S.cx))
+    ref = floor_frames(1)[0]
+    ok = np.isfinite(ref)
+    assert np.array_equal(np.isfinite(f7.depth), ok)
+    assert np.abs(f7.depth[ok] - ref[ok]).max() <= 0.0005 + 1e-6  # millimetre units: half a step
+    with pytest.raises(FrameError, match="has no depth frame 60"):
+        read_depth_file(floor60, frame_index=60)
+    out = tmp_path / "p.json"
+    p = subprocess.run([sys.executable, "-m", "wcnav_core.cli", "perceive", str(floor60), "--frame", "3", "--json",
+                        str(out)], capture_output=True, text=True, timeout=120, env=_env())
+    assert p.returncode == 0, p.stderr
+    assert json.loads(out.read_text())
+    p = subprocess.run([sys.executable, "-m", "wcnav_core.cli", "perceive", str(floor60), "--frame", "99"],
+                       capture_output=True, text=True, timeout=120, env=_env())
+    assert p.returncode == 2 and len(p.stderr.splitlines()) == 1 and "no depth frame 99" in p.stderr

@@ -50,6 +50,7 @@ def perceive_main(
     mount_given: bool,
     out: TextIO | None = None,
     err: TextIO | None = None,
+    frame_index: int = 0,
 ) -> int:
     """Run the full pipeline on one frame; write DESIGN.md's JSON to ``json_path`` ("-" = stdout).
 
@@ -61,7 +62,7 @@ def perceive_main(
     err = err or sys.stderr
     t0 = time.perf_counter()
     try:
-        frame = read_depth_file(frame_path, depth_format, params.sensor)
+        frame = read_depth_file(frame_path, depth_format, params.sensor, frame_index)
     except FrameError as e:
         print(f"wcnav perceive: {e}", file=err)
         return 2

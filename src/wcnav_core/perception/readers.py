@@ -14,6 +14,7 @@ Formats (``depth_format`` names the encoding of 16-bit images; guessed when it i
   little-endian uint16) and libfreenect's fakenect directories (``INDEX.txt`` + ``d-*.pgm``) use it.
 * ``.pcd``: organized PCD (ascii, binary or binary_compressed, read by Open3D), camera optical frame.
 * ``.npy``: a 2-D array of depth in metres.
+* ``.db3``/``.bag``: a librealsense recording (z16 in the stream's depth units), one frame of it.
 """
 
 from __future__ import annotations
@@ -338,16 +339,31 @@ def fakenect_stamp(path: Path) -> float:
 
 # ---------------------------------------------------------------- the one entry point
 def read_depth_file(
-    path: str | Path, depth_format: str | None = None, sensor: SensorParams | None = None
+    path: str | Path, depth_format: str | None = None, sensor: SensorParams | None = None, frame_index: int = 0
 ) -> DepthFrame:
     """Read one depth frame of any supported format (see the module doc) as metres.
 
     ``depth_format`` forces the encoding of 16-bit images (guessed when None); ``sensor`` supplies the
     disparity calibration (defaults: DESIGN.md's). Intrinsics are FILE_INTRINSICS (scaled to the image
     size) unless the file says otherwise (a PCD's own points). A fakenect directory gives its first frame.
+    A RealSense recording (``.db3``/``.bag``) gives frame ``frame_index`` (0 = the first) with the
+    stream's own intrinsics and depth units, read by the SDK in a driver child (``sensors.realsense``).
     """
     p = Path(path)
     sensor = sensor or SensorParams()
+    if p.suffix.lower() in (".db3", ".bag"):
+        from dataclasses import replace
+
+        from ..config import Params
+        from ..sensors.base import SensorError
+        from ..sensors.realsense import read_recording_frame
+
+        try:
+            return read_recording_frame(p, frame_index, replace(Params(), sensor=sensor))
+        except SensorError as e:
+            raise FrameError(str(e)) from None
+    if frame_index:
+        raise _fail(p, f"--frame {frame_index}: only a RealSense recording (.db3, .bag) holds more than one frame")
     if depth_format is not None and depth_format not in DEPTH_FORMATS:
         raise FrameError(f"{p}: unknown depth format {depth_format!r} (expected one of {', '.join(DEPTH_FORMATS)})")
     if p.is_dir():

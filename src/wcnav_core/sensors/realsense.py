@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from ..config import Params
+from ..types import DepthFrame
 from .base import FrameSource, NoDeviceError, SensorError, SourceContext, register_source
 from .driverproc import DriverOutput, DriverProcessSource, DriverSpec
 
@@ -100,12 +101,15 @@ def run_driver(args: dict[str, Any], out: DriverOutput) -> None:
         what = "recording cannot be played" if file else "camera offers no 848x480 or 640x480 z16 depth at 30 Hz"
         raise SensorError(f"the RealSense {what} ({'; '.join(errors)})")
     try:
-        _stream(rs, pipe, profile, out, _filters(rs, args), bool(file))
+        only = args.get("only_frame")
+        _stream(rs, pipe, profile, out, _filters(rs, args), bool(file), None if only is None else int(only))
     finally:
         pipe.stop()
 
 
-def _stream(rs: Any, pipe: Any, profile: Any, out: DriverOutput, filters: list[Any], playback: bool) -> None:
+def _stream(rs: Any, pipe: Any, profile: Any, out: DriverOutput, filters: list[Any], playback: bool,
+            only_frame: int | None = None) -> None:
+    """Frames until the end or ``out.stopping``; ``only_frame`` (a recording): that one (0 = first), unpaced."""
     device = profile.get_device()
     units = float(device.first_depth_sensor().get_depth_scale())
     if not (math.isfinite(units) and units > 0):
@@ -116,6 +120,7 @@ def _stream(rs: Any, pipe: Any, profile: Any, out: DriverOutput, filters: list[A
         # frame as fast as wanted and pace them here, by their recorded timestamps, as the camera did
         pb.set_real_time(False)
     first: tuple[float, float] | None = None  # (recorded [ms], monotonic [s]) of the first frame
+    index = -1
     while not out.stopping.is_set():
         ok, frames = pipe.try_wait_for_frames(WAIT_MS)
         if not ok:
@@ -125,7 +130,10 @@ def _stream(rs: Any, pipe: Any, profile: Any, out: DriverOutput, filters: list[A
         depth = frames.get_depth_frame()
         if not depth:
             continue
-        if pb is not None:
+        index += 1
+        if only_frame is not None and index != only_frame:
+            continue
+        if pb is not None and only_frame is None:
             t_rec = float(depth.get_timestamp())
             if first is None:
                 first = (t_rec, time.monotonic())
@@ -141,6 +149,8 @@ def _stream(rs: Any, pipe: Any, profile: Any, out: DriverOutput, filters: list[A
         image = np.array(np.asanyarray(depth.get_data()), dtype="<u2", copy=True)
         out.publish(image, stamp, (intr.fx, intr.fy, intr.ppx, intr.ppy), units,
                     device_counter=int(depth.get_frame_number()))
+        if only_frame is not None:
+            return
 
 
 # ----- the parent's side -----------------------------------------------------------------------
@@ -149,15 +159,43 @@ class RealSenseSource(DriverProcessSource):
 
     name = "realsense"
 
-    def __init__(self, params: Params, serial: str = "", file: str | Path | None = None) -> None:
+    def __init__(self, params: Params, serial: str = "", file: str | Path | None = None,
+                 only_frame: int | None = None) -> None:
         s = params.sensor
         self.file = Path(file) if file else None
         self.serial = serial
-        super().__init__(DriverSpec(
-            entry="wcnav_core.sensors.realsense:run_driver", label="RealSense driver", max_frame_bytes=MAX_FRAME_BYTES,
-            args={"serial": serial, "file": str(self.file.resolve()) if self.file else "",
-                  "decimation": s.rs_decimation, "spatial": s.rs_spatial, "temporal": s.rs_temporal,
-                  "hole_filling": s.rs_hole_filling}))
+        args: dict[str, Any] = {"serial": serial, "file": str(self.file.resolve()) if self.file else "",
+                                "decimation": s.rs_decimation, "spatial": s.rs_spatial, "temporal": s.rs_temporal,
+                                "hole_filling": s.rs_hole_filling}
+        if only_frame is not None:
+            args["only_frame"] = int(only_frame)
+        super().__init__(DriverSpec(entry="wcnav_core.sensors.realsense:run_driver", label="RealSense driver",
+                                    max_frame_bytes=MAX_FRAME_BYTES, args=args))
+
+
+def read_recording_frame(path: str | Path, index: int = 0, params: Params | None = None,
+                         timeout_s: float = 60.0) -> DepthFrame:
+    """Frame ``index`` (0 = the first) of a librealsense recording, in metres (``wcnav perceive``);
+    SensorError (one line) when the file has no such frame or cannot be read."""
+    p = Path(path)
+    if not p.is_file():
+        raise SensorError(f"{p}: no such recording")
+    if index < 0:
+        raise SensorError(f"{p}: frame {index}: frames count from 0")
+    src = RealSenseSource(params or Params(), file=p, only_frame=index)
+    try:
+        src.start()
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            frame = src.read(0.5)
+            if frame is not None:
+                return frame
+            if src.ended:
+                raise SensorError(f"{p}: the recording has no depth frame {index} (it has {index} or fewer; "
+                                  "frames count from 0)" if index else f"{p}: the recording has no depth frame")
+        raise SensorError(f"{p}: no frame {index} within {timeout_s:g} s")
+    finally:
+        src.close()
 
 
 def _open_realsense(arg: str, params: Params, context: SourceContext) -> FrameSource:
