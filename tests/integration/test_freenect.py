@@ -492,3 +492,24 @@ def test_wcnav_run_says_in_one_line_that_the_kinect_driver_crashed(dump90, tmp_p
     assert "crashed (signal 11" in topics["/fault"][-1]["reason"]
     assert topics["/cmd"][-1]["v_left"] == 0.0 and topics["/cmd"][-1]["v_right"] == 0.0
     assert shm_of(proc.pid) == []
+
+
+@needs_lib
+def test_the_drivers_own_output_goes_to_the_log_asked_for(monkeypatch, tmp_path):
+    from wcnav_core.sensors import open_source
+
+    log = tmp_path / "driver.log"
+    for k, v in fake_env(NYU_DUMP).items():
+        monkeypatch.setenv(k, v)
+    monkeypatch.setenv("WCNAV_DRIVER_LOG", str(log))
+    src = open_source("freenect", Params())
+    frames = 0
+    try:
+        src.start()
+        while src.read(3.0) is not None:
+            frames += 1
+    finally:
+        src.close()
+    assert frames == 20 and src.ended
+    # fakenect's end-of-dump line, which a user's terminal never shows
+    assert f"No more lines in [{NYU_DUMP}]" in log.read_text()
