@@ -1,36 +1,18 @@
-"""``python -m wcnav_app [SCENARIO] [--preview] [--screenshot FILE.png]`` — the same as ``wcnav gui``.
+"""``python -m wcnav_app [SCENARIO] [options]``: exactly ``wcnav gui [SCENARIO] [options]``.
 
-Also the entry point of the frozen bundle (packaging/wcnav.spec).
+One parser for both (``wcnav_core.cli.add_gui_arguments``): this module hands its arguments to the ``wcnav``
+command's ``gui`` subcommand. Also the entry point of the frozen bundle (packaging/launch.py).
 """
 
 from __future__ import annotations
 
-import argparse
 import sys
 
-from wcnav_core.config import ConfigError, Params, apply_sets, load_profile
+from wcnav_core.cli import main as cli_main
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="wcnav gui", description="wcnav desktop application")
-    ap.add_argument("scenario", nargs="?", help="built-in scenario name or scenario file (default: paper-static)")
-    ap.add_argument("--preview", action="store_true", help="run the preview at start-up")
-    ap.add_argument("--screenshot", metavar="FILE.png", help="render the window to FILE.png and exit")
-    ap.add_argument("--execute-s", type=float, metavar="S",
-                    help="with --screenshot: execute in the simulated world for S seconds first")
-    ap.add_argument("--profile", metavar="FILE", help="parameter profile (TOML)")
-    ap.add_argument("--set", action="append", default=[], metavar="section.key=VALUE")
-    args = ap.parse_args(argv)
-    try:
-        params = load_profile(args.profile) if args.profile else Params()
-        params = apply_sets(params, args.set)
-    except ConfigError as e:
-        print(f"wcnav gui: {e}", file=sys.stderr)
-        return 2
-    from .main import gui_main
-
-    return gui_main(args.scenario, args.preview or bool(args.execute_s), args.screenshot, params,
-                    execute_s=args.execute_s)
+    return cli_main(["gui", *(sys.argv[1:] if argv is None else argv)])
 
 
 if __name__ == "__main__":

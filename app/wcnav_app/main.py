@@ -618,6 +618,14 @@ def gui_main(scenario: str | None, preview: bool, screenshot: str | None, params
     if screenshot and not screenshot.lower().endswith(".png"):
         print(f"wcnav gui: --screenshot {screenshot}: expected a .png file name", file=sys.stderr)
         return 2
+    if scenario:
+        # the world the user named, checked before any window exists: its error printed once, as one line
+        # (the window's own loader also logs what it shows in the status bar)
+        try:
+            load_world(scenario)
+        except Exception as e:  # any unreadable world is the same one-line refusal
+            print(f"wcnav gui: {e}", file=sys.stderr)
+            return 2
     if QApplication.instance() is None:
         prepare_application()
     app = QApplication.instance() or QApplication(sys.argv[:1])

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -20,6 +21,7 @@ EXIT_OK = 0
 EXIT_USAGE = 2
 EXIT_HARDWARE = 3
 EXIT_NOT_REACHED = 4
+EXIT_SIGPIPE = 141  # 128 + SIGPIPE: what a shell reports for a Unix tool whose reader closed the pipe
 
 
 class UsageError(Exception):
@@ -51,6 +53,20 @@ def _add_common(p: argparse.ArgumentParser, top: bool = False) -> None:
     )
 
 
+def add_gui_arguments(p: argparse.ArgumentParser) -> None:
+    """The GUI's options: the one definition behind both ``wcnav gui`` and ``python -m wcnav_app``."""
+    p.add_argument(
+        "scenario", nargs="?", default=None,
+        help="built-in scenario name or scenario file (default: the last one used, else paper-static)",
+    )
+    p.add_argument("--preview", action="store_true", help="run the preview at start-up")
+    p.add_argument("--screenshot", metavar="FILE.png", help="render the main window to a PNG and exit")
+    p.add_argument(
+        "--execute-s", type=float, metavar="S",
+        help="with --screenshot: preview, then execute in the simulated world for S seconds first",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="wcnav",
@@ -63,9 +79,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
 
     p = sub.add_parser("gui", help="the desktop application", description="Start the desktop application.")
-    p.add_argument("scenario", nargs="?", default=None, help="built-in scenario name or scenario file")
-    p.add_argument("--preview", action="store_true", help="run the preview at start-up")
-    p.add_argument("--screenshot", metavar="FILE.png", help="render the main window to a PNG and exit")
+    add_gui_arguments(p)
     _add_common(p)
 
     p = sub.add_parser("scenarios", help="list the built-in scenarios", description="List the built-in scenarios.")
@@ -170,6 +184,42 @@ def write_json(path: str, data: Any) -> None:
         raise UsageError(f"{p}: cannot write ({e.strerror})") from None
 
 
+PLOT_SUFFIXES = (".png", ".pdf", ".svg")  # what --plot writes (matplotlib's Agg, PDF and SVG back ends)
+
+
+def check_output(path: str | None, option: str, suffixes: tuple[str, ...] = ()) -> None:
+    """Refuse an output file that cannot be written, before the work that would fill it (a run, a
+    simulation): a wrong suffix, a folder that does not exist or is not writable. ``-`` is stdout."""
+    if path is None or path == "-":
+        return
+    p = Path(path)
+    if suffixes and p.suffix.lower() not in suffixes:
+        raise UsageError(f"{option} {path}: expected a {' or '.join(suffixes)} file name")
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.is_dir():
+        raise UsageError(f"{option} {path}: the folder {parent} does not exist")
+    if p.is_dir():
+        raise UsageError(f"{option} {path}: is a folder, expected a file name")
+    if not os.access(parent, os.W_OK):
+        raise UsageError(f"{option} {path}: the folder {parent} is not writable")
+
+
+def join_negative_values(argv: list[str], options: tuple[str, ...] = ("--target",)) -> list[str]:
+    """``--target -1,2`` as ``--target=-1,2``: argparse takes a value that starts with '-' (and is not a
+    plain number) for an option, so the obvious spelling of a target behind the chair would be refused."""
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        a = argv[i]
+        if a in options and i + 1 < len(argv) and argv[i + 1].startswith("-") and argv[i + 1][1:2].isdigit():
+            out.append(f"{a}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(a)
+        i += 1
+    return out
+
+
 def parse_resolution(text: str) -> tuple[int, int]:
     try:
         w, h = (int(v) for v in text.lower().split("x"))
@@ -189,6 +239,10 @@ def parse_target(text: str) -> tuple[float, float]:
         raise UsageError(f"--target {text}: expected X,Y in metres, e.g. --target 2,0 or --target=-1,2") from None
     if not (math.isfinite(x) and math.isfinite(y)):
         raise UsageError(f"--target {text}: must be finite numbers")
+    from .scenario import MAX_COORD_M
+
+    if max(abs(x), abs(y)) > MAX_COORD_M:  # the planner's local map is sized for this (see scenario.py)
+        raise UsageError(f"--target {text}: each coordinate must be within ±{MAX_COORD_M:g} m of the start")
     return x, y
 
 
@@ -207,6 +261,8 @@ def cmd_simulate(args: argparse.Namespace, params: Params) -> int:
     from .sim.loop import reactive_controller, simulate
     from .sim.progress import ConsoleProgress
 
+    check_output(args.json, "--json")
+    check_output(args.plot, "--plot", PLOT_SUFFIXES)
     scenario = load_scenario(args.scenario)
     resolution = parse_resolution(args.resolution)
     if not (0.5 <= args.sensor_hz <= 120):
@@ -245,6 +301,7 @@ def cmd_simulate(args: argparse.Namespace, params: Params) -> int:
 def cmd_perceive(args: argparse.Namespace, params: Params) -> int:
     from .perception.cli import perceive_main
 
+    check_output(args.json, "--json")
     mount_given = bool(args.profile) or any(s.strip().startswith("sensor.") for s in args.sets)
     return perceive_main(args.frame, args.json, args.depth_format, params, mount_given)
 
@@ -253,6 +310,7 @@ def cmd_run(args: argparse.Namespace, params: Params) -> int:
     from .live import run_main
 
     target = parse_target(args.target)
+    check_output(args.record, "--record")
     if args.duration is not None and not args.duration > 0:
         raise UsageError("--duration: must be a positive number of seconds")
     return run_main(
@@ -269,6 +327,7 @@ def cmd_run(args: argparse.Namespace, params: Params) -> int:
 def cmd_bench(args: argparse.Namespace, params: Params) -> int:
     from .bench.runner import bench_main
 
+    check_output(args.json, "--json")
     suites = args.suite or ["speed", "paper"]
     if "all" in suites:
         suites = ["speed", "paper", "random", "barn"]
@@ -288,6 +347,13 @@ def cmd_bench(args: argparse.Namespace, params: Params) -> int:
 
 
 def cmd_gui(args: argparse.Namespace, params: Params) -> int:
+    screenshot = getattr(args, "screenshot", None)
+    execute_s = getattr(args, "execute_s", None)
+    check_output(screenshot, "--screenshot", (".png",))
+    if execute_s is not None and not (execute_s > 0 and execute_s <= 600):
+        raise UsageError("--execute-s: must be between 0 and 600 s of simulated execution")
+    if execute_s is not None and not screenshot:
+        raise UsageError("--execute-s: only with --screenshot (the window shows the execution after S seconds)")
     try:
         from wcnav_app.main import gui_main
     except ImportError as e:  # the GUI's Qt libraries are missing on this machine
@@ -295,16 +361,17 @@ def cmd_gui(args: argparse.Namespace, params: Params) -> int:
         return EXIT_HARDWARE
     return gui_main(
         scenario=getattr(args, "scenario", None),
-        preview=getattr(args, "preview", False),
-        screenshot=getattr(args, "screenshot", None),
+        preview=getattr(args, "preview", False) or bool(execute_s),
+        screenshot=screenshot,
         params=params,
         profile=getattr(args, "profile", None),
+        execute_s=execute_s,
     )
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(join_negative_values(list(sys.argv[1:] if argv is None else argv)))
     try:
         params = load_params(args)
         if args.command == "scenarios":
@@ -324,6 +391,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("wcnav: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # the reader went away (`wcnav scenarios | head`): stop quietly, as Unix tools do on SIGPIPE. Python
+        # would print the error again when it flushes stdout at exit, so stdout goes to /dev/null first.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+        return EXIT_SIGPIPE
 
 
 if __name__ == "__main__":  # pragma: no cover

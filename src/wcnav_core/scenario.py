@@ -33,6 +33,14 @@ _TOP_KEYS = ("version", "name", "description", "duration_s", "start", "target", 
 _COMMON_OBSTACLE_KEYS = ("kind", "center", "name", "velocity", "waypoints", "speed", "yields")
 _KIND_KEYS = {"box": ("size", "yaw_deg"), "cylinder": ("radius", "height"), "sphere": ("radius",)}
 _WAYPOINT_TOLERANCE_M = 1e-6
+# Every coordinate lies within this of the origin [m]: the planner's local map covers the start-target box in
+# 0.1 m cells, and 2 x 100 m is the most it is sized for (a coordinate of 1e308 overflowed it).
+MAX_COORD_M = 100.0
+MAX_EXTENT_M = 2 * MAX_COORD_M  # a solid's size, radius or height [m]: no larger than the space it may lie in
+MAX_OBSTACLE_SPEED_MPS = 10.0  # a sprinter; faster leaves the mapped area within seconds
+MAX_DURATION_S = 3600.0  # one hour of simulated time; a longer run is a typo, not a test
+# Files written by hand or rounded to the millimetre: an underside this close to the floor stands on it (DESIGN.md)
+FLOOR_SNAP_M = 1e-3
 
 
 class ScenarioError(ConfigError):
@@ -220,7 +228,11 @@ class _Checker:
             raise self.fail(f"{key}.{name}" if key else name, "missing (required)")
         return data[name]
 
-    def number(self, value: Any, key: str, *, positive: bool = False, nonneg: bool = False) -> float:
+    def number(
+        self, value: Any, key: str, *, positive: bool = False, nonneg: bool = False, limit: float | None = None,
+        unit: str = "m",
+    ) -> float:
+        """A finite number; with ``limit``, within [-limit, limit] (``unit`` names the limit's unit)."""
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.fail(key, f"expected a number, got {value!r}")
         v = float(value)
@@ -230,14 +242,26 @@ class _Checker:
             raise self.fail(key, f"must be greater than 0, got {value!r}")
         if nonneg and v < 0.0:
             raise self.fail(key, f"must not be negative, got {value!r}")
+        if limit is not None and abs(v) > limit:
+            bound = f"at most {limit:g} {unit}" if positive or nonneg else f"within ±{limit:g} {unit}"
+            raise self.fail(key, f"must be {bound}, got {value!r}")
         return v
 
-    def vector(self, value: Any, key: str, n: int | tuple[int, ...], *, positive: bool = False) -> tuple[float, ...]:
+    def coord(self, value: Any, key: str) -> float:
+        """A coordinate [m]: finite and within ``MAX_COORD_M`` of the origin."""
+        return self.number(value, key, limit=MAX_COORD_M)
+
+    def vector(
+        self, value: Any, key: str, n: int | tuple[int, ...], *, positive: bool = False, limit: float = MAX_COORD_M,
+        unit: str = "m",
+    ) -> tuple[float, ...]:
         ns = (n,) if isinstance(n, int) else n
         if not isinstance(value, list) or len(value) not in ns:
             want = " or ".join(str(k) for k in ns)
             raise self.fail(key, f"expected a list of {want} numbers, got {value!r}")
-        return tuple(self.number(v, f"{key}[{i}]", positive=positive) for i, v in enumerate(value))
+        return tuple(
+            self.number(v, f"{key}[{i}]", positive=positive, limit=limit, unit=unit) for i, v in enumerate(value)
+        )
 
     def string(self, value: Any, key: str) -> str:
         if not isinstance(value, str):
@@ -258,17 +282,19 @@ def _parse_obstacle(c: _Checker, raw: Any, i: int) -> Obstacle:
     if "name" in data:
         kw["name"] = c.string(data["name"], f"{key}.name")
     if kind == "box":
-        kw["size"] = c.vector(c.required(data, "size", key), f"{key}.size", 3, positive=True)
+        kw["size"] = c.vector(c.required(data, "size", key), f"{key}.size", 3, positive=True, limit=MAX_EXTENT_M)
         if "yaw_deg" in data:
-            kw["yaw_deg"] = c.number(data["yaw_deg"], f"{key}.yaw_deg")
+            kw["yaw_deg"] = c.number(data["yaw_deg"], f"{key}.yaw_deg", limit=360.0, unit="degrees")
     else:
-        kw["radius"] = c.number(c.required(data, "radius", key), f"{key}.radius", positive=True)
+        kw["radius"] = c.number(c.required(data, "radius", key), f"{key}.radius", positive=True, limit=MAX_EXTENT_M)
         if kind == "cylinder":
-            kw["height"] = c.number(c.required(data, "height", key), f"{key}.height", positive=True)
+            kw["height"] = c.number(
+                c.required(data, "height", key), f"{key}.height", positive=True, limit=MAX_EXTENT_M
+            )
     if "velocity" in data and "waypoints" in data:
         raise c.fail(f"{key}.waypoints", "give either velocity or waypoints, not both")
     if "velocity" in data:
-        v = c.vector(data["velocity"], f"{key}.velocity", (2, 3))
+        v = c.vector(data["velocity"], f"{key}.velocity", (2, 3), limit=MAX_OBSTACLE_SPEED_MPS, unit="m/s")
         kw["velocity"] = v if len(v) == 3 else (v[0], v[1], 0.0)
     if "speed" in data and "waypoints" not in data:
         raise c.fail(f"{key}.speed", "speed needs waypoints")
@@ -284,7 +310,9 @@ def _parse_obstacle(c: _Checker, raw: Any, i: int) -> Obstacle:
                 f"the first waypoint {list(first)} must be the centre's x, y {list(center[:2])}",
             )
         kw["waypoints"] = points
-        kw["speed"] = c.number(c.required(data, "speed", key), f"{key}.speed", positive=True)
+        kw["speed"] = c.number(
+            c.required(data, "speed", key), f"{key}.speed", positive=True, limit=MAX_OBSTACLE_SPEED_MPS, unit="m/s"
+        )
     if "yields" in data:
         if not isinstance(data["yields"], bool):
             raise c.fail(f"{key}.yields", f"expected true or false, got {data['yields']!r}")
@@ -292,11 +320,17 @@ def _parse_obstacle(c: _Checker, raw: Any, i: int) -> Obstacle:
             raise c.fail(f"{key}.yields", "only a moving obstacle (velocity or waypoints) can yield")
         kw["yields"] = data["yields"]
     obstacle = Obstacle(**kw)
-    if obstacle.z_min < -1e-9:
+    if abs(obstacle.z_min) <= FLOOR_SNAP_M + 1e-9 and obstacle.z_min != 0.0:  # 1e-9: 0.4 - 0.001 - 0.4
+        # stands on the floor (DESIGN.md's placement rules): exactly, so that the collision and perception
+        # code never see a sliver of floor under it or a solid reaching into the floor
+        cx, cy, cz = obstacle.center
+        obstacle = replace(obstacle, center=(cx, cy, cz - obstacle.z_min))
+    if obstacle.z_min < 0.0:
         raise c.fail(
             f"{key}.center",
-            f"the solid reaches below the floor (underside at z = {obstacle.z_min:.3g} m; "
-            "center is the solid's centre, so a solid standing on the floor has z = height / 2)",
+            f"the solid reaches below the floor (underside at z = {obstacle.z_min:.3g} m, more than "
+            f"{FLOOR_SNAP_M * 1000:g} mm below; center is the solid's centre, so a solid standing on the floor "
+            "has z = height / 2)",
         )
     return obstacle
 
@@ -314,22 +348,26 @@ def parse_scenario(data: Mapping[str, Any], source: str, default_name: str = "sc
     if not name.strip():
         raise c.fail("name", "must not be empty")
     description = c.string(data.get("description", ""), "description")
-    duration = c.number(data.get("duration_s", DEFAULT_DURATION_S), "duration_s", positive=True)
+    duration = c.number(
+        data.get("duration_s", DEFAULT_DURATION_S), "duration_s", positive=True, limit=MAX_DURATION_S, unit="s"
+    )
 
     start_t = c.table(c.required(data, "start", ""), "start")
     c.keys(start_t, ("x", "y", "heading_deg"), "start")
-    sx = c.number(c.required(start_t, "x", "start"), "start.x")
-    sy = c.number(c.required(start_t, "y", "start"), "start.y")
+    sx = c.coord(c.required(start_t, "x", "start"), "start.x")
+    sy = c.coord(c.required(start_t, "y", "start"), "start.y")
 
     target_t = c.table(c.required(data, "target", ""), "target")
     c.keys(target_t, ("x", "y", "tolerance_m"), "target")
     target = Target(
-        c.number(c.required(target_t, "x", "target"), "target.x"),
-        c.number(c.required(target_t, "y", "target"), "target.y"),
-        c.number(target_t.get("tolerance_m", DEFAULT_TOLERANCE_M), "target.tolerance_m", positive=True),
+        c.coord(c.required(target_t, "x", "target"), "target.x"),
+        c.coord(c.required(target_t, "y", "target"), "target.y"),
+        c.number(
+            target_t.get("tolerance_m", DEFAULT_TOLERANCE_M), "target.tolerance_m", positive=True, limit=MAX_COORD_M
+        ),
     )
     if "heading_deg" in start_t:
-        heading = math.radians(c.number(start_t["heading_deg"], "start.heading_deg"))
+        heading = math.radians(c.number(start_t["heading_deg"], "start.heading_deg", limit=360.0, unit="degrees"))
     else:  # facing the target: what a user who leaves it out expects
         heading = math.atan2(target.y - sy, target.x - sx)
     start = Pose(sx, sy, heading)
@@ -343,7 +381,7 @@ def parse_scenario(data: Mapping[str, Any], source: str, default_name: str = "sc
             raise c.fail("room.bounds", f"expected xmin < xmax and ymin < ymax, got {list(b)}")
         room = Room(
             (b[0], b[1], b[2], b[3]),
-            c.number(room_t.get("height", DEFAULT_ROOM_HEIGHT_M), "room.height", positive=True),
+            c.number(room_t.get("height", DEFAULT_ROOM_HEIGHT_M), "room.height", positive=True, limit=MAX_EXTENT_M),
         )
 
     raw_obstacles = data.get("obstacles", [])
@@ -362,7 +400,7 @@ def parse_scenario(data: Mapping[str, Any], source: str, default_name: str = "sc
 
 
 def _check_placement(c: _Checker, s: Scenario, params: Params) -> None:
-    """Refuse a start or target the chair cannot be at: outside the room, or inside an obstacle."""
+    """Refuse a start or target the chair cannot be at: outside the room, or inside a still obstacle."""
     # Imported here: the collision module builds on these types.
     from .sim.collision import body_solid_distances, inscribed_radius, point_solid_distances
 
@@ -371,10 +409,15 @@ def _check_placement(c: _Checker, s: Scenario, params: Params) -> None:
         for key, (x, y) in (("start", (s.start.x, s.start.y)), ("target", (s.target.x, s.target.y))):
             if not s.room.contains(x, y):
                 raise c.fail(key, f"({x:g}, {y:g}) lies outside the room's bounds {list(s.room.bounds)}")
-    solids = s.solids(0.0)
-    names = [f"obstacles[{i}]" for i in range(len(s.obstacles))] + [o.name for o in solids[len(s.obstacles) :]]
-    if not solids:
+    # Only still solids: a moving obstacle may start or pass at the start or the target (DESIGN.md: a person
+    # walking away from the door the chair heads for); the simulator's contact rules judge what it does then.
+    still = [(f"obstacles[{i}]", o) for i, o in enumerate(s.obstacles) if not o.is_moving]
+    if s.room is not None:
+        still += [(w.name, w) for w in s.room.walls()]
+    if not still:
         return
+    names = [n for n, _ in still]
+    solids = tuple(o for _, o in still)
     d = body_solid_distances(s.start, solids, wc)
     for i in range(len(solids)):
         if d[i] <= 0.0:

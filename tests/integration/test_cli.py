@@ -114,3 +114,116 @@ def test_simulate_with_a_floor_plan_plans_through_the_gap_from_the_start(tmp_pat
     assert data["outcome"] == "reached", data["reason"]
     route = data["route"]
     assert max(y for _, y in route) > 1.9  # through the gap (y 1.8 to 3.1), not along y = -1
+
+
+# --------------------------------------------------------------------------- bad input found by trying (issue 14)
+
+
+FAR_TARGET = "version = 1\n[start]\nx = 0\ny = 0\n[target]\nx = {x}\ny = 0\n"
+
+
+@pytest.mark.parametrize("x", ["1e308", "inf", "nan", "100.5"])
+def test_a_target_beyond_the_map_is_one_line_naming_the_key(tmp_path: Path, x: str):
+    world = tmp_path / "far.toml"
+    world.write_text(FAR_TARGET.format(x=x), encoding="utf-8")
+    out = wcnav("simulate", str(world), "--quiet")
+    assert out.returncode == 2, out.stderr
+    assert out.stderr.count("\n") == 1 and "Traceback" not in out.stderr, out.stderr
+    assert "target.x" in out.stderr
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ("run", "--sensor", "sim", "--drive", "sim", "--target", "1e308,0"),
+        ("run", "--sensor", "sim", "--drive", "sim", "--target", "0,-250"),
+        ("simulate", "paper-static", "--plot", "out.txt"),
+        ("simulate", "paper-static", "--plot", "{missing}/out.png"),
+        ("simulate", "paper-static", "--json", "{missing}/out.json"),
+        ("simulate", "paper-static", "--json", "{tmp}"),
+        ("run", "--sensor", "sim", "--drive", "sim", "--target", "2,0", "--record", "{missing}/s.mcap"),
+        ("perceive", "frame.npy", "--json", "{missing}/p.json"),
+        ("bench", "--suite", "speed", "--json", "{missing}/b.json"),
+        ("gui", "paper-static", "--screenshot", "{missing}/shot.png"),
+        ("gui", "paper-statik"),
+    ],
+)
+def test_bad_outputs_and_targets_fail_before_the_work_in_one_line(tmp_path: Path, args: tuple[str, ...]):
+    args = tuple(a.format(missing=tmp_path / "no" / "such", tmp=tmp_path) for a in args)
+    out = wcnav(*args, timeout=60)
+    assert out.returncode == 2, out.stderr
+    lines = [ln for ln in out.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, out.stderr  # once, not twice (the GUI's error was printed by two layers)
+    assert "Traceback" not in out.stderr
+    # nothing ran: no progress, no verdict, no run summary on stdout
+    assert out.stdout == "", out.stdout
+    if "out.txt" in args:
+        assert ".png" in out.stderr
+
+
+def test_a_negative_target_can_be_written_with_a_space(tmp_path: Path):
+    # `--target -1,2` looks like an option to argparse; the obvious spelling is accepted
+    for spelling in (("--target", "-1,2"), ("--target=-1,2",)):
+        out = wcnav("run", "--sensor", "sim:paper-static", "--drive", "sim", *spelling, "--duration", "0.3", timeout=120)
+        assert out.returncode == 0, out.stderr
+        assert "expected one argument" not in out.stderr
+
+
+def _closed_pipe_run(args: tuple[str, ...], cwd: Path) -> tuple[int, str]:
+    """Run wcnav with its stdout a pipe whose reader has already gone (what `| head` leaves)."""
+    p = subprocess.Popen(
+        [sys.executable, "-m", "wcnav_core.cli", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        stdin=subprocess.DEVNULL, env=ENV, cwd=cwd,
+    )
+    assert p.stdout is not None and p.stderr is not None
+    p.stdout.close()  # the reader goes away before a byte is read: every write gets EPIPE
+    with p.stderr:
+        err = p.stderr.read().decode()
+    return p.wait(timeout=300), err
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ("scenarios",),
+        ("perceive", "frame.npy", "--json", "-"),
+        ("perceive", "frame.npy"),
+        ("simulate", "paper-static", "--quiet", "--set", "sensor.rate_hz=30"),
+        ("run", "--sensor", "sim:paper-static", "--drive", "sim", "--target", "2,0", "--duration", "0.3"),
+    ],
+)
+def test_a_closed_pipe_ends_quietly_like_a_unix_tool(tmp_path: Path, args: tuple[str, ...]):
+    import numpy as np
+
+    frame = np.full((120, 160), 2500, dtype=np.uint16)  # a wall 2.5 m ahead, in mm
+    frame[80:, :] = 1500
+    np.save(tmp_path / "frame.npy", frame)
+    rc, err = _closed_pipe_run(args, tmp_path)
+    assert "Traceback" not in err and "BrokenPipe" not in err, err
+    assert "Exception ignored" not in err, err  # Python's complaint when it flushes stdout at exit
+    assert rc == 141, err  # 128 + SIGPIPE, what a shell reports for `head`'s writer
+
+
+def test_scenarios_into_head_through_a_real_shell():
+    out = subprocess.run(
+        f"{sys.executable} -m wcnav_core.cli scenarios | head -c 10", shell=True, capture_output=True, text=True,
+        env=ENV, timeout=60,
+    )
+    assert len(out.stdout) == 10
+    assert "Traceback" not in out.stderr and "Error" not in out.stderr, out.stderr
+
+
+def test_a_moving_obstacle_starting_at_the_target_simulates(tmp_path: Path):
+    # DESIGN.md: a moving obstacle may start at the target (someone walking away from the door)
+    world = tmp_path / "walker.toml"
+    world.write_text(
+        "version = 1\nduration_s = 20\n[start]\nx = 0\ny = 0\n[target]\nx = 3\ny = 0\n"
+        "[[obstacles]]\nkind = \"cylinder\"\ncenter = [3.0, 0.0, 0.9]\nradius = 0.25\nheight = 1.8\n"
+        "velocity = [0.8, 0.0, 0.0]\n",  # walking on, away from the chair
+        encoding="utf-8",
+    )
+    out = wcnav("simulate", str(world), "--json", str(tmp_path / "w.json"), "--quiet")
+    assert out.returncode == 0, out.stderr
+    run = json.loads((tmp_path / "w.json").read_text())
+    assert run["outcome"] == "reached", run["outcome"]
+    assert not run["collided"]

@@ -281,6 +281,47 @@ BAD_CASES = [
     pytest.param(("x = 2.5\ny = -2.5", "x = 1.2\ny = -1.2"), "target", "within", id="target-too-close"),
     pytest.param(("x = 2.5\ny = -2.5", "x = 5.0\ny = -2.5"), "target", "outside the room", id="target-outside-room"),
     pytest.param(("x = -2.5\ny = 2.5", "x = -3.9\ny = 2.5"), "start", "wall", id="start-in-wall"),
+    # every coordinate finite and within the ±100 m the planner's local map is sized for
+    pytest.param(("x = 2.5\ny = -2.5", "x = 1e308\ny = -2.5"), "target.x", "within ±100 m", id="target-1e308"),
+    pytest.param(("x = 2.5\ny = -2.5", "x = 2.5\ny = -inf"), "target.y", "finite", id="target-inf"),
+    pytest.param(("x = -2.5\ny = 2.5", "x = -2.5\ny = nan"), "start.y", "finite", id="start-nan"),
+    pytest.param(("x = -2.5\ny = 2.5", "x = -150.0\ny = 2.5"), "start.x", "within ±100 m", id="start-far"),
+    pytest.param(
+        ("bounds = [-4.0, -4.0, 4.0, 4.0]", "bounds = [-4.0, -4.0, 4.0, 1e9]"),
+        "room.bounds[3]",
+        "within ±100 m",
+        id="bounds-far",
+    ),
+    pytest.param(
+        ("center = [1.0, -1.2, 0.5]", "center = [-1e200, -1.2, 0.5]"),
+        "obstacles[1].center[0]",
+        "within ±100 m",
+        id="center-far",
+    ),
+    pytest.param(
+        ("waypoints = [[0.0, 1.0], [0.0, -1.0]]", "waypoints = [[0.0, 1.0], [0.0, 1e6]]"),
+        "obstacles[3].waypoints[1][1]",
+        "within ±100 m",
+        id="waypoint-far",
+    ),
+    pytest.param(
+        ("size = [0.6, 0.6, 0.8]", "size = [0.6, 1e300, 0.8]"), "obstacles[0].size[1]", "at most 200 m", id="size-huge"
+    ),
+    pytest.param(("radius = 0.25", "radius = inf"), "obstacles[1].radius", "finite", id="radius-inf"),
+    pytest.param(
+        ("velocity = [0.0, -0.3, 0.0]", "velocity = [0.0, -3e8, 0.0]"),
+        "obstacles[2].velocity[1]",
+        "m/s",
+        id="velocity-huge",
+    ),
+    pytest.param(("speed = 0.4", "speed = 1e20"), "obstacles[3].speed", "at most 10 m/s", id="speed-huge"),
+    pytest.param(("duration_s = 30", "duration_s = 1e308"), "duration_s", "at most 3600 s", id="duration-huge"),
+    pytest.param(
+        ("center = [1.0, -1.2, 0.5]", "center = [1.0, -1.2, 0.498]"),
+        "obstacles[1].center",
+        "below the floor",
+        id="below-floor-by-2mm",
+    ),
 ]
 
 
@@ -403,3 +444,39 @@ def test_obstacle_properties() -> None:
     assert (cyl.z_min, cyl.z_max, cyl.footprint_radius) == (0.0, 1.0, 0.2)
     sph = Obstacle("sphere", (0.0, 0.0, 1.0), radius=0.3)
     assert sph.z_min == pytest.approx(0.7)
+
+
+def _obstacle_file(tmp_path: Path, obstacle: str, start: str = "x = -2.5\ny = 2.5", target: str = "x = 2.5\ny = -2.5") -> Path:
+    return write(tmp_path, f"version = 1\n[start]\n{start}\n[target]\n{target}\n[[obstacles]]\n{obstacle}\n")
+
+
+@pytest.mark.parametrize("gap_mm", [-1.0, -0.4, 0.3, 1.0])
+def test_a_solid_within_1_mm_of_the_floor_stands_on_it(tmp_path: Path, gap_mm: float) -> None:
+    # DESIGN.md's placement rules: generators round to the millimetre, so an underside within 1 mm of the
+    # floor (either side) is a solid standing on the floor, exactly
+    for kind, shape, half in (("box", "size = [0.6, 0.6, 0.8]", 0.4), ("cylinder", "radius = 0.3\nheight = 0.8", 0.4),
+                              ("sphere", "radius = 0.4", 0.4)):
+        cz = half + gap_mm / 1000.0
+        s = load_scenario(_obstacle_file(tmp_path, f'kind = "{kind}"\ncenter = [0.0, 0.0, {cz!r}]\n{shape}'))
+        assert s.obstacles[0].z_min == 0.0, kind
+        assert s.obstacles[0].z_max == pytest.approx(2 * half), kind
+
+
+def test_a_solid_floating_more_than_1_mm_keeps_its_height(tmp_path: Path) -> None:
+    s = load_scenario(_obstacle_file(tmp_path, 'kind = "box"\ncenter = [0.0, 0.0, 0.402]\nsize = [0.6, 0.6, 0.8]'))
+    assert s.obstacles[0].z_min == pytest.approx(0.002)
+
+
+@pytest.mark.parametrize("where", ["start", "target"])
+@pytest.mark.parametrize("motion", ["velocity = [0.3, 0.0, 0.0]", "waypoints = [[{x}, {y}], [0.0, 0.0]]\nspeed = 0.5"])
+def test_a_moving_obstacle_may_start_at_the_start_or_the_target(tmp_path: Path, where: str, motion: str) -> None:
+    # a person walking away from the door the chair heads for (DESIGN.md): only still solids must be clear
+    x, y = (-2.5, 2.5) if where == "start" else (2.5, -2.5)
+    walker = f'kind = "cylinder"\ncenter = [{x}, {y}, 0.9]\nradius = 0.25\nheight = 1.8\n' + motion.format(x=x, y=y)
+    s = load_scenario(_obstacle_file(tmp_path, walker))
+    assert s.obstacles[0].is_moving
+    assert s.obstacles[0].center[:2] == (x, y)
+    # the same solid standing still there is refused, naming the key
+    still = f'kind = "cylinder"\ncenter = [{x}, {y}, 0.9]\nradius = 0.25\nheight = 1.8'
+    with pytest.raises(ScenarioError, match=rf": {where}: "):
+        load_scenario(_obstacle_file(tmp_path, still))
