@@ -394,10 +394,38 @@ class ZoneTerms:
         return 2.0 * lambda_cx * v * self.s / self.c_x
 
 
+def _silhouette_weights(inv1: np.ndarray, inv2: np.ndarray, m1: np.ndarray, m2: np.ndarray,
+                        sel1: np.ndarray | None, sel2: np.ndarray | None,
+                        dh_edge: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(1/d_1 - 1/d_2, w) for each pair of neighbour bins: its silhouette term is (d_h/2) w (W.n_near->far) ds.
+
+    Without a selection, w = (1/d_near - 1/d_far)^2 on the pairs with a bin in Omega (DVZ.md §3). With one
+    (the bins of a moving segment, for G), the square is split by what moves. The outline moves with its
+    foreground, so the nearer bin's segment takes it (DVZ.md §3: a still pole in front of an approaching
+    wall takes no velocity from the wall) - all of it but the farther side's own edge term,
+    1/d_far^2 - 1/d_h^2: what the smooth sum's integration by parts (its d_h/d^2 and 1/d_h parts) leaves
+    at the edge of the background's region, which the background's segment takes when it moves. Without
+    that share an approaching wall's G behind a still pole came out 2-3 % low against finite differences
+    (the unsafe side). A farther bin outside Omega has no region there: its share stays with the nearer.
+    The shares add up to the square, so all segments moving together give F's silhouettes back."""
+    jump = inv1 - inv2  # > 0 when bin 1 is nearer
+    on = m1 | m2
+    if sel1 is None or sel2 is None:
+        return jump, np.where(on, jump * jump, 0.0)
+    one_near = jump > 0
+    far = np.minimum(inv1, inv2)
+    far_share = far * far - 1.0 / (dh_edge * dh_edge)
+    near_sel = np.where(one_near, sel1, sel2)
+    far_owner = np.where(np.where(one_near, m2, m1), np.where(one_near, sel2, sel1), near_sel)
+    weight = np.where(near_sel, jump * jump - far_share, 0.0) + np.where(far_owner, far_share, 0.0)
+    return jump, np.where(on, weight, 0.0)
+
+
 def _translation_rates(shape: ZoneShape, c_x: float, d_h: np.ndarray, d: np.ndarray, mask: np.ndarray, axis: str,
                        select: np.ndarray | None = None) -> float:
     """F for a unit translation along ``axis``: the smooth sum over Omega plus the silhouettes
-    (DVZ.md §3). ``select`` restricts both to a set of bins (one moving segment)."""
+    (DVZ.md §3). ``select`` restricts both to a set of bins (one moving segment): the smooth sum to its bins,
+    the silhouettes to its share of each outline (:func:`_silhouette_weights`)."""
     fl = shape.flow[axis]
     m = mask if select is None else (mask & select)
     dh, dd = d_h[m], d[m]
@@ -411,23 +439,19 @@ def _translation_rates(shape: ZoneShape, c_x: float, d_h: np.ndarray, d: np.ndar
     if g.full_azimuth:
         d1, d2 = inv, np.roll(inv, -1, axis=1)
         m1, m2 = mask, np.roll(mask, -1, axis=1)
-        s1 = None if select is None else (select | np.roll(select, -1, axis=1))
+        sel1, sel2 = (None, None) if select is None else (select, np.roll(select, -1, axis=1))
     else:
         d1, d2 = inv[:, :-1], inv[:, 1:]
         m1, m2 = mask[:, :-1], mask[:, 1:]
-        s1 = None if select is None else (select[:, :-1] | select[:, 1:])
-    on = m1 | m2 if s1 is None else ((m1 | m2) & s1)
-    jump = d1 - d2  # 1/d_a - 1/d_b: > 0 when a is nearer
-    sil = 0.5 * c_x * shape.rho_th_edge * jump * jump * shape.a_edge[axis] * np.sign(jump)
-    total_th = float(np.sum(sil[on])) * g.d_phi
+        sel1, sel2 = (None, None) if select is None else (select[:, :-1], select[:, 1:])
+    dh_e = c_x * shape.rho_th_edge
+    jump, weight = _silhouette_weights(d1, d2, m1, m2, sel1, sel2, dh_e)
+    total_th = float(np.sum(0.5 * dh_e * weight * shape.a_edge[axis] * np.sign(jump))) * g.d_phi
     # ph-neighbours: bins (i, j) and (i+1, j)
-    d1, d2 = inv[:-1], inv[1:]
-    on = mask[:-1] | mask[1:]
-    if select is not None:
-        on &= select[:-1] | select[1:]
-    jump = d1 - d2
-    sil = 0.5 * c_x * shape.rho_ph_edge * jump * jump * shape.b_edge[axis] * np.sign(jump)
-    total_ph = float(np.sum(sil[on])) * g.d_theta
+    sel1, sel2 = (None, None) if select is None else (select[:-1], select[1:])
+    dh_e = c_x * shape.rho_ph_edge
+    jump, weight = _silhouette_weights(inv[:-1], inv[1:], mask[:-1], mask[1:], sel1, sel2, dh_e)
+    total_ph = float(np.sum(0.5 * dh_e * weight * shape.b_edge[axis] * np.sign(jump))) * g.d_theta
     return smooth * shape.d_area + total_th + total_ph
 
 

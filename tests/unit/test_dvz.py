@@ -166,6 +166,45 @@ def test_moving_obstacle_term_g_matches_finite_differences():
     assert g == pytest.approx(fd, rel=0.02)
 
 
+@pytest.mark.parametrize(("pole_x", "pole_z", "wall_x"), [(0.8, (0.3, 1.1), 1.2), (0.8, (0.4, 1.0), 1.3)])
+def test_g_of_a_still_pole_in_front_of_a_moving_wall_matches_finite_differences(pole_x, pole_z, wall_x):
+    """A post in front of a wall panel, each its own segment. Only the wall moves: the post's outline stays
+    where it is, so G is the wall's own share (DVZ.md §3: a pair's outline belongs to its nearer bin). The
+    old rule (a pair for a segment when either bin was its) gave the post the wall's velocity: 27 % too
+    large in the second scene; the outline alone without the wall's edge term, 3 % too small."""
+    grid = _grid(-30, 30, -40, 30, 0.1)
+    shape = dvz.ZoneShape(GEO, grid)
+    e = _directions(grid)
+    c_x = GEO.c_x(0.6)
+
+    def post(t, v):
+        return Cylinder(pole_x + v * t, 0.0, 0.08, *pole_z)
+
+    def wall(t, v):
+        return Box((wall_x + v * t, -0.45, 0.2), (wall_x + 0.15 + v * t, 0.45, 1.2))
+
+    post_only = _ranges(grid, e, [post(0.0, 0.0)])
+    wall_only = _ranges(grid, e, [wall(0.0, 0.0)])
+    base = np.minimum(post_only, wall_only)
+    labels = np.full(grid.shape, -1)
+    labels[np.isfinite(wall_only) & (wall_only < post_only)] = 0  # the wall's visible bins
+    labels[np.isfinite(post_only) & (post_only <= wall_only)] = 1  # the post's
+    assert (labels == 0).sum() > 1000 and (labels == 1).sum() > 1000
+    for v in (-0.5, 0.5):  # approaching, receding
+        vel = np.array([[v, 0.0, 0.0], [0.0, 0.0, 0.0]])  # the wall moves, the post stands
+        g = dvz.zone_terms(shape, base, c_x, labels, vel).g
+        fd = _slope(lambda t, v=v: dvz.intrusion_only(shape, _ranges(grid, e, [post(t, 0.0), wall(t, v)]), c_x), 0.012)
+        assert abs(fd) > 1e-3
+        assert g == pytest.approx(fd, rel=0.015), (v, g, fd)
+    # the segments' shares add up: each moving alone sums to both moving together, which is -v F_x
+    v = -0.5
+    g_wall = dvz.zone_terms(shape, base, c_x, labels, np.array([[v, 0, 0], [0, 0, 0]])).g
+    g_post = dvz.zone_terms(shape, base, c_x, labels, np.array([[0, 0, 0], [v, 0, 0]])).g
+    g_both = dvz.zone_terms(shape, base, c_x, labels, np.array([[v, 0, 0], [v, 0, 0]])).g
+    assert g_wall + g_post == pytest.approx(g_both, rel=1e-9)
+    assert g_both == pytest.approx(-v * dvz.zone_terms(shape, base, c_x).f_x, rel=1e-9)
+
+
 def _closed_loop(world, law: str, steps: int, dt: float = 0.02, v0: float = 0.6, step_deg: float = 1.0,
                  params: Params = P):
     """Kinematic closed loop of the pure avoidance law (no FLC, no supervisor) with an all-around
