@@ -31,6 +31,7 @@ from PySide6.QtWidgets import (
     QMainWindow,
     QProgressBar,
     QPushButton,
+    QScrollArea,
     QSlider,
     QSplitter,
     QVBoxLayout,
@@ -38,12 +39,13 @@ from PySide6.QtWidgets import (
 )
 
 from wcnav_core.config import ConfigError, Params, load_profile, save_profile
+from wcnav_core.places import PlacesError, load_places, places_path_for, save_places
 
 from .mapview import QtMapView
 from .models import IDLE, LATCHED, RUNNING, Preview, SessionModel, Telemetry
-from .panels import QtParamsPanel, QtSourcesPanel, QtTargetPanel, fix_label_size
+from .panels import QtParamsPanel, QtPlacesPanel, QtSourcesPanel, QtTargetPanel, fix_label_size
 from .plots import QtPlots
-from .settings import AppSettings
+from .settings import AppSettings, config_dir
 from .workers import ExecutionWorker, PreviewWorker, warm_up
 
 log = logging.getLogger(__name__)
@@ -202,16 +204,25 @@ class MainWindow(QMainWindow):
         self.sources.scenarioRequested.connect(self.load_scenario)
         self.sources.openScenarioRequested.connect(self._open_scenario_dialog)
         self.target_panel = QtTargetPanel(model)
+        self.places_panel = QtPlacesPanel(model)
         self.params_panel = QtParamsPanel(model)
         side = QWidget()
         sv = QVBoxLayout(side)
         sv.addWidget(self.sources)
         sv.addWidget(self.target_panel)
+        sv.addWidget(self.places_panel)
         sv.addWidget(self.params_panel, 1)
         sv.addWidget(self.params_panel.error_label)
         dock = QDockWidget("Setup")
         dock.setObjectName("setup_dock")
-        dock.setWidget(side)
+        # scrolled: the panels' heights add up to more than a small laptop screen, and the window must
+        # still fit on one
+        scroll = QScrollArea()
+        scroll.setWidgetResizable(True)
+        scroll.setFrameShape(QScrollArea.Shape.NoFrame)
+        scroll.setWidget(side)
+        scroll.setMinimumWidth(side.sizeHint().width() + 16)
+        dock.setWidget(scroll)
         dock.setFeatures(QDockWidget.DockWidgetFeature.DockWidgetMovable | QDockWidget.DockWidgetFeature.DockWidgetFloatable)
         self.addDockWidget(Qt.DockWidgetArea.LeftDockWidgetArea, dock)
         self._build_menu()
@@ -224,6 +235,9 @@ class MainWindow(QMainWindow):
         model.message.connect(lambda text: self.statusBar().showMessage(text, 10_000))
         model.telemetryChanged.connect(self._on_telemetry)
         model.sourcesChanged.connect(self._on_sources)
+        model.placesChanged.connect(self._save_places)
+        self._loading_places = False
+        self._unreadable_places: Path | None = None
         self.key_filter = StopKeyFilter(self)
         QApplication.instance().installEventFilter(self.key_filter)  # type: ignore[union-attr]
         self.frame_timer = QTimer(self)
@@ -349,6 +363,7 @@ class MainWindow(QMainWindow):
         self.model.profile_path = path
         self.model.set_params(params)
         self.model.message.emit(f"Profile loaded: {path}")
+        self.load_places()  # the user's places live beside the profile
         return True
 
     def save_profile(self, path: str) -> bool:
@@ -359,7 +374,48 @@ class MainWindow(QMainWindow):
             return False
         self.model.profile_path = path
         self.model.message.emit(f"Profile saved: {path}")
+        self._save_places()  # the places go with the profile
         return True
+
+    # --- places -------------------------------------------------------------------------------
+    def places_path(self) -> Path:
+        return places_path_for(self.model.profile_path or None, self.settings_dir or config_dir())
+
+    def load_places(self) -> bool:
+        """The places of the current profile (none when it has no places file yet). A bad file is a warning
+        and no places; it is kept, and moved aside to ``.bad`` only when the caregiver saves new places."""
+        path = self.places_path()
+        self._unreadable_places = None
+        try:
+            places, frame = load_places(path) if path.exists() else ([], "")
+            err = ""
+        except PlacesError as e:
+            places, frame, err = [], "", f"Places not loaded: {e}"
+            self._unreadable_places = path
+        self._loading_places = True
+        try:
+            self.model.set_places(places, frame)
+        finally:
+            self._loading_places = False
+        if err:
+            self._error(err)
+            return False
+        return True
+
+    def _save_places(self, _places: object = None) -> None:
+        if self._loading_places or not self.persist:
+            return
+        path = self.places_path()
+        try:
+            if self._unreadable_places == path and path.exists():
+                path.replace(path.with_name(path.name + ".bad"))
+                self.model.message.emit(f"The unreadable places file was kept as {path.name}.bad")
+            self._unreadable_places = None
+            save_places(self.model.places, path, self.model.places_frame)
+        except OSError as e:
+            self._error(f"Places not saved: {path}: {e.strerror}")
+        except PlacesError as e:
+            self._error(f"Places not saved: {e}")
 
     def _load_profile_dialog(self) -> None:
         path, _ = QFileDialog.getOpenFileName(self, "Load profile", "", "Profiles (*.toml)")
@@ -640,6 +696,8 @@ def gui_main(scenario: str | None, preview: bool, screenshot: str | None, params
             window.load_profile(settings.last_profile)
         else:
             window.model.message.emit(f"last profile {settings.last_profile} is gone; using the defaults")
+    if not window.model.profile_path:
+        window.load_places()
     source = scenario or settings.last_scenario or DEFAULT_SCENARIO
     if not window.load_scenario(source):
         if scenario:  # the user named it: a clear error

@@ -39,9 +39,10 @@ class QtMapView(pg.PlotWidget):
 
     targetClicked = Signal(float, float)
 
-    def __init__(self, model: SessionModel, parent: QWidget | None = None) -> None:
+    def __init__(self, model: SessionModel, parent: QWidget | None = None, *, clickable: bool = True) -> None:
         super().__init__(parent, background="w")
         self.model = model
+        self.clickable = clickable  # the operator screen's map only shows (its targets are the place tiles)
         self.setObjectName("map")
         pi = self.getPlotItem()
         pi.setAspectLocked(True)
@@ -65,6 +66,10 @@ class QtMapView(pg.PlotWidget):
         self.tolerance_item = pg.PlotDataItem(pen=pg.mkPen(200, 0, 160, width=1, style=Qt.PenStyle.DashLine))
         for item in (self.start_item, self.target_item, self.tolerance_item):
             self.addItem(item)
+        # the user's places: a marker and the name beside it
+        self.places_item = pg.ScatterPlotItem(symbol="o", size=11, brush=pg.mkBrush(255, 170, 0), pen=pg.mkPen(90, 60, 0))
+        self.addItem(self.places_item)
+        self.place_labels: list[pg.TextItem] = []
         self.scene().sigMouseClicked.connect(self._on_click)
         model.scenarioChanged.connect(self._on_scenario)
         model.targetChanged.connect(self._on_target)
@@ -73,7 +78,9 @@ class QtMapView(pg.PlotWidget):
         model.paramsChanged.connect(lambda _p: self._redraw_obstacles())
         model.scrubChanged.connect(self._on_scrub)
         model.telemetryChanged.connect(self._on_telemetry)
+        model.placesChanged.connect(self._on_places)
         self._on_scenario(model.scenario)
+        self._on_places(model.places)
 
     # --- interaction ------------------------------------------------------------------------
     def view_to_widget(self, x: float, y: float) -> QPointF:
@@ -83,7 +90,7 @@ class QtMapView(pg.PlotWidget):
         return self.mapFromScene(scene_pt).toPointF()
 
     def _on_click(self, ev: Any) -> None:
-        if ev.button() != Qt.MouseButton.LeftButton:
+        if not self.clickable or ev.button() != Qt.MouseButton.LeftButton:
             return
         vb = self.getPlotItem().getViewBox()
         pos = ev.scenePos()
@@ -168,6 +175,17 @@ class QtMapView(pg.PlotWidget):
             self._draw_chair(sample.x, sample.y, sample.heading_rad)
             if any(getattr(ob, "velocity", None) or getattr(ob, "waypoints", None) for ob in self._obstacles()):
                 self._redraw_obstacles(sample.t)
+
+    def _on_places(self, places: list[Any]) -> None:
+        self.places_item.setData([p.x for p in places], [p.y for p in places])
+        for item in self.place_labels:
+            self.removeItem(item)
+        self.place_labels = []
+        for p in places:
+            label = pg.TextItem(p.name, color=(120, 70, 0), anchor=(0, 1))
+            label.setPos(p.x + 0.05, p.y + 0.05)
+            self.addItem(label)
+            self.place_labels.append(label)
 
     def _on_telemetry(self, tel: Telemetry) -> None:
         self._draw_chair(tel.x, tel.y, tel.heading)

@@ -17,6 +17,7 @@ from typing import Any
 from PySide6.QtCore import QObject, Signal
 
 from wcnav_core.config import Params
+from wcnav_core.places import Place, PlacesError, check_unique
 from wcnav_core.sim.result import SimResult
 
 from .runner import Telemetry
@@ -62,6 +63,7 @@ class SessionModel(QObject):
     scrubChanged = Signal(object)  # Sample | None: the previewed sample being shown
     message = Signal(str)  # one line for the status bar / the user
     sourcesChanged = Signal(str, str)  # sensor spec, drive spec
+    placesChanged = Signal(object)  # list[Place]
 
     def __init__(self, params: Params | None = None, parent: QObject | None = None) -> None:
         super().__init__(parent)
@@ -78,6 +80,10 @@ class SessionModel(QObject):
         self.drive_spec: str = "sim"
         self.profile_path: str = ""
         self.telemetry = Telemetry()
+        self.have_pose = False  # telemetry of this world arrived (the chair's pose is known, not just its start)
+        self.places: list[Place] = []
+        self.places_frame = ""  # what the places' coordinates are measured in (see places_frame_for)
+        self.target_name = ""  # the place the target was chosen from ('' for a clicked or typed target)
         self._gate: tuple[bool, str] = (False, "")
 
     # --- inputs -----------------------------------------------------------------------------
@@ -94,6 +100,7 @@ class SessionModel(QObject):
         self.live_world = False
         self.world_source = source
         self._world_rev += 1
+        self.have_pose = False
         self.scenarioChanged.emit(scenario)
         if params is not None:
             self.set_params(params)
@@ -108,15 +115,54 @@ class SessionModel(QObject):
         self.live_world = True
         self.scenarioChanged.emit(scenario)
 
-    def set_target(self, x: float, y: float) -> None:
+    def set_target(self, x: float, y: float, name: str = "") -> None:
+        """The target [m]; ``name``: the place it was chosen from ('' for a clicked or typed one)."""
         if not (math.isfinite(x) and math.isfinite(y)):
             self.message.emit("target: x and y must be finite numbers")
             return
         if (x, y) == self.target:
+            if name:
+                self.target_name = name
             return
+        self.target_name = name
         self.target = (float(x), float(y))
         self.targetChanged.emit(self.target[0], self.target[1])
         self._update_gate()
+
+    # --- places ---------------------------------------------------------------------------
+    def set_places(self, places: list[Place], frame: str = "") -> None:
+        check_unique(places)
+        self.places = list(places)
+        self.places_frame = frame
+        self.placesChanged.emit(self.places)
+
+    def add_place(self, place: Place) -> bool:
+        """Add a place (or move the one of that name); a refused one is a message, not an exception."""
+        others = [p for p in self.places if p.name.casefold() != place.name.casefold()]
+        try:
+            self.set_places([*others, place], self.places_frame or places_frame_for(self))
+        except PlacesError as e:
+            self.message.emit(f"Place refused: {e}")
+            return False
+        return True
+
+    def remove_place(self, name: str) -> None:
+        self.set_places([p for p in self.places if p.name != name], self.places_frame)
+
+    def choose_place(self, place: Place) -> None:
+        """Make a place the target (the verdict then names it)."""
+        self.set_target(place.x, place.y, place.name)
+
+    def chair_pose(self) -> tuple[float, float, float]:
+        """Where the chair is: its last pose of an execution in this world, else the world's start (x, y [m],
+        heading [rad])."""
+        if self.have_pose:
+            t = self.telemetry
+            return t.x, t.y, t.heading
+        if self.scenario is not None:
+            s = self.scenario.start
+            return float(s.x), float(s.y), float(s.heading)
+        return 0.0, 0.0, 0.0
 
     def set_sources(self, sensor: str, drive: str) -> None:
         if (sensor, drive) == (self.sensor_spec, self.drive_spec):
@@ -190,4 +236,12 @@ class SessionModel(QObject):
 
     def set_telemetry(self, tel: Telemetry) -> None:
         self.telemetry = tel
+        self.have_pose = True
         self.telemetryChanged.emit(tel)
+
+
+def places_frame_for(model: SessionModel) -> str:
+    """The frame new places are measured in: the world's (the GUI has no floor plan of its own yet; a floor
+    plan's frame is the scenario's frame, as ``wcnav simulate --floor-plan`` takes it)."""
+    name = getattr(model.scenario, "name", "") if model.scenario is not None else ""
+    return f"scenario {name}" if name else ""

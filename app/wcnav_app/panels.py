@@ -24,6 +24,8 @@ from PySide6.QtWidgets import (
     QHBoxLayout,
     QLabel,
     QLineEdit,
+    QListWidget,
+    QListWidgetItem,
     QPushButton,
     QScrollArea,
     QTabWidget,
@@ -32,6 +34,7 @@ from PySide6.QtWidgets import (
 )
 
 from wcnav_core.config import SECTIONS, ConfigError, Params, field_info
+from wcnav_core.places import Place, PlacesError
 
 from .models import SessionModel
 
@@ -256,6 +259,103 @@ class QtTargetPanel(QGroupBox):
             spin.blockSignals(True)
             spin.setValue(v)
             spin.blockSignals(False)
+
+
+class QtPlacesPanel(QGroupBox):
+    """The user's places: pick one to make it the target; add the current target (click the map first) or
+    the chair's pose ("here") under a name; remove one. The model keeps them; the window saves them."""
+
+    def __init__(self, model: SessionModel, parent: QWidget | None = None) -> None:
+        super().__init__("Places", parent)
+        self.model = model
+        lay = QVBoxLayout(self)
+        self.list = QListWidget()
+        self.list.setObjectName("places")
+        self.list.setAccessibleName("Places")
+        self.list.setAccessibleDescription("The operator's destinations; choosing one makes it the target")
+        self.list.setMaximumHeight(130)
+        self.list.itemActivated.connect(self._on_activated)
+        self.list.itemClicked.connect(self._on_activated)
+        lay.addWidget(self.list)
+        self.name = QLineEdit()
+        self.name.setObjectName("place_name")
+        self.name.setPlaceholderText("name of the new place (e.g. Kitchen)")
+        self.name.setAccessibleName("Place name")
+        self.name.setAccessibleDescription("The name the operator will see on the place's tile")
+        self.name.returnPressed.connect(self.add_at_target)
+        lay.addWidget(self.name)
+        row = QHBoxLayout()
+        self.add_btn = QPushButton("Add at target")
+        self.add_btn.setObjectName("add_place")
+        self.add_btn.setToolTip("A place at the current target: click the map where it is, name it, then add")
+        self.here_btn = QPushButton("Add here")
+        self.here_btn.setObjectName("add_place_here")
+        self.here_btn.setToolTip("A place where the chair stands now, facing the way it faces")
+        self.remove_btn = QPushButton("Remove")
+        self.remove_btn.setObjectName("remove_place")
+        self.remove_btn.setToolTip("Remove the selected place")
+        for b, desc in ((self.add_btn, "Adds a place with this name at the current target"),
+                        (self.here_btn, "Adds a place with this name at the chair's pose"),
+                        (self.remove_btn, "Removes the selected place")):
+            b.setAccessibleName(b.text())
+            b.setAccessibleDescription(desc)
+            row.addWidget(b)
+        lay.addLayout(row)
+        self.frame_label = QLabel()
+        self.frame_label.setStyleSheet("color: gray;")
+        self.frame_label.setWordWrap(True)
+        lay.addWidget(self.frame_label)
+        self.add_btn.clicked.connect(self.add_at_target)
+        self.here_btn.clicked.connect(self.add_here)
+        self.remove_btn.clicked.connect(self.remove_selected)
+        model.placesChanged.connect(self._on_places)
+        self._on_places(model.places)
+
+    def _new(self, x: float, y: float, heading_deg: float | None) -> bool:
+        name = self.name.text().strip()
+        if not name:
+            self.model.message.emit("Give the place a name first")
+            self.name.setFocus()
+            return False
+        try:
+            place = Place(name, round(x, 2), round(y, 2), heading_deg)
+        except PlacesError as e:
+            self.model.message.emit(f"Place refused: {e}")
+            return False
+        if self.model.add_place(place):
+            self.name.clear()
+            self.model.message.emit(f"Place added: {place.name} at x {place.x:.2f} m, y {place.y:.2f} m")
+            return True
+        return False
+
+    def add_at_target(self) -> bool:
+        return self._new(*self.model.target, None)
+
+    def add_here(self) -> bool:
+        x, y, heading = self.model.chair_pose()
+        return self._new(x, y, round(math.degrees(heading), 1))
+
+    def remove_selected(self) -> None:
+        item = self.list.currentItem()
+        if item is not None:
+            self.model.remove_place(item.data(Qt.ItemDataRole.UserRole))
+
+    def _on_activated(self, item: QListWidgetItem) -> None:
+        name = item.data(Qt.ItemDataRole.UserRole)
+        for p in self.model.places:
+            if p.name == name:
+                self.model.choose_place(p)
+
+    def _on_places(self, places: list[Place]) -> None:
+        self.list.clear()
+        for p in places:
+            heading = "" if p.heading_deg is None else f", {p.heading_deg:.0f}°"
+            item = QListWidgetItem(f"{p.name}   ({p.x:.2f}, {p.y:.2f}) m{heading}")
+            item.setData(Qt.ItemDataRole.UserRole, p.name)
+            self.list.addItem(item)
+        self.remove_btn.setEnabled(bool(places))
+        frame = self.model.places_frame
+        self.frame_label.setText(f"Coordinates: {frame}" if frame else "Coordinates: the world's frame")
 
 
 class QtSourcesPanel(QGroupBox):

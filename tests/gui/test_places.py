@@ -1,0 +1,100 @@
+"""The caregiver's places: a click on the map and a name make a place; it is saved beside the profile and
+comes back in the next session; a bad places file warns and never blocks start-up."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from PySide6.QtCore import QPoint, Qt
+
+from wcnav_app.main import MainWindow
+from wcnav_app.models import SessionModel
+from wcnav_core.places import Place, load_places, save_places
+
+
+def _click_map(window, qtbot, x: float, y: float) -> None:
+    pos = window.map.view_to_widget(x, y)
+    qtbot.mouseClick(window.map.viewport(), Qt.MouseButton.LeftButton, pos=QPoint(round(pos.x()), round(pos.y())))
+
+
+def test_a_click_and_a_name_make_a_saved_place(window, qtbot, isolated_settings: Path) -> None:
+    _click_map(window, qtbot, 1.5, -1.0)
+    panel = window.places_panel
+    qtbot.keyClicks(panel.name, "Kitchen")
+    qtbot.mouseClick(panel.add_btn, Qt.MouseButton.LeftButton)
+    [place] = window.model.places
+    assert place.name == "Kitchen"
+    assert (place.x, place.y) == pytest.approx((1.5, -1.0), abs=0.05)
+    assert panel.list.count() == 1 and panel.name.text() == ""
+    saved, frame = load_places(isolated_settings / "places.toml")
+    assert saved == [place]
+    assert frame == "scenario gui-test-corridor"
+    assert len(window.map.place_labels) == 1  # the caregiver sees it on the map
+
+
+def test_here_is_the_chairs_pose_and_a_place_can_be_chosen_and_removed(window, qtbot) -> None:
+    panel = window.places_panel
+    qtbot.keyClicks(panel.name, "Door")
+    qtbot.mouseClick(panel.here_btn, Qt.MouseButton.LeftButton)
+    [door] = window.model.places
+    assert (door.x, door.y, door.heading_deg) == (0.0, 0.0, 0.0)  # the world's start: no execution yet
+    window.model.set_target(1.0, 1.0)
+    panel.list.setCurrentRow(0)
+    panel._on_activated(panel.list.item(0))
+    assert window.model.target == (0.0, 0.0) and window.model.target_name == "Door"
+    qtbot.mouseClick(panel.remove_btn, Qt.MouseButton.LeftButton)
+    assert window.model.places == []
+
+
+def test_a_place_without_a_name_or_with_a_taken_name_is_refused(window, qtbot) -> None:
+    panel = window.places_panel
+    messages: list[str] = []
+    window.model.message.connect(messages.append)
+    assert not panel.add_at_target()
+    assert "name" in messages[-1]
+    qtbot.keyClicks(panel.name, "Bed")
+    assert panel.add_at_target()
+    window.model.set_target(1.0, 1.5)
+    qtbot.keyClicks(panel.name, "bed")  # the same place, moved: still one place
+    assert panel.add_at_target()
+    assert [(p.name, p.x, p.y) for p in window.model.places] == [("bed", 1.0, 1.5)]
+
+
+def test_places_go_with_the_profile(window, qtbot, tmp_path: Path, isolated_settings: Path, world_file: Path) -> None:
+    profile = tmp_path / "alice.toml"
+    assert window.save_profile(str(profile))
+    qtbot.keyClicks(window.places_panel.name, "Kitchen")
+    window.places_panel.add_at_target()
+    assert load_places(tmp_path / "alice.places.toml")[0][0].name == "Kitchen"
+    other = MainWindow(SessionModel(), settings_dir=isolated_settings, with_3d=False, scenarios={}, realtime=0.0)
+    qtbot.addWidget(other)
+    assert other.load_scenario(str(world_file))
+    assert other.load_profile(str(profile))
+    assert [p.name for p in other.model.places] == ["Kitchen"]
+
+
+def test_a_bad_places_file_warns_and_is_kept(window, qtbot, isolated_settings: Path) -> None:
+    path = isolated_settings / "places.toml"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("version = 1\n[[place]]\nname = 'A'\n", encoding="utf-8")
+    assert not window.load_places()
+    msg = window.statusBar().currentMessage()
+    assert "Places not loaded" in msg and "x: missing" in msg and "\n" not in msg
+    assert window.model.places == []
+    assert path.read_text(encoding="utf-8").endswith("name = 'A'\n")  # untouched
+    qtbot.keyClicks(window.places_panel.name, "Bed")
+    window.places_panel.add_at_target()
+    assert (isolated_settings / "places.toml.bad").read_text(encoding="utf-8").endswith("name = 'A'\n")
+    assert [p.name for p in load_places(path)[0]] == ["Bed"]
+
+
+def test_the_gui_starts_with_the_saved_places(qapp, tmp_path: Path, world_file: Path, isolated_settings: Path) -> None:
+    from wcnav_app.main import gui_main
+    from wcnav_core.config import Params
+
+    save_places([Place("Kitchen", 2.0, 0.0)], isolated_settings / "places.toml")
+    out = tmp_path / "shot.png"
+    assert gui_main(str(world_file), False, str(out), Params(), settings_dir=isolated_settings) == 0
+    (isolated_settings / "places.toml").write_text("garbage [", encoding="utf-8")
+    assert gui_main(str(world_file), False, str(out), Params(), settings_dir=isolated_settings) == 0
