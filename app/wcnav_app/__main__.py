@@ -20,6 +20,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="with --screenshot: execute in the simulated world for S seconds first")
     ap.add_argument("--profile", metavar="FILE", help="parameter profile (TOML)")
     ap.add_argument("--set", action="append", default=[], metavar="section.key=VALUE")
+    # issue 18: the operator's accessible drive screen
+    ap.add_argument("--operator", action="store_true",
+                    help="start on the operator's screen (full screen, large tiles, switch access)")
     args = ap.parse_args(argv)
     try:
         params = load_profile(args.profile) if args.profile else Params()
@@ -30,7 +33,7 @@ def main(argv: list[str] | None = None) -> int:
     from .main import gui_main
 
     return gui_main(args.scenario, args.preview or bool(args.execute_s), args.screenshot, params,
-                    execute_s=args.execute_s)
+                    execute_s=args.execute_s, operator=args.operator)
 
 
 if __name__ == "__main__":

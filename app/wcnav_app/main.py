@@ -26,14 +26,17 @@ from PySide6.QtWidgets import (
     QDockWidget,
     QFileDialog,
     QHBoxLayout,
+    QInputDialog,
     QLabel,
     QLineEdit,
     QMainWindow,
     QProgressBar,
     QPushButton,
     QScrollArea,
+    QSizePolicy,
     QSlider,
     QSplitter,
+    QStackedWidget,
     QVBoxLayout,
     QWidget,
 )
@@ -41,8 +44,10 @@ from PySide6.QtWidgets import (
 from wcnav_core.config import ConfigError, Params, load_profile, save_profile
 from wcnav_core.places import PlacesError, load_places, places_path_for, save_places
 
+from .access import AccessSettings, hash_pin, pin_matches
 from .mapview import QtMapView
 from .models import IDLE, LATCHED, RUNNING, Preview, SessionModel, Telemetry
+from .operator import OperatorInputFilter, QtOperatorScreen
 from .panels import QtParamsPanel, QtPlacesPanel, QtSourcesPanel, QtTargetPanel, fix_label_size
 from .plots import QtPlots
 from .settings import AppSettings, config_dir
@@ -122,6 +127,8 @@ class StopKeyFilter(QObject):
         # Key events reach a QWindow first and then the focused widget: act on the widget delivery only,
         # where we know whether the user is typing into a field.
         if event.type() == QEvent.Type.KeyPress and isinstance(event, QKeyEvent) and self._is_target(obj):
+            if self.window.operator_mode:  # the operator screen's own filter: every key stops while moving
+                return False
             key = event.key()
             if key in (Qt.Key.Key_Space, Qt.Key.Key_Escape):
                 running = self.window.model.state == RUNNING
@@ -152,7 +159,8 @@ def _is_text_entry(w: QObject | None) -> bool:
 
 class MainWindow(QMainWindow):
     def __init__(self, model: SessionModel, *, settings_dir: Path | None = None, with_3d: bool | None = None,
-                 scenarios: dict[str, str] | None = None, realtime: float = 1.0, seed: int = 0) -> None:
+                 scenarios: dict[str, str] | None = None, realtime: float = 1.0, seed: int = 0,
+                 access: AccessSettings | None = None) -> None:
         super().__init__()
         self.model = model
         self.settings_dir = settings_dir
@@ -163,6 +171,9 @@ class MainWindow(QMainWindow):
         self.exec_worker: ExecutionWorker | None = None
         self.persist = True  # save the settings on close (not for --screenshot runs)
         self._frames = 0
+        self.operator_mode = False
+        self.lock_pin = ""  # salt$sha256 of the caregiver's PIN ('' none)
+        self._pending_preview = False  # the operator chose another place while a preview ran
         self.setWindowTitle("wcnav — wheelchair navigation")
         self.setWindowIcon(app_icon())
         self.resize(QSize(1500, 950))
@@ -197,7 +208,35 @@ class MainWindow(QMainWindow):
         v.setContentsMargins(4, 4, 4, 4)
         v.addWidget(centre, 1)
         v.addLayout(self._build_controls())
-        self.setCentralWidget(holder)
+        # the operator's screen: another view over the same model, in the same window (the caregiver's lock
+        # switches to it); its own map or 3D view, since a widget has one parent
+        self.operator_view: Any = None
+        if with_3d:
+            from .view3d import QtView3D
+
+            self.operator_view = QtView3D(model)
+            self.operator_view.follow_box.setChecked(True)
+            for w in (self.operator_view.top_btn, self.operator_view.follow_box, self.operator_view.fov_box):
+                w.hide()  # small controls have no place on the operator's screen
+            op_view: QWidget = self.operator_view
+        else:
+            op_view = QtMapView(model, clickable=False)
+            op_view.setObjectName("operator_map")
+            op_view.setAccessibleName("Map of the way")
+            op_view.setFocusPolicy(Qt.FocusPolicy.NoFocus)
+            op_view.viewport().setFocusPolicy(Qt.FocusPolicy.NoFocus)  # shows only: nothing to focus
+        self.operator = QtOperatorScreen(model, access, view=op_view)
+        self.operator.placeChosen.connect(self.operator_choose)
+        self.operator.goRequested.connect(self.execute)
+        self.operator.stopRequested.connect(self.stop)
+        self.operator.resumeRequested.connect(self.operator_resume)
+        self.operator.unlockRequested.connect(self.unlock)
+        # its large tiles must not make the caregiver's window larger (it has the whole screen when shown)
+        self.operator.setSizePolicy(QSizePolicy.Policy.Ignored, QSizePolicy.Policy.Ignored)
+        self.stack = QStackedWidget()
+        self.stack.addWidget(holder)
+        self.stack.addWidget(self.operator)
+        self.setCentralWidget(self.stack)
 
         # --- left dock: world, target, parameters ---
         self.sources = QtSourcesPanel(model, scenarios if scenarios is not None else builtin_scenarios())
@@ -213,7 +252,7 @@ class MainWindow(QMainWindow):
         sv.addWidget(self.places_panel)
         sv.addWidget(self.params_panel, 1)
         sv.addWidget(self.params_panel.error_label)
-        dock = QDockWidget("Setup")
+        dock = self.setup_dock = QDockWidget("Setup")
         dock.setObjectName("setup_dock")
         # scrolled: the panels' heights add up to more than a small laptop screen, and the window must
         # still fit on one
@@ -240,6 +279,8 @@ class MainWindow(QMainWindow):
         self._unreadable_places: Path | None = None
         self.key_filter = StopKeyFilter(self)
         QApplication.instance().installEventFilter(self.key_filter)  # type: ignore[union-attr]
+        self.operator_filter = OperatorInputFilter(self.operator)
+        QApplication.instance().installEventFilter(self.operator_filter)  # type: ignore[union-attr]
         self.frame_timer = QTimer(self)
         self.frame_timer.setInterval(int(1000 / GUI_HZ))
         self.frame_timer.timeout.connect(self._pull_frame)
@@ -317,8 +358,18 @@ class MainWindow(QMainWindow):
         m.addAction(a)
         m.addSeparator()
         a = QAction("&Quit", self)
+        self._quit_action = a
         a.setShortcut(QKeySequence.StandardKey.Quit)
         a.triggered.connect(self.close)
+        m.addAction(a)
+        m = self.menuBar().addMenu("&Operator")
+        a = self.lock_action = QAction("&Lock: operator screen", self)
+        a.setShortcut(QKeySequence("Ctrl+L"))
+        a.setToolTip("Switch to the operator's screen and hide the settings (Ctrl+Alt+U unlocks)")
+        a.triggered.connect(lambda: self.set_operator_mode(True))
+        m.addAction(a)
+        a = QAction("Set lock &PIN…", self)
+        a.triggered.connect(self._set_pin_dialog)
         m.addAction(a)
 
     def _build_status_bar(self) -> None:
@@ -335,6 +386,67 @@ class MainWindow(QMainWindow):
         # label only, instead of relaying out the status bar 15 times a second
         fix_label_size(self.rate_label, "Sensor: 88.8 Hz")
         fix_label_size(self.latency_label, "Loop: 888.8 ms")
+
+    # --- the two modes ---------------------------------------------------------------------------
+    def set_operator_mode(self, on: bool, *, fullscreen: bool = True) -> None:
+        """The operator's screen (the caregiver's lock: the editing panels, menus and status bar hidden), or
+        the caregiver's window. The lock guards the settings, never the way back to moving."""
+        self.operator_mode = on
+        self.stack.setCurrentWidget(self.operator if on else self.stack.widget(0))
+        self.setup_dock.setVisible(not on)
+        self.menuBar().setVisible(not on)
+        self.statusBar().setVisible(not on)
+        if on and fullscreen:
+            self.showFullScreen()
+        elif not on and self.isFullScreen():
+            self.showNormal()
+        if on:
+            self.operator.setFocus()
+
+    def unlock(self, pin: str | None = None) -> bool:
+        """Back to the caregiver's window: asks for the PIN when one is set (never while the chair moves)."""
+        if not self.operator_mode or self.model.state == RUNNING:
+            return False
+        if self.lock_pin:
+            if pin is None:
+                pin, ok = QInputDialog.getText(self, "Caregiver", "PIN:", QLineEdit.EchoMode.Password)
+                if not ok:
+                    return False
+            if not pin_matches(pin, self.lock_pin):
+                self.model.message.emit("Wrong PIN: still locked")
+                return False
+        self.set_operator_mode(False)
+        return True
+
+    def set_pin(self, pin: str) -> None:
+        self.lock_pin = hash_pin(pin) if pin else ""
+        self.model.message.emit("Lock PIN set" if pin else "Lock PIN removed: Ctrl+Alt+U unlocks without a PIN")
+
+    def _set_pin_dialog(self) -> None:
+        pin, ok = QInputDialog.getText(self, "Lock PIN", "PIN for leaving the operator screen (empty: none):",
+                                       QLineEdit.EchoMode.Password)
+        if ok:
+            self.set_pin(pin.strip())
+
+    def operator_choose(self, place: Any) -> None:
+        """A place tile: it becomes the target and its preview starts at once (after the running one stops)."""
+        if self.model.state != IDLE:
+            return
+        self.model.choose_place(place)
+        if self.preview_worker is not None:
+            self._pending_preview = True
+            self.cancel_preview()
+        else:
+            self.start_preview()
+
+    def operator_resume(self) -> None:
+        """The operator's deliberate re-arm (the held Resume): allowed again, after a new preview."""
+        if self.exec_worker is not None:
+            self.model.message.emit("The chair is still stopping; hold Resume again in a moment")
+            return
+        if self.model.rearm():
+            self.model.set_preview(None)  # Go needs a preview made now, from here
+            self.start_preview()
 
     # --- world and profiles ---------------------------------------------------------------------
     def load_scenario(self, source: str) -> bool:
@@ -479,6 +591,10 @@ class MainWindow(QMainWindow):
         self.preview_worker = None
         if w is not None:
             w.deleteLater()
+        if self._pending_preview:  # the operator chose another place meanwhile: preview that one now
+            self._pending_preview = False
+            if self.start_preview() is not None:
+                return
         self.preview_btn.setEnabled(self.model.state != RUNNING)
         self.cancel_btn.setEnabled(False)
         if self.model.preview is None:
@@ -561,8 +677,14 @@ class MainWindow(QMainWindow):
         if tel is not None:
             self.model.set_telemetry(tel)
         cloud = w.clouds.take()  # a CloudFrame: decimated and coloured by the child
-        if cloud is not None and self.view3d is not None:
-            self.view3d.set_cloud(cloud.points, cloud.colors)
+        if cloud is not None:
+            for view in self._views3d():
+                view.set_cloud(cloud.points, cloud.colors)
+
+    def _views3d(self) -> list[Any]:
+        """The shown 3D view (uploading a cloud to the hidden one would only cost time)."""
+        view = self.operator_view if self.operator_mode else self.view3d
+        return [view] if view is not None else []
 
     def _on_exec_ended(self, outcome: str, reason: str, fault: bool) -> None:
         self._pull_frame()
@@ -609,6 +731,7 @@ class MainWindow(QMainWindow):
 
     def _error(self, text: str) -> None:
         self.statusBar().showMessage(text, 15_000)
+        self.operator.show_note(text)
         self.verdict.setText(f"<span style='color:#c62828'>{text}</span>")
         log.warning(text)
 
@@ -619,6 +742,10 @@ class MainWindow(QMainWindow):
         if not s.window_state.isEmpty():
             self.restoreState(s.window_state)
         self.sources.set_specs(s.sensor, s.drive)
+        self.lock_pin = s.lock_pin
+        self.operator.apply_access(s.access)
+        if s.locked:
+            self.set_operator_mode(True)
         if s.warning:
             self.model.message.emit(s.warning)
 
@@ -626,7 +753,8 @@ class MainWindow(QMainWindow):
         return AppSettings(geometry=self.saveGeometry(), window_state=self.saveState(),
                            last_profile=self.model.profile_path, last_scenario=self.model.world_source,
                            sensor=self.model.sensor_spec.partition(":")[0] if self.model.sensor_spec.startswith("sim")
-                           else self.model.sensor_spec, drive=self.model.drive_spec)
+                           else self.model.sensor_spec, drive=self.model.drive_spec,
+                           access=self.operator.access, locked=self.operator_mode, lock_pin=self.lock_pin)
 
     def shutdown(self, timeout_ms: int = 3000) -> None:
         """Stop the chair and the workers (closing the window, or the end of ``--screenshot``)."""
@@ -648,8 +776,10 @@ class MainWindow(QMainWindow):
         app = QApplication.instance()
         if app is not None:
             app.removeEventFilter(self.key_filter)
-        if self.view3d is not None:
-            self.view3d.dispose()
+            app.removeEventFilter(self.operator_filter)
+        for view in (self.view3d, self.operator_view):
+            if view is not None:
+                view.dispose()
         gc.unfreeze()  # what this window held may now be collected
         event.accept()
 
@@ -667,9 +797,11 @@ def _wait_for(app: QApplication, predicate: Any, timeout_s: float) -> bool:
 
 
 def gui_main(scenario: str | None, preview: bool, screenshot: str | None, params: Params, *,
-             profile: str | None = None, execute_s: float | None = None, settings_dir: Path | None = None) -> int:
+             profile: str | None = None, execute_s: float | None = None, settings_dir: Path | None = None,
+             operator: bool = False) -> int:
     """Run the GUI (``wcnav gui``). With ``screenshot``, render the window (after the preview when
     ``preview``; after ``execute_s`` simulated-execution seconds when given) to that PNG and exit.
+    ``operator``: start on the operator's screen (full screen; a screenshot renders it at 1280x800).
     Returns the exit status (0 ok, 2 bad input)."""
     if screenshot and not screenshot.lower().endswith(".png"):
         print(f"wcnav gui: --screenshot {screenshot}: expected a .png file name", file=sys.stderr)
@@ -682,7 +814,8 @@ def gui_main(scenario: str | None, preview: bool, screenshot: str | None, params
     app.setWindowIcon(app_icon())
     settings = AppSettings.load(settings_dir)
     model = SessionModel(params)
-    window = MainWindow(model, settings_dir=settings_dir, realtime=8.0 if screenshot else 1.0)
+    window = MainWindow(model, settings_dir=settings_dir, realtime=8.0 if screenshot else 1.0,
+                        access=settings.access)
     window.persist = screenshot is None
     if screenshot is None:
         window.apply_settings(settings)
@@ -704,13 +837,19 @@ def gui_main(scenario: str | None, preview: bool, screenshot: str | None, params
             print(f"wcnav gui: {window.statusBar().currentMessage()}", file=sys.stderr)
             return 2
         window.load_scenario(DEFAULT_SCENARIO)
+    if operator:
+        window.set_operator_mode(True, fullscreen=screenshot is None)
+        if screenshot:
+            window.resize(1280, 800)
+            if preview and window.model.places:  # the documentation's screen: the first place chosen
+                window.model.choose_place(window.model.places[0])
     window.show()
     if preview or execute_s:
         w = window.start_preview()
         if w is not None:
             _wait_for(app, lambda: window.preview_worker is None, 300.0)
     if execute_s and (worker := window.execute()) is not None:
-        if window.view3d is not None:
+        if window.view3d is not None and not window.operator_mode:
             window.view3d.follow_box.setChecked(True)
         _wait_for(app, lambda: window.model.telemetry.t >= execute_s or window.exec_worker is None, 300.0)
         worker.hold_simulation()
@@ -718,15 +857,27 @@ def gui_main(scenario: str | None, preview: bool, screenshot: str | None, params
         window._pull_frame()
     if screenshot:
         _wait_for(app, lambda: False, 0.3)  # let layouts and GL settle
-        if window.view3d is not None:
+        views = window._views3d()
+        if views:
             from .view3d import grab_with_3d
 
-            ok = grab_with_3d(window, [window.view3d]).save(screenshot)
+            ok = grab_with_3d(window, views).save(screenshot)
         else:
             ok = window.grab().save(screenshot)
         window.close()
+        _dispose(app, window)
         if not ok:
             print(f"wcnav gui: cannot write {screenshot}", file=sys.stderr)
             return 2
         return 0
-    return app.exec()
+    status = app.exec()
+    _dispose(app, window)
+    return status
+
+
+def _dispose(app: QApplication, window: MainWindow) -> None:
+    """Delete the window's widgets now, while Python's modules still exist. Signal connections to its
+    methods keep it alive otherwise, until the interpreter's shutdown, when pyqtgraph's Python overrides
+    run on half-torn-down modules during the scene's destruction (a segmentation fault, now and then)."""
+    window.deleteLater()
+    app.sendPostedEvents(None, QEvent.Type.DeferredDelete)

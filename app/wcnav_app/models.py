@@ -121,8 +121,9 @@ class SessionModel(QObject):
             self.message.emit("target: x and y must be finite numbers")
             return
         if (x, y) == self.target:
-            if name:
+            if name and name != self.target_name:  # the same point, now by its place's name
                 self.target_name = name
+                self.targetChanged.emit(self.target[0], self.target[1])
             return
         self.target_name = name
         self.target = (float(x), float(y))

@@ -314,7 +314,11 @@ def _execute_sim(out: _Outbox, stop: Any, hold: Any, ticks: Any, spec: RunSpec) 
             while hold.is_set() and not stop.is_set():
                 stop.wait(0.01)
             if stop.is_set() or not out.gui_alive():
-                # the simulated chair gets no further command: it stands still from this tick
+                # the stop command: the simulated chair gets no motion command after it and stands still
+                # from this tick; it is sent as a tick of its own, so the GUI's record of the commands shows it
+                pose = session.pose
+                out.tick(Telemetry(session.t, pose.x, pose.y, pose.heading, 0.0, 0.0, "STOP", 0.0,
+                                   float(len(frame_times)), "simulated: stopped", 0.0))
                 out.end("stopped", "the GUI went away" if not stop.is_set() else "Stop", True, n)
                 return
             ticks.value = n + 1  # tick n+1 begins (the GUI reads this when Stop is pressed)

@@ -15,6 +15,8 @@ from pathlib import Path
 
 from PySide6.QtCore import QByteArray, QSettings, QStandardPaths
 
+from .access import AccessSettings
+
 SETTINGS_VERSION = 1
 log = logging.getLogger(__name__)
 
@@ -37,6 +39,9 @@ class AppSettings:
     last_scenario: str = ""
     sensor: str = "sim"
     drive: str = "sim"
+    access: AccessSettings = field(default_factory=AccessSettings)  # the operator's switch access
+    locked: bool = False  # the caregiver's lock: start on the operator screen, the editing panels hidden
+    lock_pin: str = ""  # the lock's PIN as salt$sha256 ('' no PIN: the lock is a switch only)
     warning: str = ""  # set when the file could not be used
 
     @staticmethod
@@ -64,6 +69,13 @@ class AppSettings:
             out.last_scenario = _text(q.value("session/last_scenario"))
             out.sensor = _text(q.value("session/sensor")) or "sim"
             out.drive = _text(q.value("session/drive")) or "sim"
+            out.locked = _text(q.value("operator/locked")) == "true"
+            out.lock_pin = _text(q.value("operator/lock_pin"))
+            names = AccessSettings().to_strings()
+            out.access, bad = AccessSettings.from_strings({k: q.value(f"operator/{k}") for k in names})
+            if bad:  # one bad value is that value's default, not all the settings lost
+                out.warning = f"{p}: operator settings: {bad}; using the defaults for those"
+                log.warning(out.warning)
         except Exception as e:  # a broken settings file must never stop the program
             out = cls(warning=f"{p}: settings ignored ({e}); using defaults")
             log.warning(out.warning)
@@ -83,6 +95,10 @@ class AppSettings:
             q.setValue("session/last_scenario", self.last_scenario)
             q.setValue("session/sensor", self.sensor)
             q.setValue("session/drive", self.drive)
+            q.setValue("operator/locked", "true" if self.locked else "false")
+            q.setValue("operator/lock_pin", self.lock_pin)
+            for k, v in self.access.to_strings().items():
+                q.setValue(f"operator/{k}", v)
             q.sync()
             if q.status() != QSettings.Status.NoError:
                 return f"{p}: cannot write the settings"

@@ -167,6 +167,9 @@ class ExecutionWorker(QThread):
         self.clouds = Mailbox()  # the latest sensor cloud, world frame (N, 3): stale clouds are dropped
         # every tick for the plots; bounded, so a GUI that falls behind loses old rows, never memory
         self.history: deque[Telemetry] = deque(maxlen=4096)
+        # what the drive was told, tick by tick (v_left, v_right [m/s], mode), in the order sent; never drained,
+        # bounded: the last 20 minutes at 20 Hz. The stop command is the last row of a stopped run.
+        self.commands: deque[tuple[float, float, str]] = deque(maxlen=24_000)
         self.stop_reason = ""
         self.ticks_at_stop: int | None = None  # the child's tick when Stop was pressed
         self.stop_sent_tick: int | None = None  # the child's tick when it sent the stop command
@@ -226,6 +229,7 @@ class ExecutionWorker(QThread):
                     rows = msg[1]
                     self.ticks += len(rows)
                     self.history.extend(rows)
+                    self.commands.extend((r.v_left, r.v_right, r.mode) for r in rows)
                     self.mailbox.put(rows[-1])
                 elif kind == "cloud":
                     self.clouds.put(msg[1])

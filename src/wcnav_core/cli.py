@@ -66,6 +66,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("scenario", nargs="?", default=None, help="built-in scenario name or scenario file")
     p.add_argument("--preview", action="store_true", help="run the preview at start-up")
     p.add_argument("--screenshot", metavar="FILE.png", help="render the main window to a PNG and exit")
+    # issue 18: the operator's accessible drive screen
+    p.add_argument("--operator", action="store_true",
+                   help="start on the operator's screen (full screen, large tiles, switch access)")
     _add_common(p)
 
     p = sub.add_parser("scenarios", help="list the built-in scenarios", description="List the built-in scenarios.")
@@ -299,6 +302,7 @@ def cmd_gui(args: argparse.Namespace, params: Params) -> int:
         screenshot=getattr(args, "screenshot", None),
         params=params,
         profile=getattr(args, "profile", None),
+        operator=getattr(args, "operator", False),  # issue 18
     )
 
 
