@@ -48,7 +48,15 @@ from .access import AccessSettings, hash_pin, pin_matches
 from .mapview import QtMapView
 from .models import IDLE, LATCHED, RUNNING, Preview, SessionModel, Telemetry
 from .operator import OperatorInputFilter, QtOperatorScreen
-from .panels import QtParamsPanel, QtPlacesPanel, QtSourcesPanel, QtTargetPanel, fix_label_size
+from .panels import (
+    QtAccessPanel,
+    QtParamsPanel,
+    QtPlacesPanel,
+    QtSourcesPanel,
+    QtTargetPanel,
+    fix_label_size,
+    name_unnamed_controls,
+)
 from .plots import QtPlots
 from .settings import AppSettings, config_dir
 from .workers import ExecutionWorker, PreviewWorker, warm_up
@@ -250,6 +258,10 @@ class MainWindow(QMainWindow):
         sv.addWidget(self.sources)
         sv.addWidget(self.target_panel)
         sv.addWidget(self.places_panel)
+        self.access_panel = QtAccessPanel(self.operator.access)
+        self.access_panel.changed.connect(self.operator.apply_access)
+        self.access_panel.lockRequested.connect(lambda: self.set_operator_mode(True))
+        sv.addWidget(self.access_panel)
         sv.addWidget(self.params_panel, 1)
         sv.addWidget(self.params_panel.error_label)
         dock = self.setup_dock = QDockWidget("Setup")
@@ -261,6 +273,7 @@ class MainWindow(QMainWindow):
         scroll.setFrameShape(QScrollArea.Shape.NoFrame)
         scroll.setWidget(side)
         scroll.setMinimumWidth(side.sizeHint().width() + 16)
+        scroll.setAccessibleName("Setup")
         dock.setWidget(scroll)
         dock.setFeatures(QDockWidget.DockWidgetFeature.DockWidgetMovable | QDockWidget.DockWidgetFeature.DockWidgetFloatable)
         self.addDockWidget(Qt.DockWidgetArea.LeftDockWidgetArea, dock)
@@ -286,6 +299,7 @@ class MainWindow(QMainWindow):
         self.frame_timer.timeout.connect(self._pull_frame)
         self._on_gate(*model.execute_allowed())
         self._on_execution(model.state, "")
+        self._name_controls()
         # What exists now (modules, Qt wrappers, the window) lives as long as the window: keep it out of the
         # cyclic collector's full passes. Each full pass otherwise walks ~100,000 objects on the GUI thread
         # at a random moment of a run: 37 ms measured, over 100 ms on a loaded machine. Garbage that
@@ -295,6 +309,37 @@ class MainWindow(QMainWindow):
         warm_up()  # the child processes' fork server, in the background (once per process)
 
     # --- construction helpers -----------------------------------------------------------------
+    def _name_controls(self) -> None:
+        """Accessible names and descriptions (what a screen reader says) for the caregiver's controls; the
+        generated ones (parameter fields) are named where they are made, the rest from their form labels."""
+        for w, name, desc in (
+            (self.preview_btn, "Preview", "Simulate the run to the target; Execute needs a good preview"),
+            (self.cancel_btn, "Cancel preview", "Stop the preview being computed"),
+            (self.progress, "Preview progress", "How far the preview has come, in percent"),
+            (self.slider, "Scrub the preview", "Moves the chair through the previewed run, in time"),
+            (self.execute_btn, "Execute", "Run the previewed path; enabled only by a good preview of this target"),
+            (self.stop_btn, "Stop", "Stop the chair now (Space, Esc)"),
+            (self.rearm_btn, "Re-arm", "Allow motion again after a Stop or a fault"),
+            (self.map, "Map", "The world from above; a click sets the target"),
+            (self.map.viewport(), "Map", "The world from above; a click sets the target"),
+            (self.plots, "Plots", "Wheel speeds and the zone's intrusion over time"),
+            (self.sources.scenario, "World", "The scenario to preview and execute in"),
+            (self.sources.sensor, "Sensor", "Where the depth frames come from"),
+            (self.sources.drive, "Drive", "What the wheel commands go to"),
+            (self.sources.replay_path, "Recording path", "The recording a replay reads"),
+            (self.sources.port, "Serial port", "The drive link's serial port"),
+        ):
+            w.setAccessibleName(name)
+            w.setAccessibleDescription(desc)
+        for w in self.plots.findChildren(QWidget):
+            if w.focusPolicy() != Qt.FocusPolicy.NoFocus and not w.accessibleName():
+                w.setAccessibleName("Plots")
+        for w in self.operator.findChildren(QWidget):  # the operator's own map (a view, no input)
+            if isinstance(w.parentWidget(), QtMapView) and not w.accessibleName():
+                w.setAccessibleName("Map of the way")
+        name_unnamed_controls(self)
+
+
     def _build_controls(self) -> QHBoxLayout:
         row = QHBoxLayout()
         self.preview_btn = QPushButton("Preview")
@@ -744,6 +789,8 @@ class MainWindow(QMainWindow):
         self.sources.set_specs(s.sensor, s.drive)
         self.lock_pin = s.lock_pin
         self.operator.apply_access(s.access)
+        self.access_panel.show_access(s.access)
+        self.access_panel.access = s.access
         if s.locked:
             self.set_operator_mode(True)
         if s.warning:

@@ -36,6 +36,7 @@ from PySide6.QtWidgets import (
 from wcnav_core.config import SECTIONS, ConfigError, Params, field_info
 from wcnav_core.places import Place, PlacesError
 
+from .access import MODES, AccessSettings
 from .models import SessionModel
 
 SECTION_TITLES = {
@@ -137,6 +138,9 @@ class QtParamField(QWidget):
             self.editor.editingFinished.connect(self._on_edited)
         self.editor.setObjectName(f"{section}.{key}")
         self.editor.setToolTip(tooltip_for(section, key))
+        unit = self.info.get("unit") or ""
+        self.editor.setAccessibleName(f"{SECTION_TITLES.get(section, section)} {key}" + (f" in {unit}" if unit else ""))
+        self.editor.setAccessibleDescription(tooltip_for(section, key))
         lay.addWidget(self.editor, 1)
         unit = self.info.get("unit") or ""
         self.unit_label = QLabel(unit)
@@ -185,6 +189,8 @@ class QtParamsPanel(QTabWidget):
         super().__init__(parent)
         self.model = model
         self.fields: dict[str, QtParamField] = {}
+        self.setAccessibleName("Parameters")
+        self.setAccessibleDescription("Every parameter of the chair, the sensor and the navigation, by section")
         self.error_label = QLabel()
         self.error_label.setStyleSheet("color: #c22;")
         self.error_label.setWordWrap(True)
@@ -202,6 +208,7 @@ class QtParamsPanel(QTabWidget):
             scroll = QScrollArea()
             scroll.setWidgetResizable(True)
             scroll.setWidget(page)
+            scroll.setAccessibleName(f"{SECTION_TITLES.get(name, name)} parameters")
             self.addTab(scroll, SECTION_TITLES.get(name, name))
         model.paramsChanged.connect(self._on_params_changed)
         self._on_params_changed(model.params)
@@ -251,6 +258,8 @@ class QtTargetPanel(QGroupBox):
         s.setSuffix(" m")
         s.setKeyboardTracking(False)
         s.setToolTip(f"Target {axis} in the world frame [m] (odometry frame for live sensors: x forward, y left)")
+        s.setAccessibleName(f"Target {axis} in metres")
+        s.setAccessibleDescription(s.toolTip())
         s.valueChanged.connect(lambda _v: self.model.set_target(self.x.value(), self.y.value()))
         return s
 
@@ -358,6 +367,108 @@ class QtPlacesPanel(QGroupBox):
         self.frame_label.setText(f"Coordinates: {frame}" if frame else "Coordinates: the world's frame")
 
 
+class QtAccessPanel(QGroupBox):
+    """How the operator reaches the operator screen: the switch mode, the scan interval, the keys, the dwell
+    click, the Resume hold, the spoken confirmations. A refused value turns its field red and says why; the
+    last valid settings stay in force."""
+
+    changed = Signal(object)  # AccessSettings
+    lockRequested = Signal()
+
+    def __init__(self, access: AccessSettings, parent: QWidget | None = None) -> None:
+        super().__init__("Operator access", parent)
+        self.access = access
+        form = QFormLayout(self)
+        self.mode = QComboBox()
+        self.mode.setObjectName("access.mode")
+        self.mode.addItems(list(MODES))
+        self.interval = self._seconds("access.scan_interval_s", 0.3, 10.0)
+        self.dwell = self._seconds("access.dwell_s", 0.0, 5.0)
+        self.dwell.setSpecialValueText("off")
+        self.hold = self._seconds("access.resume_hold_s", 1.0, 5.0)
+        self.select_keys = QLineEdit()
+        self.select_keys.setObjectName("access.select_keys")
+        self.next_keys = QLineEdit()
+        self.next_keys.setObjectName("access.next_keys")
+        self.speak = QCheckBox("Spoken confirmations")
+        self.speak.setObjectName("access.speak")
+        self.error = QLabel()
+        self.error.setStyleSheet("color: #c22;")
+        self.error.setWordWrap(True)
+        self.lock_btn = QPushButton("Lock: operator screen")
+        self.lock_btn.setObjectName("lock")
+        self.lock_btn.setToolTip("Switch to the operator's screen and hide these settings (Ctrl+Alt+U unlocks)")
+        rows = ((self.mode, "Switch mode", "single-switch: automatic scanning; two-switch: next and select; "
+                 "keyboard: arrows, Tab and Enter; mouse: click, or rest the pointer (dwell)"),
+                (self.interval, "Scan interval", "How long the highlight rests on each tile [s]"),
+                (self.select_keys, "Select keys", "The keys a switch press sends, comma-separated (Space, Return, F1)"),
+                (self.next_keys, "Next keys", "Two switches or keyboard: the keys that move the highlight"),
+                (self.dwell, "Dwell click", "A pointer resting this long on a tile clicks it [s]; off: no dwell"),
+                (self.hold, "Resume hold", "How long the switch is held on Resume after a stop [s]"))
+        for w, label, tip in rows:
+            w.setToolTip(tip)
+            w.setAccessibleName(label)
+            w.setAccessibleDescription(tip)
+            form.addRow(label, w)
+        self.speak.setAccessibleName("Spoken confirmations")
+        self.speak.setAccessibleDescription("Say 'Preview ready', 'Going' and 'Stopped' where a speech engine exists")
+        self.lock_btn.setAccessibleName("Lock: operator screen")
+        self.lock_btn.setAccessibleDescription(self.lock_btn.toolTip())
+        form.addRow("", self.speak)
+        form.addRow(self.error)
+        form.addRow(self.lock_btn)
+        self.show_access(access)
+        self.mode.currentTextChanged.connect(lambda _t: self._commit())
+        for spin in (self.interval, self.dwell, self.hold):
+            spin.valueChanged.connect(lambda _v: self._commit())
+        for edit in (self.select_keys, self.next_keys):
+            edit.editingFinished.connect(self._commit)
+        self.speak.toggled.connect(lambda _on: self._commit())
+        self.lock_btn.clicked.connect(self.lockRequested.emit)
+
+    @staticmethod
+    def _seconds(name: str, lo: float, hi: float) -> QDoubleSpinBox:
+        s = QDoubleSpinBox()
+        s.setObjectName(name)
+        s.setRange(lo, hi)
+        s.setDecimals(1)
+        s.setSingleStep(0.1)
+        s.setSuffix(" s")
+        s.setKeyboardTracking(False)
+        return s
+
+    def show_access(self, access: AccessSettings) -> None:
+        widgets = (self.mode, self.interval, self.dwell, self.hold, self.select_keys, self.next_keys, self.speak)
+        for w in widgets:
+            w.blockSignals(True)
+        try:
+            self.mode.setCurrentText(access.mode)
+            self.interval.setValue(access.scan_interval_s)
+            self.dwell.setValue(access.dwell_s)
+            self.hold.setValue(access.resume_hold_s)
+            self.select_keys.setText(access.select_keys)
+            self.next_keys.setText(access.next_keys)
+            self.speak.setChecked(access.speak)
+        finally:
+            for w in widgets:
+                w.blockSignals(False)
+
+    def _commit(self) -> None:
+        dwell = self.dwell.value()
+        try:
+            access = AccessSettings(mode=self.mode.currentText(), scan_interval_s=self.interval.value(),
+                                    select_keys=self.select_keys.text(), next_keys=self.next_keys.text(),
+                                    dwell_s=0.0 if dwell < 0.5 else dwell, resume_hold_s=self.hold.value(),
+                                    speak=self.speak.isChecked())
+        except ValueError as e:
+            self.error.setText(f"Refused: {e}")
+            return
+        self.error.setText("")
+        if access != self.access:
+            self.access = access
+            self.changed.emit(access)
+
+
 class QtSourcesPanel(QGroupBox):
     """World (scenario), sensor source and drive link (with the serial port list)."""
 
@@ -383,6 +494,7 @@ class QtSourcesPanel(QGroupBox):
         row.addWidget(self.scenario, 1)
         open_btn = QPushButton("Open…")
         open_btn.setToolTip("Load a scenario file (TOML)")
+        open_btn.setAccessibleName("Open scenario file")
         open_btn.clicked.connect(self.openScenarioRequested.emit)
         row.addWidget(open_btn)
         form.addRow("World", row)
@@ -407,6 +519,7 @@ class QtSourcesPanel(QGroupBox):
         prow.addWidget(self.port, 1)
         refresh = QPushButton("↻")
         refresh.setToolTip("Refresh the list of serial ports")
+        refresh.setAccessibleName("Refresh serial ports")
         refresh.clicked.connect(self.refresh_ports)
         prow.addWidget(refresh)
         form.addRow("Port", prow)
@@ -494,3 +607,53 @@ def fix_label_size(label: QLabel, widest: str) -> None:
     label.setText(widest)
     label.setFixedSize(label.sizeHint())
     label.setText(text)
+
+
+def name_unnamed_controls(root: QWidget) -> list[QWidget]:
+    """Give every control under ``root`` that has no accessible name one: its button text, the label of its
+    form row, its tooltip's first line, or its object name, in that order. Returns the controls still without
+    one (none, unless a control has none of these)."""
+    from PySide6.QtWidgets import QAbstractButton, QTabBar
+
+    labels: dict[QWidget, str] = {}
+    for form in root.findChildren(QFormLayout):
+        for row in range(form.rowCount()):
+            label = form.itemAt(row, QFormLayout.ItemRole.LabelRole)
+            field = form.itemAt(row, QFormLayout.ItemRole.FieldRole)
+            text = label.widget().text() if label is not None and isinstance(label.widget(), QLabel) else ""
+            if not text or field is None:
+                continue
+            if field.widget() is not None:
+                labels[field.widget()] = text
+            elif field.layout() is not None:
+                for i in range(field.layout().count()):
+                    w = field.layout().itemAt(i).widget()
+                    if w is not None:
+                        labels.setdefault(w, text)
+    unnamed = []
+    for w in [root, *root.findChildren(QWidget)]:
+        if w.focusPolicy() == Qt.FocusPolicy.NoFocus or w.accessibleName().strip():
+            continue
+        name = ""
+        if isinstance(w, QAbstractButton):
+            name = w.text().replace("&", "").strip()
+        if not name:
+            name = labels.get(w, "")
+            if not name:  # a form row's field is often a widget holding the editor
+                p = w.parentWidget()
+                while p is not None and p is not root and not name:
+                    name = labels.get(p, "")
+                    p = p.parentWidget()
+        if not name and isinstance(w, QTabBar):
+            name = "Sections: " + ", ".join(w.tabText(i) for i in range(w.count()))
+        if not name:
+            name = w.toolTip().splitlines()[0] if w.toolTip() else ""
+        if not name:
+            name = w.objectName().replace("_", " ")
+        if name:
+            w.setAccessibleName(name)
+            if not w.accessibleDescription() and w.toolTip():
+                w.setAccessibleDescription(w.toolTip())
+        else:
+            unnamed.append(w)
+    return unnamed

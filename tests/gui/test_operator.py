@@ -253,3 +253,14 @@ def test_speech_is_off_by_default_and_silent_without_an_engine(qtbot, world_file
     qtbot.mouseClick(w.operator.stop_btn, Qt.MouseButton.LeftButton)
     assert sp.spoken[-1] == "Stopped"
     assert sp.available or sp.unavailable
+
+
+def test_every_control_of_the_caregivers_window_has_an_accessible_name(window) -> None:
+    from PySide6.QtWidgets import QWidget
+
+    controls = [w for w in window.findChildren(QWidget) if w.focusPolicy() != Qt.FocusPolicy.NoFocus]
+    assert len(controls) > 60  # every parameter field, the panels, the run controls
+    missing = [f"{type(x).__name__} {x.objectName()!r}" for x in controls if not x.accessibleName().strip()]
+    assert not missing, missing
+    assert window.params_panel.fields["wheelchair.width"].editor.accessibleName() == "Wheelchair width in m"
+    assert window.execute_btn.accessibleDescription()

@@ -58,3 +58,21 @@ def test_the_command_line(tmp_path: Path, world_file: Path) -> None:
                              env=env, capture_output=True, text=True, timeout=120)
     assert missing.returncode == 2
     assert "no-such-world" in missing.stderr and "Traceback" not in missing.stderr
+
+
+def test_the_operator_screen_renders_offscreen(tmp_path: Path, world_file: Path) -> None:
+    from wcnav_core.places import Place, save_places
+
+    cfg = tmp_path / "cfg"
+    save_places([Place("Kitchen", 2.0, 0.0), Place("Door", -1.0, 1.0)], cfg / "places.toml")
+    env = dict(os.environ, QT_QPA_PLATFORM="offscreen", WCNAV_CONFIG_DIR=str(cfg))
+    out = tmp_path / "operator.png"
+    r = subprocess.run([sys.executable, "-m", "wcnav_core.cli", "gui", str(world_file), "--operator", "--preview",
+                        "--screenshot", str(out)], env=env, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    px = _rgb(out)
+    assert px.shape[:2] == (800, 1280)
+    assert _has_colour(px, (0.75, 0.0, 0.0, 1.0), tol=20) > 20_000  # the STOP along the edge
+    assert _has_colour(px, (0.0, 0.42, 0.12, 1.0), tol=20) > 5_000  # Go, enabled by the preview
+    assert _has_colour(px, MODE_COLORS["FLC"]) > 50  # the previewed path on the operator's map
+    assert (px.mean(axis=2) < 30).mean() > 0.3  # high contrast: a black screen
