@@ -125,7 +125,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--sensor", required=True, help="sim[:SCENARIO] | freenect | replay:PATH")
     p.add_argument("--drive", required=True, help="sim | bridge:PORT | whill:PORT")
-    p.add_argument("--target", required=True, metavar="X,Y", help="target [m]")
+    p.add_argument("--target", required=True, metavar="X,Y|PLACE",
+                   help="target [m], or the name of a place (from --places, else the places beside the profile)")
     p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds")
     p.add_argument("--record", metavar="FILE.mcap", help="record the session (MCAP, opens in Foxglove)")
     p.add_argument(
@@ -133,6 +134,13 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="allow a real drive with a sensor that does not see the room (the chair is on blocks)",
     )
+    # issue 18: live runs in a floor plan's frame
+    p.add_argument("--floor-plan", metavar="MAP.yaml",
+                   help="a floor plan (ROS map_server YAML + PGM): the planner starts from it; the target, the "
+                   "places and --start are in its frame")
+    p.add_argument("--start", metavar="X,Y,HEADING_DEG",
+                   help="the chair's pose at the start, in the floor plan's frame [m, m, deg]")
+    p.add_argument("--places", metavar="FILE", help="the places file for --target PLACE (TOML, version = 1)")
     _add_common(p)
 
     p = sub.add_parser(
@@ -255,7 +263,21 @@ def cmd_perceive(args: argparse.Namespace, params: Params) -> int:
 def cmd_run(args: argparse.Namespace, params: Params) -> int:
     from .live import run_main
 
-    target = parse_target(args.target)
+    # issue 18: a place's name or X,Y; a start pose and a floor plan (all checked before anything moves)
+    from .mapframe import check_start, parse_start, parse_xy, resolve_target
+
+    if parse_xy(args.target) is None and any(c.isdigit() for c in args.target) and "," in args.target:
+        target = parse_target(args.target)  # meant as X,Y: say what is wrong with the numbers
+    else:
+        target, _place = resolve_target(args.target, args.places, getattr(args, "profile", None))
+    start = parse_start(args.start) if args.start else None
+    plan = None
+    if args.floor_plan:
+        from .planner import load_floor_plan
+
+        plan = load_floor_plan(args.floor_plan)
+        if start is not None:
+            check_start(plan, start, params.wheelchair)
     if args.duration is not None and not args.duration > 0:
         raise UsageError("--duration: must be a positive number of seconds")
     return run_main(
@@ -266,6 +288,8 @@ def cmd_run(args: argparse.Namespace, params: Params) -> int:
         record=args.record,
         bench_test=args.bench_test,
         params=params,
+        floor_plan=plan,
+        start=start,
     )
 
 

@@ -576,12 +576,12 @@ class LiveLoop:
 
 
 # ----- wcnav run -------------------------------------------------------------------------
-def _default_step_fn(params: Params) -> StepFn:
+def _default_step_fn(params: Params, floor_plan: Any = None) -> StepFn:
     # the same controller as the preview: the route planner over the reactive FLC + DVZ, so a
     # target with no way to it ends as "no route to the target" (exit 4) instead of wandering
     from .planner import PlanningNavigator
 
-    return PlanningNavigator(params).step
+    return PlanningNavigator(params, floor_plan=floor_plan).step
 
 
 def _default_observe_fn(params: Params) -> ObserveFn:
@@ -594,9 +594,11 @@ def _default_observe_fn(params: Params) -> ObserveFn:
 def run_main(*, sensor: str, drive: str, target: tuple[float, float], params: Params, duration: float | None = None,
              record: str | None = None, bench_test: bool = False, stderr: TextIO | None = None,
              step_fn: StepFn | None = None, observe_fn: ObserveFn | None = None,
-             install_signals: bool = True) -> int:
+             install_signals: bool = True, floor_plan: Any = None, start: Pose | None = None) -> int:
     """``wcnav run``: exit 0 reached or duration ended, 2 bad usage, 3 fault (reason on stderr),
-    4 stopped without reaching, 130 Ctrl-C, 143 SIGTERM - always after a stop command was sent."""
+    4 stopped without reaching, 130 Ctrl-C, 143 SIGTERM - always after a stop command was sent.
+    ``floor_plan`` (a planner FloorPlan) and ``start`` (the chair's pose in its frame) make a run in the
+    plan's frame: the planner starts from the plan, the target and the poses are in its frame."""
     err = stderr or sys.stderr
 
     def usage(msg: str) -> int:
@@ -645,7 +647,7 @@ def run_main(*, sensor: str, drive: str, target: tuple[float, float], params: Pa
         except SensorError as e:
             return fault(str(e)) if is_live_source(sensor) else usage(str(e))
         try:
-            step = step_fn or _default_step_fn(params)
+            step = step_fn or _default_step_fn(params, floor_plan)
             observe = observe_fn or _default_observe_fn(params)
         except ImportError as e:
             return fault(f"the navigator is not available ({e})")
@@ -656,7 +658,7 @@ def run_main(*, sensor: str, drive: str, target: tuple[float, float], params: Pa
                                     metadata={"sensor": sensor, "drive": drive, "target": f"{target[0]},{target[1]}"})
             except RecordingError as e:
                 return usage(str(e))
-        loop = LiveLoop(source, link, step, params, recorder, observe_fn=observe)
+        loop = LiveLoop(source, link, step, params, recorder, observe_fn=observe, origin=start)
         holder["loop"] = loop
         if install_signals and threading.current_thread() is threading.main_thread():
             def on_signal(signum: int, frame: object) -> None:
