@@ -224,7 +224,8 @@ class MainWindow(QMainWindow):
 
             self.operator_view = QtView3D(model)
             self.operator_view.follow_box.setChecked(True)
-            for w in (self.operator_view.top_btn, self.operator_view.follow_box, self.operator_view.fov_box):
+            for w in (self.operator_view.top_btn, self.operator_view.follow_box, self.operator_view.fov_box,
+                      self.operator_view.info):
                 w.hide()  # small controls have no place on the operator's screen
             op_view: QWidget = self.operator_view
         else:

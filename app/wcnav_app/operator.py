@@ -414,6 +414,9 @@ class QtOperatorScreen(QWidget):
         text, ok = plain_verdict(target_label(self.model), preview)
         self.verdict.setText(text)
         self.verdict.setStyleSheet("color: #7dff7d;" if ok else "color: #ff8080;")
+        if self.model.state == IDLE:
+            self.banner.setText(f"Ready for {target_label(self.model)}: choose Go." if ok else
+                                "Choose another place.")
         if ok:
             self.speaker.say(f"Preview ready: {target_label(self.model)}, {preview.result.time_s:.0f} seconds")
 
