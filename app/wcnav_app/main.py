@@ -26,24 +26,39 @@ from PySide6.QtWidgets import (
     QDockWidget,
     QFileDialog,
     QHBoxLayout,
+    QInputDialog,
     QLabel,
     QLineEdit,
     QMainWindow,
     QProgressBar,
     QPushButton,
+    QScrollArea,
+    QSizePolicy,
     QSlider,
     QSplitter,
+    QStackedWidget,
     QVBoxLayout,
     QWidget,
 )
 
 from wcnav_core.config import ConfigError, Params, load_profile, save_profile
+from wcnav_core.places import PlacesError, load_places, places_path_for, save_places
 
+from .access import AccessSettings, hash_pin, pin_matches
 from .mapview import QtMapView
 from .models import IDLE, LATCHED, RUNNING, Preview, SessionModel, Telemetry
-from .panels import QtParamsPanel, QtSourcesPanel, QtTargetPanel, fix_label_size
+from .operator import OperatorInputFilter, QtOperatorScreen
+from .panels import (
+    QtAccessPanel,
+    QtParamsPanel,
+    QtPlacesPanel,
+    QtSourcesPanel,
+    QtTargetPanel,
+    fix_label_size,
+    name_unnamed_controls,
+)
 from .plots import QtPlots
-from .settings import AppSettings
+from .settings import AppSettings, config_dir
 from .workers import ExecutionWorker, PreviewWorker, warm_up
 
 log = logging.getLogger(__name__)
@@ -123,6 +138,8 @@ class StopKeyFilter(QObject):
         # Key events reach a QWindow first and then the focused widget: act on the widget delivery only,
         # where we know whether the user is typing into a field.
         if event.type() == QEvent.Type.KeyPress and isinstance(event, QKeyEvent) and self._is_target(obj):
+            if self.window.operator_mode:  # the operator screen's own filter: every key stops while moving
+                return False
             key = event.key()
             if key in (Qt.Key.Key_Space, Qt.Key.Key_Escape):
                 running = self.window.model.state == RUNNING
@@ -153,7 +170,8 @@ def _is_text_entry(w: QObject | None) -> bool:
 
 class MainWindow(QMainWindow):
     def __init__(self, model: SessionModel, *, settings_dir: Path | None = None, with_3d: bool | None = None,
-                 scenarios: dict[str, str] | None = None, realtime: float = 1.0, seed: int = 0) -> None:
+                 scenarios: dict[str, str] | None = None, realtime: float = 1.0, seed: int = 0,
+                 access: AccessSettings | None = None) -> None:
         super().__init__()
         self.model = model
         self.settings_dir = settings_dir
@@ -164,6 +182,9 @@ class MainWindow(QMainWindow):
         self.exec_worker: ExecutionWorker | None = None
         self.persist = True  # save the settings on close (not for --screenshot runs)
         self._frames = 0
+        self.operator_mode = False
+        self.lock_pin = ""  # salt$sha256 of the caregiver's PIN ('' none)
+        self._pending_preview = False  # the operator chose another place while a preview ran
         self.setWindowTitle("wcnav — wheelchair navigation")
         self.setWindowIcon(app_icon())
         self.resize(QSize(1500, 950))
@@ -198,23 +219,66 @@ class MainWindow(QMainWindow):
         v.setContentsMargins(4, 4, 4, 4)
         v.addWidget(centre, 1)
         v.addLayout(self._build_controls())
-        self.setCentralWidget(holder)
+        # the operator's screen: another view over the same model, in the same window (the caregiver's lock
+        # switches to it); its own map or 3D view, since a widget has one parent
+        self.operator_view: Any = None
+        if with_3d:
+            from .view3d import QtView3D
+
+            self.operator_view = QtView3D(model)
+            self.operator_view.follow_box.setChecked(True)
+            for w in (self.operator_view.top_btn, self.operator_view.follow_box, self.operator_view.fov_box,
+                      self.operator_view.info):
+                w.hide()  # small controls have no place on the operator's screen
+            op_view: QWidget = self.operator_view
+        else:
+            op_view = QtMapView(model, clickable=False)
+            op_view.setObjectName("operator_map")
+            op_view.setAccessibleName("Map of the way")
+            op_view.setFocusPolicy(Qt.FocusPolicy.NoFocus)
+            op_view.viewport().setFocusPolicy(Qt.FocusPolicy.NoFocus)  # shows only: nothing to focus
+        self.operator = QtOperatorScreen(model, access, view=op_view)
+        self.operator.placeChosen.connect(self.operator_choose)
+        self.operator.goRequested.connect(self.execute)
+        self.operator.stopRequested.connect(self.stop)
+        self.operator.resumeRequested.connect(self.operator_resume)
+        self.operator.unlockRequested.connect(self.unlock)
+        # its large tiles must not make the caregiver's window larger (it has the whole screen when shown)
+        self.operator.setSizePolicy(QSizePolicy.Policy.Ignored, QSizePolicy.Policy.Ignored)
+        self.stack = QStackedWidget()
+        self.stack.addWidget(holder)
+        self.stack.addWidget(self.operator)
+        self.setCentralWidget(self.stack)
 
         # --- left dock: world, target, parameters ---
         self.sources = QtSourcesPanel(model, scenarios if scenarios is not None else builtin_scenarios())
         self.sources.scenarioRequested.connect(self.load_scenario)
         self.sources.openScenarioRequested.connect(self._open_scenario_dialog)
         self.target_panel = QtTargetPanel(model)
+        self.places_panel = QtPlacesPanel(model)
         self.params_panel = QtParamsPanel(model)
         side = QWidget()
         sv = QVBoxLayout(side)
         sv.addWidget(self.sources)
         sv.addWidget(self.target_panel)
+        sv.addWidget(self.places_panel)
+        self.access_panel = QtAccessPanel(self.operator.access)
+        self.access_panel.changed.connect(self.operator.apply_access)
+        self.access_panel.lockRequested.connect(lambda: self.set_operator_mode(True))
+        sv.addWidget(self.access_panel)
         sv.addWidget(self.params_panel, 1)
         sv.addWidget(self.params_panel.error_label)
-        dock = QDockWidget("Setup")
+        dock = self.setup_dock = QDockWidget("Setup")
         dock.setObjectName("setup_dock")
-        dock.setWidget(side)
+        # scrolled: the panels' heights add up to more than a small laptop screen, and the window must
+        # still fit on one
+        scroll = QScrollArea()
+        scroll.setWidgetResizable(True)
+        scroll.setFrameShape(QScrollArea.Shape.NoFrame)
+        scroll.setWidget(side)
+        scroll.setMinimumWidth(side.sizeHint().width() + 16)
+        scroll.setAccessibleName("Setup")
+        dock.setWidget(scroll)
         dock.setFeatures(QDockWidget.DockWidgetFeature.DockWidgetMovable | QDockWidget.DockWidgetFeature.DockWidgetFloatable)
         self.addDockWidget(Qt.DockWidgetArea.LeftDockWidgetArea, dock)
         self._build_menu()
@@ -227,13 +291,19 @@ class MainWindow(QMainWindow):
         model.message.connect(lambda text: self.statusBar().showMessage(text, 10_000))
         model.telemetryChanged.connect(self._on_telemetry)
         model.sourcesChanged.connect(self._on_sources)
+        model.placesChanged.connect(self._save_places)
+        self._loading_places = False
+        self._unreadable_places: Path | None = None
         self.key_filter = StopKeyFilter(self)
         QApplication.instance().installEventFilter(self.key_filter)  # type: ignore[union-attr]
+        self.operator_filter = OperatorInputFilter(self.operator)
+        QApplication.instance().installEventFilter(self.operator_filter)  # type: ignore[union-attr]
         self.frame_timer = QTimer(self)
         self.frame_timer.setInterval(int(1000 / GUI_HZ))
         self.frame_timer.timeout.connect(self._pull_frame)
         self._on_gate(*model.execute_allowed())
         self._on_execution(model.state, "")
+        self._name_controls()
         # What exists now (modules, Qt wrappers, the window) lives as long as the window: keep it out of the
         # cyclic collector's full passes. Each full pass otherwise walks ~100,000 objects on the GUI thread
         # at a random moment of a run: 37 ms measured, over 100 ms on a loaded machine. Garbage that
@@ -243,6 +313,37 @@ class MainWindow(QMainWindow):
         warm_up()  # the child processes' fork server, in the background (once per process)
 
     # --- construction helpers -----------------------------------------------------------------
+    def _name_controls(self) -> None:
+        """Accessible names and descriptions (what a screen reader says) for the caregiver's controls; the
+        generated ones (parameter fields) are named where they are made, the rest from their form labels."""
+        for w, name, desc in (
+            (self.preview_btn, "Preview", "Simulate the run to the target; Execute needs a good preview"),
+            (self.cancel_btn, "Cancel preview", "Stop the preview being computed"),
+            (self.progress, "Preview progress", "How far the preview has come, in percent"),
+            (self.slider, "Scrub the preview", "Moves the chair through the previewed run, in time"),
+            (self.execute_btn, "Execute", "Run the previewed path; enabled only by a good preview of this target"),
+            (self.stop_btn, "Stop", "Stop the chair now (Space, Esc)"),
+            (self.rearm_btn, "Re-arm", "Allow motion again after a Stop or a fault"),
+            (self.map, "Map", "The world from above; a click sets the target"),
+            (self.map.viewport(), "Map", "The world from above; a click sets the target"),
+            (self.plots, "Plots", "Wheel speeds and the zone's intrusion over time"),
+            (self.sources.scenario, "World", "The scenario to preview and execute in"),
+            (self.sources.sensor, "Sensor", "Where the depth frames come from"),
+            (self.sources.drive, "Drive", "What the wheel commands go to"),
+            (self.sources.replay_path, "Recording path", "The recording a replay reads"),
+            (self.sources.port, "Serial port", "The drive link's serial port"),
+        ):
+            w.setAccessibleName(name)
+            w.setAccessibleDescription(desc)
+        for w in self.plots.findChildren(QWidget):
+            if w.focusPolicy() != Qt.FocusPolicy.NoFocus and not w.accessibleName():
+                w.setAccessibleName("Plots")
+        for w in self.operator.findChildren(QWidget):  # the operator's own map (a view, no input)
+            if isinstance(w.parentWidget(), QtMapView) and not w.accessibleName():
+                w.setAccessibleName("Map of the way")
+        name_unnamed_controls(self)
+
+
     def _build_controls(self) -> QHBoxLayout:
         row = QHBoxLayout()
         self.preview_btn = QPushButton("Preview")
@@ -306,8 +407,18 @@ class MainWindow(QMainWindow):
         m.addAction(a)
         m.addSeparator()
         a = QAction("&Quit", self)
+        self._quit_action = a
         a.setShortcut(QKeySequence.StandardKey.Quit)
         a.triggered.connect(self.close)
+        m.addAction(a)
+        m = self.menuBar().addMenu("&Operator")
+        a = self.lock_action = QAction("&Lock: operator screen", self)
+        a.setShortcut(QKeySequence("Ctrl+L"))
+        a.setToolTip("Switch to the operator's screen and hide the settings (Ctrl+Alt+U unlocks)")
+        a.triggered.connect(lambda: self.set_operator_mode(True))
+        m.addAction(a)
+        a = QAction("Set lock &PIN…", self)
+        a.triggered.connect(self._set_pin_dialog)
         m.addAction(a)
 
     def _build_status_bar(self) -> None:
@@ -324,6 +435,67 @@ class MainWindow(QMainWindow):
         # label only, instead of relaying out the status bar 15 times a second
         fix_label_size(self.rate_label, "Sensor: 88.8 Hz")
         fix_label_size(self.latency_label, "Loop: 888.8 ms")
+
+    # --- the two modes ---------------------------------------------------------------------------
+    def set_operator_mode(self, on: bool, *, fullscreen: bool = True) -> None:
+        """The operator's screen (the caregiver's lock: the editing panels, menus and status bar hidden), or
+        the caregiver's window. The lock guards the settings, never the way back to moving."""
+        self.operator_mode = on
+        self.stack.setCurrentWidget(self.operator if on else self.stack.widget(0))
+        self.setup_dock.setVisible(not on)
+        self.menuBar().setVisible(not on)
+        self.statusBar().setVisible(not on)
+        if on and fullscreen:
+            self.showFullScreen()
+        elif not on and self.isFullScreen():
+            self.showNormal()
+        if on:
+            self.operator.setFocus()
+
+    def unlock(self, pin: str | None = None) -> bool:
+        """Back to the caregiver's window: asks for the PIN when one is set (never while the chair moves)."""
+        if not self.operator_mode or self.model.state == RUNNING:
+            return False
+        if self.lock_pin:
+            if pin is None:
+                pin, ok = QInputDialog.getText(self, "Caregiver", "PIN:", QLineEdit.EchoMode.Password)
+                if not ok:
+                    return False
+            if not pin_matches(pin, self.lock_pin):
+                self.model.message.emit("Wrong PIN: still locked")
+                return False
+        self.set_operator_mode(False)
+        return True
+
+    def set_pin(self, pin: str) -> None:
+        self.lock_pin = hash_pin(pin) if pin else ""
+        self.model.message.emit("Lock PIN set" if pin else "Lock PIN removed: Ctrl+Alt+U unlocks without a PIN")
+
+    def _set_pin_dialog(self) -> None:
+        pin, ok = QInputDialog.getText(self, "Lock PIN", "PIN for leaving the operator screen (empty: none):",
+                                       QLineEdit.EchoMode.Password)
+        if ok:
+            self.set_pin(pin.strip())
+
+    def operator_choose(self, place: Any) -> None:
+        """A place tile: it becomes the target and its preview starts at once (after the running one stops)."""
+        if self.model.state != IDLE:
+            return
+        self.model.choose_place(place)
+        if self.preview_worker is not None:
+            self._pending_preview = True
+            self.cancel_preview()
+        else:
+            self.start_preview()
+
+    def operator_resume(self) -> None:
+        """The operator's deliberate re-arm (the held Resume): allowed again, after a new preview."""
+        if self.exec_worker is not None:
+            self.model.message.emit("The chair is still stopping; hold Resume again in a moment")
+            return
+        if self.model.rearm():
+            self.model.set_preview(None)  # Go needs a preview made now, from here
+            self.start_preview()
 
     # --- world and profiles ---------------------------------------------------------------------
     def load_scenario(self, source: str) -> bool:
@@ -352,6 +524,7 @@ class MainWindow(QMainWindow):
         self.model.profile_path = path
         self.model.set_params(params)
         self.model.message.emit(f"Profile loaded: {path}")
+        self.load_places()  # the user's places live beside the profile
         return True
 
     def save_profile(self, path: str) -> bool:
@@ -362,7 +535,48 @@ class MainWindow(QMainWindow):
             return False
         self.model.profile_path = path
         self.model.message.emit(f"Profile saved: {path}")
+        self._save_places()  # the places go with the profile
         return True
+
+    # --- places -------------------------------------------------------------------------------
+    def places_path(self) -> Path:
+        return places_path_for(self.model.profile_path or None, self.settings_dir or config_dir())
+
+    def load_places(self) -> bool:
+        """The places of the current profile (none when it has no places file yet). A bad file is a warning
+        and no places; it is kept, and moved aside to ``.bad`` only when the caregiver saves new places."""
+        path = self.places_path()
+        self._unreadable_places = None
+        try:
+            places, frame = load_places(path) if path.exists() else ([], "")
+            err = ""
+        except PlacesError as e:
+            places, frame, err = [], "", f"Places not loaded: {e}"
+            self._unreadable_places = path
+        self._loading_places = True
+        try:
+            self.model.set_places(places, frame)
+        finally:
+            self._loading_places = False
+        if err:
+            self._error(err)
+            return False
+        return True
+
+    def _save_places(self, _places: object = None) -> None:
+        if self._loading_places or not self.persist:
+            return
+        path = self.places_path()
+        try:
+            if self._unreadable_places == path and path.exists():
+                path.replace(path.with_name(path.name + ".bad"))
+                self.model.message.emit(f"The unreadable places file was kept as {path.name}.bad")
+            self._unreadable_places = None
+            save_places(self.model.places, path, self.model.places_frame)
+        except OSError as e:
+            self._error(f"Places not saved: {path}: {e.strerror}")
+        except PlacesError as e:
+            self._error(f"Places not saved: {e}")
 
     def _load_profile_dialog(self) -> None:
         path, _ = QFileDialog.getOpenFileName(self, "Load profile", "", "Profiles (*.toml)")
@@ -426,6 +640,10 @@ class MainWindow(QMainWindow):
         self.preview_worker = None
         if w is not None:
             w.deleteLater()
+        if self._pending_preview:  # the operator chose another place meanwhile: preview that one now
+            self._pending_preview = False
+            if self.start_preview() is not None:
+                return
         self.preview_btn.setEnabled(self.model.state != RUNNING)
         self.cancel_btn.setEnabled(False)
         if self.model.preview is None:
@@ -508,8 +726,14 @@ class MainWindow(QMainWindow):
         if tel is not None:
             self.model.set_telemetry(tel)
         cloud = w.clouds.take()  # a CloudFrame: decimated and coloured by the child
-        if cloud is not None and self.view3d is not None:
-            self.view3d.set_cloud(cloud.points, cloud.colors)
+        if cloud is not None:
+            for view in self._views3d():
+                view.set_cloud(cloud.points, cloud.colors)
+
+    def _views3d(self) -> list[Any]:
+        """The shown 3D view (uploading a cloud to the hidden one would only cost time)."""
+        view = self.operator_view if self.operator_mode else self.view3d
+        return [view] if view is not None else []
 
     def _on_exec_ended(self, outcome: str, reason: str, fault: bool) -> None:
         self._pull_frame()
@@ -556,6 +780,7 @@ class MainWindow(QMainWindow):
 
     def _error(self, text: str) -> None:
         self.statusBar().showMessage(text, 15_000)
+        self.operator.show_note(text)
         self.verdict.setText(f"<span style='color:#c62828'>{text}</span>")
         log.warning(text)
 
@@ -566,6 +791,12 @@ class MainWindow(QMainWindow):
         if not s.window_state.isEmpty():
             self.restoreState(s.window_state)
         self.sources.set_specs(s.sensor, s.drive)
+        self.lock_pin = s.lock_pin
+        self.operator.apply_access(s.access)
+        self.access_panel.show_access(s.access)
+        self.access_panel.access = s.access
+        if s.locked:
+            self.set_operator_mode(True)
         if s.warning:
             self.model.message.emit(s.warning)
 
@@ -573,7 +804,8 @@ class MainWindow(QMainWindow):
         return AppSettings(geometry=self.saveGeometry(), window_state=self.saveState(),
                            last_profile=self.model.profile_path, last_scenario=self.model.world_source,
                            sensor=self.model.sensor_spec.partition(":")[0] if self.model.sensor_spec.startswith("sim")
-                           else self.model.sensor_spec, drive=self.model.drive_spec)
+                           else self.model.sensor_spec, drive=self.model.drive_spec,
+                           access=self.operator.access, locked=self.operator_mode, lock_pin=self.lock_pin)
 
     def shutdown(self, timeout_ms: int = 3000) -> None:
         """Stop the chair and the workers (closing the window, or the end of ``--screenshot``)."""
@@ -595,8 +827,10 @@ class MainWindow(QMainWindow):
         app = QApplication.instance()
         if app is not None:
             app.removeEventFilter(self.key_filter)
-        if self.view3d is not None:
-            self.view3d.dispose()
+            app.removeEventFilter(self.operator_filter)
+        for view in (self.view3d, self.operator_view):
+            if view is not None:
+                view.dispose()
         gc.unfreeze()  # what this window held may now be collected
         event.accept()
 
@@ -614,9 +848,11 @@ def _wait_for(app: QApplication, predicate: Any, timeout_s: float) -> bool:
 
 
 def gui_main(scenario: str | None, preview: bool, screenshot: str | None, params: Params, *,
-             profile: str | None = None, execute_s: float | None = None, settings_dir: Path | None = None) -> int:
+             profile: str | None = None, execute_s: float | None = None, settings_dir: Path | None = None,
+             operator: bool = False) -> int:
     """Run the GUI (``wcnav gui``). With ``screenshot``, render the window (after the preview when
     ``preview``; after ``execute_s`` simulated-execution seconds when given) to that PNG and exit.
+    ``operator``: start on the operator's screen (full screen; a screenshot renders it at 1280x800).
     Returns the exit status (0 ok, 2 bad input)."""
     if screenshot and not screenshot.lower().endswith(".png"):
         print(f"wcnav gui: --screenshot {screenshot}: expected a .png file name", file=sys.stderr)
@@ -637,7 +873,8 @@ def gui_main(scenario: str | None, preview: bool, screenshot: str | None, params
     app.setWindowIcon(app_icon())
     settings = AppSettings.load(settings_dir)
     model = SessionModel(params)
-    window = MainWindow(model, settings_dir=settings_dir, realtime=8.0 if screenshot else 1.0)
+    window = MainWindow(model, settings_dir=settings_dir, realtime=8.0 if screenshot else 1.0,
+                        access=settings.access)
     window.persist = screenshot is None
     if screenshot is None:
         window.apply_settings(settings)
@@ -651,19 +888,27 @@ def gui_main(scenario: str | None, preview: bool, screenshot: str | None, params
             window.load_profile(settings.last_profile)
         else:
             window.model.message.emit(f"last profile {settings.last_profile} is gone; using the defaults")
+    if not window.model.profile_path:
+        window.load_places()
     source = scenario or settings.last_scenario or DEFAULT_SCENARIO
     if not window.load_scenario(source):
         if scenario:  # the user named it: a clear error
             print(f"wcnav gui: {window.statusBar().currentMessage()}", file=sys.stderr)
             return 2
         window.load_scenario(DEFAULT_SCENARIO)
+    if operator:
+        window.set_operator_mode(True, fullscreen=screenshot is None)
+        if screenshot:
+            window.resize(1280, 800)
+            if preview and window.model.places:  # the documentation's screen: the first place chosen
+                window.model.choose_place(window.model.places[0])
     window.show()
     if preview or execute_s:
         w = window.start_preview()
         if w is not None:
             _wait_for(app, lambda: window.preview_worker is None, 300.0)
     if execute_s and (worker := window.execute()) is not None:
-        if window.view3d is not None:
+        if window.view3d is not None and not window.operator_mode:
             window.view3d.follow_box.setChecked(True)
         _wait_for(app, lambda: window.model.telemetry.t >= execute_s or window.exec_worker is None, 300.0)
         worker.hold_simulation()
@@ -671,15 +916,27 @@ def gui_main(scenario: str | None, preview: bool, screenshot: str | None, params
         window._pull_frame()
     if screenshot:
         _wait_for(app, lambda: False, 0.3)  # let layouts and GL settle
-        if window.view3d is not None:
+        views = window._views3d()
+        if views:
             from .view3d import grab_with_3d
 
-            ok = grab_with_3d(window, [window.view3d]).save(screenshot)
+            ok = grab_with_3d(window, views).save(screenshot)
         else:
             ok = window.grab().save(screenshot)
         window.close()
+        _dispose(app, window)
         if not ok:
             print(f"wcnav gui: cannot write {screenshot}", file=sys.stderr)
             return 2
         return 0
-    return app.exec()
+    status = app.exec()
+    _dispose(app, window)
+    return status
+
+
+def _dispose(app: QApplication, window: MainWindow) -> None:
+    """Delete the window's widgets now, while Python's modules still exist. Signal connections to its
+    methods keep it alive otherwise, until the interpreter's shutdown, when pyqtgraph's Python overrides
+    run on half-torn-down modules during the scene's destruction (a segmentation fault, now and then)."""
+    window.deleteLater()
+    app.sendPostedEvents(None, QEvent.Type.DeferredDelete)
