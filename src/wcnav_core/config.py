@@ -324,6 +324,8 @@ class SupervisorParams(_Section):
     check_horizon_s: float = param(0.5, "s", "How far ahead the swept-footprint check looks (at least; the gate's roll-out to a standstill may be longer)", lo=0.05, hi=5.0)
     # a walker's speed and heading change: the gate grows a track's predicted footprint by this much per second
     track_uncertainty: float = param(0.2, "m/s", "Growth of a moving track's predicted footprint with the time ahead", lo=0.0, hi=2.0)
+    # the Kinect sees 57°: a person passing beside the chair leaves the view while still beside it
+    track_coast_s: float = param(3.0, "s", "How long a walker that left the view is still predicted, walking on at its last velocity", lo=0.0, hi=30.0)
     # The heading selection (navigator.free_heading): the reactive FLC + DVZ alone drove head-on into
     # the paper's table/ball scene and wedged in a corner (stop "blocked" after 0.7 m), since the
     # FLC aims at the target through the obstacle and the DVZ only pushes away. The FLC now aims at

@@ -347,7 +347,8 @@ class Navigator:
         scene = GateScene(self._guard_points(pts, map_pts),
                           lambda v, w, dur: self.world.floor_known_along(pose, v, w, dur),
                           frame_age_s=t - self._frame_t, forward_allowed=not too_near,
-                          moving=self._movers(pts, lab, tracks))
+                          moving=self._movers(pts, lab, tracks)
+                          + tuple(MovingObstacle(ring, vel) for ring, vel in self.world.coasting_walkers(pose, t)))
         decision = self.gate.decide(candidates, scene, dt, "no free way: swept footprint blocked")
         chosen = decision.proposal
         if chosen is None or (mode != Mode.FLC and not (abs(decision.v) >= V_STOPPED or abs(decision.w) >= W_STOPPED)):

@@ -17,6 +17,7 @@ from .memory import ObstacleMemory, SeenArea, sensor_blind_cone, sensor_view
 from .types import Observation, Pose, Track
 
 _OUTLINE_STEP_M = 0.05  # spacing of the body's outline points checked against the known floor
+_WALKING_MS = 0.15  # [m/s] a track faster than this is walking (the gate predicts it)
 
 
 class WorldModel:
@@ -41,6 +42,8 @@ class WorldModel:
             np.column_stack([np.full_like(ys, xs[0]), ys]), np.column_stack([np.full_like(ys, xs[-1]), ys])])
         self._last_stamp = -math.inf
         self._tracks: tuple[Track, ...] = ()
+        # walkers that left the view: track id -> (last seen [s], world x, y [m], world vx, vy [m/s], size [m])
+        self._coasting: dict[int, tuple[float, float, float, float, float, tuple[float, float, float]]] = {}
 
     # -- the one writer ---------------------------------------------------------------------------------
     def update(self, observation: Observation, pose: Pose, t: float) -> bool:
@@ -54,12 +57,30 @@ class WorldModel:
                 labels = observation.labels if (observation.labels is not None and observation.tracks) else None
                 self.memory.update(observation.points, pose, t, self.visible, labels)
                 self._tracks = observation.tracks if labels is not None else ()
+                self._note_walkers(pose, t)
         self.seen.update(pose, new_frame and not observation.blind)
         return new_frame
 
     def clear_tracks(self) -> None:
         """Forget the tracks (their labels refer to frames of a run that ended)."""
         self._tracks = ()
+        self._coasting.clear()
+
+    def _note_walkers(self, pose: Pose, t: float) -> None:
+        """Keep each moving track's last state in the world frame: a person who walks out of the 57° view
+        beside the chair is still there, walking on (the perception's tracker drops it within half a second)."""
+        c, s = math.cos(pose.heading), math.sin(pose.heading)
+        spv = self.params.supervisor
+        for tr in self._tracks:
+            vx, vy = tr.velocity[0], tr.velocity[1]
+            if math.hypot(vx, vy) <= _WALKING_MS:
+                self._coasting.pop(tr.track_id, None)
+                continue
+            cx, cy = tr.centroid[0], tr.centroid[1]
+            self._coasting[tr.track_id] = (t, pose.x + c * cx - s * cy, pose.y + s * cx + c * cy,
+                                           c * vx - s * vy, s * vx + c * vy, tr.size)
+        for tid in [k for k, v in self._coasting.items() if t - v[0] > spv.track_coast_s]:
+            del self._coasting[tid]
 
     # -- readers ------------------------------------------------------------------------------------------
     @property
@@ -71,6 +92,33 @@ class WorldModel:
     def last_stamp(self) -> float:
         """The stamp [s] of the newest frame merged (or seen blind)."""
         return self._last_stamp
+
+    def walkers(self, t: float) -> list[tuple[float, float, float, float, float]]:
+        """Every walker the model knows (in view or coasting), predicted to ``t``: world (x, y) [m], velocity
+        (vx, vy) [m/s] and footprint radius [m]."""
+        out = []
+        for t0, x, y, vx, vy, size in self._coasting.values():
+            dt = max(t - t0, 0.0)
+            out.append((x + vx * dt, y + vy * dt, vx, vy, max(0.5 * max(size[0], size[1]), 0.2)))
+        return out
+
+    def coasting_walkers(self, pose: Pose, t: float) -> list[tuple[np.ndarray, tuple[float, float]]]:
+        """Walkers not in the newest frame, predicted to now at their last velocity: for each, its footprint's
+        outline (M, 2) in the wheelchair frame at ``pose`` and its velocity along the chair's axes [m/s]."""
+        current = {tr.track_id for tr in self._tracks}
+        c, s = math.cos(pose.heading), math.sin(pose.heading)
+        out = []
+        for tid, (t0, x, y, vx, vy, size) in self._coasting.items():
+            if tid in current:
+                continue
+            dt = max(t - t0, 0.0)
+            px, py = x + vx * dt - pose.x, y + vy * dt - pose.y
+            bx, by = c * px + s * py, -s * px + c * py
+            r = max(0.5 * max(size[0], size[1]), 0.2)
+            a = np.linspace(0.0, 2.0 * math.pi, 16, endpoint=False)
+            ring = np.column_stack([bx + r * np.cos(a), by + r * np.sin(a)])
+            out.append((ring, (c * vx + s * vy, -s * vx + c * vy)))
+        return out
 
     def points_and_labels(self, pose: Pose, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Remembered points (N, 3) in the wheelchair frame at ``pose`` and their track labels (-1: still)."""

@@ -27,6 +27,8 @@ _RANGES: dict[str, tuple[float, float]] = {
     "soft_cost": (0.0, 100.0),
     "unknown_cost": (0.0, 100.0),
     "replan_period_s": (0.0, 60.0),
+    "walker_horizon_s": (0.0, 30.0),
+    "walker_cost": (0.0, 1000.0),
     "no_route_confirm_s": (0.0, 60.0),
     "goal_tolerance_m": (0.0, 5.0),
     "stuck_s": (0.5, 600.0),
@@ -63,6 +65,10 @@ class PlannerParams:
     soft_cost: float = 4.0  # extra cost per metre at the hard radius, falling linearly to 0 at soft_radius_m
     unknown_cost: float = 1.0  # extra cost per metre through unknown cells (1 = twice the cost of free floor)
     replan_period_s: float = 1.0  # [s] replan at most this often while the current route stays clear
+    # The space a walker will cross in the next seconds is expensive (not lethal: it may turn): a route that
+    # crosses a person's way goes behind them or waits, instead of meeting them head-on (issue 13)
+    walker_horizon_s: float = 4.0  # [s] how far ahead a walker's way is predicted (constant velocity)
+    walker_cost: float = 8.0  # extra cost per metre through a walker's predicted way
     no_route_confirm_s: float = 1.5  # [s] the search must fail for this long before the chair stops for good
     # Rotate-to-route recovery: standing still this long with the route's next point more than 45° off
     # the heading, the chair turns on the spot towards it (when the swept footprint check allows).

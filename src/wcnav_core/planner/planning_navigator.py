@@ -127,6 +127,7 @@ class PlanningNavigator:
         self._target: tuple[float, float] | None = None
         self._fail_since: float | None = None
         self._last_plan_t = -math.inf
+        self._plan_t = 0.0  # the time of the step that may plan [s] (walkers are predicted to it)
         self._planned_version = -1
         self._last_frame_stamp: float | None = None
         self._poses: deque[tuple[float, Pose]] = deque(maxlen=64)
@@ -531,10 +532,38 @@ class PlanningNavigator:
             return fallback
         return min(self._poses, key=lambda tp: abs(tp[0] - stamp))[1]
 
+    def _add_walker_cost(self, cost: np.ndarray, offset: tuple[int, int], hard_radius: float) -> None:
+        """Make the cells a walker will cross in the next ``walker_horizon_s`` expensive (finite cells only): its
+        predicted positions at constant velocity, grown by its radius and the body's half width."""
+        walkers = self.world.walkers(self._plan_t)
+        lm = self.local_map
+        if not walkers or lm is None:
+            return
+        p = self.planner
+        res = lm.resolution
+        mark = np.zeros(cost.shape, dtype=bool)
+        taus = np.arange(0.0, p.walker_horizon_s + 1e-9, 0.25)
+        for x, y, vx, vy, radius in walkers:
+            reach = radius + hard_radius
+            k = math.ceil(reach / res)
+            dr, dc = np.mgrid[-k : k + 1, -k : k + 1]
+            disc = (dr * dr + dc * dc) * res * res <= reach * reach
+            xy = np.column_stack([x + vx * taus, y + vy * taus])
+            rr, cc = lm.cell_of(xy)
+            rr = (rr[:, None] - offset[0] + dr[disc][None, :]).ravel()
+            cc = (cc[:, None] - offset[1] + dc[disc][None, :]).ravel()
+            ok = (rr >= 0) & (rr < cost.shape[0]) & (cc >= 0) & (cc < cost.shape[1])
+            mark[rr[ok], cc[ok]] = True
+        finite = np.isfinite(cost)
+        cost[mark & finite] += p.walker_cost
+
     def _needs_plan(self, pose: Pose, t: float) -> bool:
         assert self.local_map is not None
+        self._plan_t = t
         if not self._route or self._fail_since is not None:
             return True
+        if self.world.walkers(t) and t - self._last_plan_t >= self.planner.replan_period_s:
+            return True  # a walker's way moves with the walker
         if self.local_map.version == self._planned_version:
             return False
         if t - self._last_plan_t >= self.planner.replan_period_s:
@@ -639,6 +668,7 @@ class PlanningNavigator:
         hr = hard_radius(self.params, p)
         cost = cost_grid(occ, unk, lm.resolution, hard_radius=hr, soft_radius=soft_radius(self.params, p),
                          soft_cost=p.soft_cost, unknown_cost=p.unknown_cost)
+        self._add_walker_cost(cost, (r0, c0), hr)
         start = (int(pr[0]) - r0, int(pc[0]) - c0)
         _free_start(cost, occ, start, lm.resolution, circumscribed_radius(self.params.wheelchair))
         goals = _goal_cells(lm, target, p.goal_tolerance_m, (r0, c0), cost.shape)
