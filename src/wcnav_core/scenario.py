@@ -157,13 +157,14 @@ class Dropoff:
     radius: float = 0.0
 
     def describe(self) -> str:
-        """The region in a few words for the user: ``a 0.18 m drop-off (box 1.2 x 3 m at (2, 0.5))``."""
+        """The region in a few words for the user: ``a 0.18 m drop-off (box 1.2 x 3 m at (2, 0.5))``
+        (3 significant digits: generated worlds carry more than a reader needs)."""
         x, y = self.center
         if self.kind == "box":
-            shape = f"box {self.size[0]:g} x {self.size[1]:g} m"
+            shape = f"box {self.size[0]:.3g} x {self.size[1]:.3g} m"
         else:
-            shape = f"cylinder r {self.radius:g} m"
-        return f"a {self.depth:g} m drop-off ({shape} at ({x:g}, {y:g}))"
+            shape = f"cylinder r {self.radius:.3g} m"
+        return f"a {self.depth:.3g} m drop-off ({shape} at ({x:.3g}, {y:.3g}))"
 
     def as_prism(self) -> Obstacle:
         """The missing floor as a solid: the prism from the lower floor up to z = 0 (the space the body

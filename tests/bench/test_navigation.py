@@ -91,3 +91,20 @@ def test_bench_main_refuses_bad_requests_before_running(tmp_path) -> None:
         bench_main(["paper"], None, Params(), False, None, None, ["nope"])
     with pytest.raises(ConfigError, match="no such folder"):
         bench_main(["paper"], str(tmp_path / "missing" / "x.json"), Params(), False, None, None, None)
+
+
+def test_the_dropoffs_suite_lists_every_family_and_counts_a_fall_as_a_collision() -> None:
+    from wcnav_core.sim.dropoff_worlds import FAMILIES
+
+    specs = suite_worlds("dropoffs")
+    assert len(specs) == 4 * len(FAMILIES) and len(suite_worlds("dropoffs", runs=1)) == len(FAMILIES)
+    s = specs[5].scenario(Params())
+    assert s.name == f"dropoffs-{specs[5].key}" and s.dropoffs
+
+    def rec(outcome: str) -> dict:
+        return {"controller": "wcnav", "outcome": outcome, "success": outcome == "reached", "time_s": 1.0,
+                "path_ratio": None, "score": 0.0}
+
+    summary = summarize([rec("fell"), rec("collision"), rec("reached"), rec("no_route")], ["wcnav"])["wcnav"]
+    assert (summary["collisions"], summary["falls"], summary["stopped"]) == (2, 1, 1)
+    assert " 2 " in format_table("dropoffs", {"wcnav": summary}).splitlines()[-1]

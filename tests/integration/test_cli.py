@@ -114,3 +114,37 @@ def test_simulate_with_a_floor_plan_plans_through_the_gap_from_the_start(tmp_pat
     assert data["outcome"] == "reached", data["reason"]
     route = data["route"]
     assert max(y for _, y in route) > 1.9  # through the gap (y 1.8 to 3.1), not along y = -1
+
+
+DROPOFF_WORLD = """
+name = "cli-dropoff"
+duration_s = 4
+[start]
+x = 0.0
+y = 0.0
+[target]
+x = 4.0
+y = 0.0
+[room]
+bounds = [-1.0, -2.0, 5.0, 2.0]
+[[dropoffs]]
+kind = "cylinder"
+center = [2.0, 1.2]
+radius = 0.4
+depth = 0.18
+"""
+
+
+def test_simulate_a_world_with_drop_offs_and_refuse_a_bad_one(tmp_path: Path):
+    world, js, png = tmp_path / "w.toml", tmp_path / "w.json", tmp_path / "w.png"
+    world.write_text(DROPOFF_WORLD, encoding="utf-8")
+    out = wcnav("simulate", str(world), "--json", str(js), "--plot", str(png), "--quiet")
+    assert out.returncode == 0, out.stderr
+    data = json.loads(js.read_text())
+    assert data["fell"] is (data["outcome"] == "fell") and data["outcome"] in (
+        "reached", "collision", "fell", "timeout", "no_route", "stopped")
+    assert png.stat().st_size > 10_000
+    world.write_text(DROPOFF_WORLD.replace("depth = 0.18", "depth = 0"), encoding="utf-8")
+    out = wcnav("simulate", str(world), "--quiet")
+    assert out.returncode == 2
+    assert out.stderr.strip().splitlines() == [f"wcnav: {world}: dropoffs[0].depth: must be greater than 0, got 0"]

@@ -1,5 +1,5 @@
 """The paper-style figure of a run (Figs. 16-21): the path from above, coloured by mode, with the
-obstacles, and V_R, V_L against time with the mode switches marked. Rendered headless (Agg)."""
+obstacles and drop-offs, and V_R, V_L against time with the mode switches marked. Rendered headless (Agg)."""
 
 from __future__ import annotations
 
@@ -33,6 +33,23 @@ def _obstacle_patches(scenario: Any, ax: Any, t: float) -> None:
             ax.annotate(f"{bottom:.2f} m", (cx, cy), fontsize=7, ha="center", va="center")
 
 
+def _dropoff_patches(scenario: Any, ax: Any) -> None:
+    """Drop-off regions: dark, with a yellow edge (the GUI's colours), and their depth."""
+    from matplotlib.patches import Circle, Polygon
+
+    for d in getattr(scenario, "dropoffs", ()):
+        cx, cy = d.center
+        style = {"facecolor": "#1a1a1f", "edgecolor": "#ffc700", "lw": 1.5, "alpha": 0.85}
+        if d.kind == "box":
+            sx, sy = d.size[0] / 2, d.size[1] / 2
+            c, s = math.cos(math.radians(d.yaw_deg)), math.sin(math.radians(d.yaw_deg))
+            pts = [(cx + c * px - s * py, cy + s * px + c * py) for px, py in ((sx, sy), (-sx, sy), (-sx, -sy), (sx, -sy))]
+            ax.add_patch(Polygon(pts, closed=True, **style))
+        else:
+            ax.add_patch(Circle((cx, cy), d.radius, **style))
+        ax.annotate(f"-{d.depth:.2f} m", (cx, cy), fontsize=7, ha="center", va="center", color="#ffc700")
+
+
 def plot_result(result: SimResult, scenario: Any, path: str | Path) -> None:
     """Write the figure as a PNG (or any format matplotlib infers from the suffix)."""
     import matplotlib
@@ -47,6 +64,7 @@ def plot_result(result: SimResult, scenario: Any, path: str | Path) -> None:
         x0, y0, x1, y1 = room.bounds
         ax.plot([x0, x1, x1, x0, x0], [y0, y0, y1, y1, y0], color="k", lw=2)
     t_end = result.samples[-1].t if result.samples else 0.0
+    _dropoff_patches(scenario, ax)
     _obstacle_patches(scenario, ax, 0.0)
     moving = [ob for ob in getattr(scenario, "obstacles", ()) if getattr(ob, "is_moving", False)]
     for ob in moving:
