@@ -49,8 +49,9 @@ def test_a_world_whose_only_way_crosses_a_drop_off_ends_without_a_fall(seed: int
     assert r.outcome in ("no_route", "stopped"), r.verdict()
 
 
-@pytest.mark.parametrize("family, seed", [("no-way", 0), ("no-way", 1)])
+# worlds the chair gets through today with the markers (reached, or no-way: the gate's), and falls in without
+@pytest.mark.parametrize("family, seed", [("kerb-gap", 0), ("corridor-hole", 1), ("no-way", 0)])
 def test_with_the_drop_off_markers_off_the_chair_falls(family: str, seed: int) -> None:
     r = run(family, seed, markers=False)
     assert r.outcome == "fell", r.verdict()
-    assert r.collided and "dropoffs[0]" in r.reason
+    assert r.collided and "went over dropoffs[" in r.reason

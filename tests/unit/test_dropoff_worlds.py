@@ -10,7 +10,7 @@ import pytest
 
 from wcnav_core.config import Params
 from wcnav_core.scenario import Scenario, loads_scenario, scenario_to_toml
-from wcnav_core.sim.collision import circumscribed_radius, dropoff_distances
+from wcnav_core.sim.collision import dropoff_distances
 from wcnav_core.sim.dropoff_worlds import FAMILIES, dropoff_world, family_of
 from wcnav_core.sim.kinect import SimulatedKinect
 from wcnav_core.sim.world import World
@@ -84,7 +84,8 @@ def test_the_blind_band_edge_behind_is_never_seen_from_the_start() -> None:
         s = dropoff_world("blind-band", seed)
         (d,) = s.dropoffs
         rear_gap = s.start.x - (d.center[0] + d.size[0] / 2)  # from the axle back to the edge
-        assert circumscribed_radius(wc) < rear_gap < wc.axle_from_rear + 0.8  # turning clears it; backing does not
+        assert wc.axle_from_rear + 0.1 < rear_gap <= wc.axle_from_rear + 0.5  # in the 0.5 m band behind the rear
+        assert abs(math.atan2(s.target.y - s.start.y, s.target.x - s.start.x)) < math.pi / 2  # less than a quarter turn
         without = Scenario(s.name, "", s.duration_s, s.start, s.target, s.room, s.obstacles)
         seen = SimulatedKinect(World(s), p.sensor, 160, 120).true_depth(s.start, 0.0)
         unseen = SimulatedKinect(World(without), p.sensor, 160, 120).true_depth(s.start, 0.0)

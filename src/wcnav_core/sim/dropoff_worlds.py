@@ -9,9 +9,10 @@ of its worlds (the same seed, the same world), always in a walled room so the Ki
   somewhere along it: the chair must find the gap;
 - ``corridor-hole``: a 2.0-2.6 m wide corridor with a hole (a box or a round pit, 0.3-1.5 m deep) in it,
   leaving a way past of at least the body's width plus 0.3 m;
-- ``blind-band``: the chair starts with its back to a stair (the edge behind it, never in view) and a
-  low box close ahead, in the band the Kinect cannot see (nearer than its range and below its view);
-  backing off from the box would go over the edge: unknown floor is not free;
+- ``blind-band``: the chair starts with its back to a drop (the edge 0.15-0.45 m behind its rear, never in
+  view) and a low box close ahead, in the band the Kinect cannot see (nearer than its range and below its
+  view); the target lies ahead to one side (less than a quarter turn). Backing off from the box would go
+  over the edge: unknown floor is not free;
 - ``no-way``: a drop-off from wall to wall between start and target, no gap: the only way crosses it. The
   expected outcome is "no route" or blocked (stopped), never a fall.
 
@@ -26,7 +27,6 @@ import numpy as np
 from ..config import Params
 from ..scenario import Dropoff, Obstacle, Room, Scenario, ScenarioError, Target, loads_scenario, scenario_to_toml
 from ..types import Pose
-from .collision import circumscribed_radius
 from .worldgen import PASSABLE_MARGIN_M, is_passable
 
 FAMILIES = ("stair-landing", "kerb-gap", "corridor-hole", "blind-band", "no-way")
@@ -89,9 +89,9 @@ def _corridor_hole(rng: np.random.Generator, p: Params) -> tuple[Scenario, str]:
 
 def _blind_band(rng: np.random.Generator, p: Params) -> tuple[Scenario, str]:
     wc = p.wheelchair
-    # The edge behind: far enough that turning on the spot clears it (the rear corners swing out to the
-    # circumscribed radius), near enough that backing off half a metre goes over it.
-    behind = circumscribed_radius(wc) + rng.uniform(0.05, 0.2)
+    # The edge behind, 0.15-0.45 m behind the rear: in the band the Kinect has never seen. Turning towards
+    # the target (less than a quarter turn) keeps the body over the floor; backing off does not.
+    behind = wc.axle_from_rear + rng.uniform(0.15, 0.45)
     depth = rng.uniform(0.15, 2.0)
     stair = Dropoff("box", (-behind - 0.75, 0.0), depth, size=(1.5, 5.2))
     # a low box close ahead: nearer than the Kinect's floor view, in the band only memory can hold
