@@ -377,7 +377,18 @@ def swept_fall(
     if pits is None:
         return None
     dth = math.remainder(pose_b.heading - pose_a.heading, 2.0 * math.pi)
-    travel = math.hypot(pose_b.x - pose_a.x, pose_b.y - pose_a.y) + abs(dth) * circumscribed_radius(wc)
+    reach = circumscribed_radius(wc)
+    travel = math.hypot(pose_b.x - pose_a.x, pose_b.y - pose_a.y) + abs(dth) * reach
+    # Most ticks are far from every region: bounding circles in plain Python (a few pits: arrays cost more
+    # than the arithmetic), then the exact distance only when one is near
+    radii = pits.footprint_radius
+    near = [
+        j for j in range(len(pits))
+        if math.hypot(float(pits.center[j, 0]) - pose_b.x, float(pits.center[j, 1]) - pose_b.y) - reach - float(radii[j])
+        <= travel
+    ]
+    if not near:
+        return None
     if float(np.min(body_solid_distances(pose_b, pits, wc))) > travel:
         return None  # no body point came nearer a region than its end distance less the travel: over none
     n = max(1, math.ceil(travel / step_m))

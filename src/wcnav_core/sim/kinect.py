@@ -8,8 +8,8 @@ generator passed in, so a seed gives the same frames.
 
 Speed: the rays are computed once per resolution in the wheelchair frame with unit optical depth,
 so a hit's ray parameter *is* the pixel's depth; per frame they are only turned by the chair's
-heading. The floor's depth does not depend on the pose at all (precomputed; a drop-off replaces it
-only on the floor pixels within range whose crossing lies in the region), the walls use the
+heading. The floor's depth does not depend on the pose at all (precomputed; a drop-off replaces it on
+the pixels whose floor crossing lies in the region, tested on the rectangle its opening projects to), the walls use the
 room-interior exit test, and each obstacle is tested only on the image rectangle its bounding box
 projects to (and not at all when beyond range or behind the camera).
 """
@@ -23,7 +23,7 @@ import numpy as np
 from ..config import SensorParams
 from ..geometry import camera_to_wheelchair, pixel_rays, sensor_intrinsics
 from ..types import DepthFrame, Intrinsics, Pose
-from .world import World, _inside_room, pit_floor, ray_room_interior, ray_solid
+from .world import World, _inside_room, pit_exit_local, ray_room_interior, ray_solid
 
 # Edge dropouts: a pixel whose 4-neighbour is nearer by more than this jump in inverse depth [1/m]
 # (1.5 m in front of 1.7 m trips it, 3.5 m in front of 3.8 m does not) is behind a depth edge; each
@@ -75,8 +75,9 @@ class SimulatedKinect:
         with np.errstate(divide="ignore"):
             floor = np.where(self._dz < 0, -sensor.mount_z / self._dz, np.inf)
         self._floor = floor.astype(np.float32)
-        # the floor pixels a drop-off can change: beyond the range a pit's floor is farther still (no return)
-        self._floor_near = np.flatnonzero(self._floor.ravel() <= sensor.max_range)
+        with np.errstate(invalid="ignore"):  # where each ray meets the floor, chair frame (NaN: never)
+            self._floor_x = (self._mount[0] + self._floor * self._dx).astype(np.float32)
+            self._floor_y = (self._mount[1] + self._floor * self._dy).astype(np.float32)
         with np.errstate(divide="ignore"):
             self._inv_dz = 1.0 / self._dz
         self._ray_len_max = float(np.sqrt(self._dx**2 + self._dy**2 + self._dz**2).max())
@@ -103,12 +104,7 @@ class SimulatedKinect:
         reach = self.sensor.max_range * self._ray_len_max
         pits = self.world.pits
         if pits is not None:
-            near = self._floor_near
-            flat = depth.reshape(-1)
-            pit = pit_floor(pits, ox, oy, oz, dx.reshape(-1)[near], dy.reshape(-1)[near], dz.reshape(-1)[near],
-                            flat[near], reach)
-            if pit is not None:
-                flat[near] = pit
+            self._draw_pits(depth, pits, pose, origin, rot, reach)
         with np.errstate(divide="ignore"):  # the room and every unturned box share the rays' inverses
             inv = (1.0 / dx, 1.0 / dy, self._inv_dz)
         solids = self.world.solids_at(t)
@@ -151,6 +147,53 @@ class SimulatedKinect:
             np.minimum(depth[win], hit, out=depth[win], casting="unsafe")
         return depth
 
+    def _draw_pits(self, depth: np.ndarray, pits, pose: Pose, origin: np.ndarray, rot: np.ndarray, reach: float) -> None:
+        """Drop-offs, in place. Worked in the chair's frame, where every pixel's ray and floor crossing are
+        fixed (precomputed): per frame only the pits move, and each is tested only on the image rectangle
+        its opening (at z = 0) projects to, as the solids (every ray into a pit passes through it)."""
+        ox, oy = float(origin[0]), float(origin[1])
+        intr = self.intrinsics
+        gap = np.hypot(pits.center[:, 0] - ox, pits.center[:, 1] - oy) - pits.footprint_radius
+        todo = np.flatnonzero(gap <= reach)
+        if not todo.size:
+            return
+        ch, sh = math.cos(pose.heading), math.sin(pose.heading)
+        mx, my, mz = (float(v) for v in self._mount)
+        # every opening's four corners (z = 0) in the optical frame, all at once
+        c, s = np.cos(pits.yaw[todo])[:, None], np.sin(pits.yaw[todo])[:, None]
+        lx, ly = _RECT_CORNERS[None, :, 0] * pits.half[todo, :1], _RECT_CORNERS[None, :, 1] * pits.half[todo, 1:]
+        world = np.stack((pits.center[todo, :1] + c * lx - s * ly, pits.center[todo, 1:] + s * lx + c * ly,
+                          np.zeros(lx.shape)), -1)
+        cam = (world - origin) @ rot  # (M, 4, 3)
+        z = cam[..., 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = intr.fx * cam[..., 0] / z + intr.cx
+            v = intr.fy * cam[..., 1] / z + intr.cy
+        behind, ahead = np.all(z <= 0.0, axis=1), np.all(z > 1e-3, axis=1)
+        umin, umax, vmin, vmax = u.min(axis=1), u.max(axis=1), v.min(axis=1), v.max(axis=1)
+        for k, j in enumerate(todo.tolist()):
+            if behind[k]:
+                continue  # behind the camera
+            if ahead[k]:
+                u0, u1 = max(math.floor(umin[k]), 0), min(math.ceil(umax[k]) + 1, intr.width)
+                v0, v1 = max(math.floor(vmin[k]), 0), min(math.ceil(vmax[k]) + 1, intr.height)
+                if u0 >= u1 or v0 >= v1:
+                    continue  # outside the field of view
+            else:  # the opening straddles the camera plane: the whole image
+                u0, u1, v0, v1 = 0, intr.width, 0, intr.height
+            hx, hy = float(pits.half[j, 0]), float(pits.half[j, 1])
+            # the pit in the chair's frame
+            wx, wy = float(pits.center[j, 0]) - pose.x, float(pits.center[j, 1]) - pose.y
+            cx, cy = ch * wx + sh * wy, -sh * wx + ch * wy
+            win = (slice(v0, v1), slice(u0, u1))
+            hit = pit_exit_local(
+                bool(pits.is_box[j]), cx, cy, hx, hy, float(pits.yaw[j]) - pose.heading, float(pits.depth[j]),
+                mx, my, mz, self._dx[win], self._dy[win], self._dz[win], self._floor[win],
+                (self._floor_x[win], self._floor_y[win]),
+            )
+            if hit is not None:
+                np.maximum(depth[win], hit, out=depth[win], casting="unsafe")
+
     def render(self, pose: Pose, t: float) -> DepthFrame:
         """One depth frame [m] (H, W) float32, NaN where invalid, for the chair at ``pose`` at time t [s]."""
         depth = self.true_depth(pose, t)  # a fresh array: modified in place below
@@ -176,6 +219,7 @@ class SimulatedKinect:
         return frame
 
 
+_RECT_CORNERS = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])  # a pit opening's corners, (+-1, +-1)
 _BOX_CORNERS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
 
 

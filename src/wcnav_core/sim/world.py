@@ -133,49 +133,69 @@ def pit_floor(pits: PitSet, ox, oy, oz, dx, dy, dz, s_floor: np.ndarray, reach: 
     ``ox, oy, oz`` are scalars or per-ray arrays; pits farther than ``reach`` from a (scalar) origin are
     skipped. Regions should not overlap: each pit's sides are walls even where another region touches.
     """
-    with np.errstate(invalid="ignore"):  # inf * 0 for rays that never meet the floor: NaN, inside nothing
-        fx = ox + s_floor * dx
-        fy = oy + s_floor * dy
     out = None
     scalar = np.ndim(ox) == 0
     for j in range(len(pits)):
-        cx, cy = float(pits.center[j, 0]), float(pits.center[j, 1])
-        if scalar and math.hypot(cx - ox, cy - oy) - float(pits.footprint_radius[j]) > reach:
-            continue
-        lx, ly = fx - cx, fy - cy
-        hx, hy = float(pits.half[j, 0]), float(pits.half[j, 1])
-        with np.errstate(invalid="ignore"):
-            if pits.is_box[j]:
-                c, s = math.cos(pits.yaw[j]), math.sin(pits.yaw[j])
-                inside = (np.abs(c * lx + s * ly) <= hx) & (np.abs(-s * lx + c * ly) <= hy)
-            else:
-                inside = lx * lx + ly * ly <= hx * hx
-        idx = np.flatnonzero(inside)
-        if not idx.size:
-            continue
-        rdx, rdy, rdz = dx[idx], dy[idx], dz[idx]
-        rox = ox if scalar else ox[idx]
-        roy = oy if scalar else oy[idx]
-        roz = oz if scalar else oz[idx]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            exit_s = (-float(pits.depth[j]) - roz) / rdz  # the lower floor
-            if pits.is_box[j]:
-                # the far side of each slab along the box's own axes (the ray is inside the box there)
-                qx, qy = c * (rox - cx) + s * (roy - cy), -s * (rox - cx) + c * (roy - cy)
-                ux, uy = c * rdx + s * rdy, -s * rdx + c * rdy
-                sx = (np.copysign(hx, ux) - qx) / ux
-                sy = (np.copysign(hy, uy) - qy) / uy
-                exit_s = np.fmin(exit_s, np.fmin(np.where(ux != 0, sx, np.inf), np.where(uy != 0, sy, np.inf)))
-            else:
-                qx, qy = rox - cx, roy - cy
-                a = rdx * rdx + rdy * rdy
-                b = qx * rdx + qy * rdy
-                disc = b * b - a * (qx * qx + qy * qy - hx * hx)
-                side = (-b + np.sqrt(np.maximum(disc, 0.0))) / a
-                exit_s = np.fmin(exit_s, np.where(a > 1e-18, side, np.inf))
-        if out is None:
-            out = np.array(s_floor, dtype=float, copy=True)
-        out[idx] = np.maximum(exit_s, s_floor[idx])  # never nearer than the opening (rounding at its rim)
+        if scalar:
+            gap = math.hypot(float(pits.center[j, 0]) - ox, float(pits.center[j, 1]) - oy) - float(pits.footprint_radius[j])
+            if gap > reach:
+                continue
+        hit = pit_exit(pits, j, ox, oy, oz, dx, dy, dz, s_floor)
+        if hit is not None:
+            out = hit if out is None else np.maximum(out, hit)
+    return out
+
+
+def pit_exit(pits: PitSet, j: int, ox, oy, oz, dx, dy, dz, s_floor: np.ndarray) -> np.ndarray | None:
+    """:func:`pit_floor` for pit ``j`` alone, on rays of any shape (``s_floor`` their floor crossings):
+    the distances with the pit (``s_floor`` elsewhere), or None when no ray enters it."""
+    return pit_exit_local(
+        bool(pits.is_box[j]), float(pits.center[j, 0]), float(pits.center[j, 1]), float(pits.half[j, 0]),
+        float(pits.half[j, 1]), float(pits.yaw[j]), float(pits.depth[j]), ox, oy, oz, dx, dy, dz, s_floor,
+    )
+
+
+def pit_exit_local(
+    is_box: bool, cx: float, cy: float, hx: float, hy: float, yaw: float, depth: float,
+    ox, oy, oz, dx, dy, dz, s_floor: np.ndarray, floor_xy: tuple[np.ndarray, np.ndarray] | None = None,
+) -> np.ndarray | None:
+    """One pit (centre, half extents, yaw [rad] in the rays' frame) against rays of any shape: the new
+    distances, or None when no ray enters it. ``floor_xy``: the rays' floor crossings (x, y), when the
+    caller keeps them (the simulated Kinect's, fixed in the chair's frame)."""
+    c, s = (math.cos(yaw), math.sin(yaw)) if is_box else (1.0, 0.0)
+    with np.errstate(invalid="ignore"):  # inf * 0 for rays that never meet the floor: NaN, inside nothing
+        if floor_xy is None:
+            lx = (ox - cx) + s_floor * dx
+            ly = (oy - cy) + s_floor * dy
+        else:
+            lx, ly = floor_xy[0] - cx, floor_xy[1] - cy
+        if is_box:
+            inside = np.abs(c * lx + s * ly) <= hx
+            inside &= np.abs(c * ly - s * lx) <= hy
+        else:
+            inside = lx * lx + ly * ly <= hx * hx
+    if not inside.any():
+        return None
+    rdx, rdy, rdz = dx[inside], dy[inside], dz[inside]
+    rox, roy, roz = (v if np.ndim(v) == 0 else v[inside] for v in (ox, oy, oz))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        exit_s = (-depth - roz) / rdz  # the lower floor
+        if is_box:
+            # the far side of each slab along the box's own axes (the ray is inside the box there)
+            qx, qy = c * (rox - cx) + s * (roy - cy), -s * (rox - cx) + c * (roy - cy)
+            ux, uy = c * rdx + s * rdy, -s * rdx + c * rdy
+            sx = (np.copysign(hx, ux) - qx) / ux
+            sy = (np.copysign(hy, uy) - qy) / uy
+            exit_s = np.fmin(exit_s, np.fmin(np.where(ux != 0, sx, np.inf), np.where(uy != 0, sy, np.inf)))
+        else:
+            qx, qy = rox - cx, roy - cy
+            a = rdx * rdx + rdy * rdy
+            b = qx * rdx + qy * rdy
+            disc = b * b - a * (qx * qx + qy * qy - hx * hx)
+            side = (-b + np.sqrt(np.maximum(disc, 0.0))) / a
+            exit_s = np.fmin(exit_s, np.where(a > 1e-18, side, np.inf))
+    out = np.array(s_floor, dtype=np.result_type(s_floor, np.float32), copy=True)
+    out[inside] = np.maximum(exit_s, out[inside])  # never nearer than the opening (rounding at its rim)
     return out
 
 
