@@ -174,7 +174,7 @@ def test_any_part_of_the_footprint_over_a_region_is_a_fall() -> None:
     wc = Params().wheelchair
     w = world_with(Dropoff("box", (2.0, 0.0), 0.2, size=(1.0, 2.0)))
     # the front edge of the body is wc.front ahead of the axle
-    assert dropoff_distances(Pose(1.5 - wc.front - 0.05, 0.0, 0.0), w, wc)[0] == pytest.approx(0.05)
+    assert dropoff_distances(Pose(1.5 - wc.front - 0.05, 0.0, 0.0), w, wc)[0] == pytest.approx(0.05, abs=1e-5)
     assert dropoff_distances(Pose(1.5 - wc.front + 0.01, 0.0, 0.0), w, wc)[0] == 0.0
     # beside the region, turned: only a corner over it
     pose = Pose(1.2, 1.0 + wc.width / 2 + 0.1, math.radians(-30))
@@ -247,3 +247,39 @@ def test_scenario_file_in_the_readme_parses(tmp_path: Path) -> None:
     block = block[: block.index("```")]
     s = loads_scenario(BASE + block)
     assert s.dropoffs[0].kind in ("box", "cylinder")
+
+
+# --------------------------------------------------------------------------- the simulator's verdict
+
+
+class Straight:
+    """A controller that drives straight ahead at 0.4 m/s whatever it sees (to test the simulator's judge)."""
+
+    def step(self, observation, pose, target, t):
+        from wcnav_core.types import Mode, WheelCommand
+
+        return WheelCommand(0.4, 0.4, Mode.FLC)
+
+
+def test_the_simulator_ends_a_run_over_a_drop_off_with_fell() -> None:
+    from wcnav_core.sim.loop import simulate
+
+    s = loads_scenario(BASE + '[room]\nbounds = [-1.0, -2.0, 5.0, 2.0]\n' + KERB.replace("[2.0, 0.5]", "[2.4, 0.0]"))
+    wc = Params().wheelchair
+    r = simulate(s, s.params(Params()), controller_factory=lambda p: Straight())
+    assert r.outcome == "fell" and r.fell and r.collided
+    assert r.reason.startswith("the body went over dropoffs[0], a 0.18 m drop-off") and "FELL" in r.verdict()
+    rim = 2.4 - 0.6  # the region's near side
+    before, last = r.samples[-2], r.samples[-1]
+    assert before.x + wc.front <= rim + 1e-6 < last.x + wc.front  # it ended on the tick the front went over
+    assert r.samples[0].t <= r.collision_t <= last.t
+    assert r.to_json_dict()["fell"] is True and r.to_json_dict()["collided"] is True
+
+
+def test_a_wall_met_before_the_edge_is_a_collision_not_a_fall() -> None:
+    from wcnav_core.sim.loop import simulate
+
+    wall = '\n[[obstacles]]\nkind = "box"\ncenter = [1.6, 0.0, 0.5]\nsize = [0.1, 3.0, 1.0]\n'
+    s = loads_scenario(BASE + KERB.replace("[2.0, 0.5]", "[2.4, 0.0]") + wall)
+    r = simulate(s, s.params(Params()), controller_factory=lambda p: Straight())
+    assert r.outcome == "collision" and not r.fell

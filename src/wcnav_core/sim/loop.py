@@ -181,11 +181,10 @@ class SimSession:
             self._clear_bound = clear_m
         # a drop-off under the footprint is a fall (issue 15), judged like a contact: whichever comes first
         fall = swept_fall(self.pose, new_pose, self.world, self.t, self.t + self.dt, wc)
-        if fall is not None and (hit_t is None or fall[0] < hit_t):
-            hit_t = None
+        fell_first = fall is not None and (hit_t is None or fall[0] < hit_t)
         self.wheels = applied
         self.tick += 1
-        if fall is not None and hit_t is None:
+        if fall is not None and fell_first:
             self.pose, self.t, self.result.collision_t = new_pose, self.tick * self.dt, fall[0]
             d = self.scenario.dropoffs[fall[1]]
             self._finish("fell", f"the body went over dropoffs[{fall[1]}], {d.describe()}, at t = {fall[0]:.2f} s")

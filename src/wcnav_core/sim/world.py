@@ -21,6 +21,7 @@ from ..scenario import Dropoff, Obstacle, Scenario
 from ..types import Pose
 
 BOX, CYLINDER, SPHERE = 0, 1, 2
+_RIM_M = 1e-6  # a body this little over a drop-off's rim only touches it
 _KIND_CODE = {"box": BOX, "cylinder": CYLINDER, "sphere": SPHERE}
 
 
@@ -257,10 +258,13 @@ class World:
         self._clocks = {i: _WalkerClock() for i in self._moving if scenario.obstacles[i].yields}
         self.dropoffs = scenario.dropoffs
         self.pits: PitSet | None = PitSet.from_dropoffs(scenario.dropoffs) if scenario.dropoffs else None
-        # the same regions as prisms below the floor, for the fall check (sim.collision.swept_fall)
-        self.pit_solids: SolidSet | None = (
-            SolidSet.from_obstacles(tuple(d.as_prism() for d in scenario.dropoffs)) if scenario.dropoffs else None
-        )
+        # the same regions as prisms below the floor, for the fall check (sim.collision.swept_fall), a
+        # micrometre smaller: a body that only touches the rim (zero area over it) has not gone over
+        self.pit_solids: SolidSet | None = None
+        if scenario.dropoffs:
+            ps = SolidSet.from_obstacles(tuple(d.as_prism() for d in scenario.dropoffs))
+            shrink = np.array([_RIM_M, _RIM_M, 0.0])
+            self.pit_solids = SolidSet(ps.kind, ps.center, ps.half - shrink, ps.yaw, ps.radius - _RIM_M, ps.is_wall, ps.names)
 
     @property
     def has_moving(self) -> bool:
