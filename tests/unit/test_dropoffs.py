@@ -116,6 +116,9 @@ def test_a_ray_into_a_pit_hits_its_lower_floor_or_its_side() -> None:
     assert s == pytest.approx(3.5 / 2.6)
     # flatter still: the floor crossing (x = 3.5) lies beyond the pit, which the ray passed over
     assert w.raycast(np.array([-0.5, 0.0, 2.0]), np.array([[2.0, 0.0, -1.0]]))[0] == pytest.approx(2.0)
+    # one origin per ray, as for a batch of sensors
+    both = w.raycast(np.array([[2.0, 0.0, 1.0], [0.0, 0.0, 1.0]]), np.array([[0.0, 0.0, -1.0]] * 2))
+    np.testing.assert_allclose(both, [1.5, 1.0])
     # out of range: nothing
     assert w.raycast(np.array([2.0, 0.0, 1.0]), down, max_range=1.2)[0] == math.inf
 
