@@ -55,3 +55,13 @@ def test_with_the_drop_off_markers_off_the_chair_falls(family: str, seed: int) -
     r = run(family, seed, markers=False)
     assert r.outcome == "fell", r.verdict()
     assert r.collided and "went over dropoffs[" in r.reason
+
+
+@pytest.mark.parametrize("markers", [True, False], ids=["markers", "no-markers"])
+def test_the_built_in_kerb_world(markers: bool) -> None:
+    from wcnav_core.scenario import load_scenario
+
+    s = load_scenario("dropoff-kerb")
+    r = simulate(s, s.params(Params()), perception=None if markers else PerceptionSettings(dropoff_markers=False))
+    # with its markers the chair goes through the dropped kerb; without them it drives off the kerb
+    assert r.outcome == ("reached" if markers else "fell"), r.verdict()
