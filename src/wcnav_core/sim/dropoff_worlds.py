@@ -25,7 +25,6 @@ from __future__ import annotations
 import numpy as np
 
 from ..config import Params
-from ..geometry import circumscribed_radius
 from ..scenario import Dropoff, Obstacle, Room, Scenario, ScenarioError, Target, loads_scenario, scenario_to_toml
 from ..types import Pose
 from .worldgen import PASSABLE_MARGIN_M, is_passable
