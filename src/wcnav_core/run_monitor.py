@@ -10,7 +10,8 @@ The monitor reads only the controller's :class:`StepResult` and the chair's pose
   remaining route length (from the point of the route nearest the chair to the target; the straight line
   when there is no route), so a detour that leads away from the target is progress; a new plan carries
   the progress made over (neither progress nor a loss of it), so a chair that flickers between plans in a
-  dead end does not count as moving on, and one that drives on through replans does;
+  dead end does not count as moving on, and one that drives on through replans does; coming nearer the
+  target in a straight line is progress too (a planner flipping between two ways round an obstacle);
 * **time limit**: the run's own limit (a scenario's duration, ``run --duration``).
 
 Collisions and falls are the simulator's judgement of the world, not the controller's; the simulator
@@ -83,6 +84,7 @@ class RunMonitor:
         self.time_limit_s = time_limit_s
         self._start_t = start_t
         self._best = math.inf  # the least remaining route length so far [m]
+        self._best_direct = math.inf  # the least straight-line distance to the target so far [m]
         self._since = start_t  # when progress was last made [s]
         self._route: tuple[tuple[float, float], ...] | None = None
         self.remaining_m = math.inf  # the remaining route length at the last update [m]
@@ -117,6 +119,11 @@ class RunMonitor:
         elif remaining < self._best - PROGRESS_M:
             self._since = t
             self._best = remaining
+        # getting nearer the target is progress too: when the planner flips between two routes round an
+        # obstacle, the chair follows each for a while and the carried measure can lag behind what it gained
+        if d < self._best_direct - PROGRESS_M:
+            self._since = t
+            self._best_direct = d
         timeout = self.params.supervisor.blocked_timeout_s
         if t - self._since >= timeout:
             why = result.info.reason if result is not None and result.info.reason else "no free way"

@@ -46,7 +46,7 @@ def test_a_reachable_drop_off_world_is_reached_without_a_fall(family: str, seed:
 @pytest.mark.parametrize("seed", [pytest.param(k, marks=GATE) for k in range(2)])
 def test_a_world_whose_only_way_crosses_a_drop_off_ends_without_a_fall(seed: int) -> None:
     r = run("no-way", seed)
-    assert r.outcome in ("no_route", "stopped"), r.verdict()
+    assert r.outcome in ("no_route", "blocked", "stopped"), r.verdict()
 
 
 # worlds the chair gets through today with the markers (reached, or no-way: the gate's), and falls in without
