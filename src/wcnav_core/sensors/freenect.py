@@ -69,7 +69,12 @@ class _FrameMode(ctypes.Structure):
                 ("framerate", ctypes.c_int8), ("is_valid", ctypes.c_int8)]
 
 
+class _Timeval(ctypes.Structure):
+    _fields_ = [("tv_sec", ctypes.c_long), ("tv_usec", ctypes.c_long)]
+
+
 _DEPTH_CB = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_uint32)
+EVENTS_TIMEOUT_US = 100_000  # [us] a Kinect that goes quiet still lets the driver loop look at its lifeline
 
 
 @dataclass(frozen=True)
@@ -101,7 +106,7 @@ def _load_library() -> ctypes.CDLL:
     lib.freenect_set_depth_callback.restype = None
     lib.freenect_start_depth.argtypes = [vp]
     lib.freenect_stop_depth.argtypes = [vp]
-    lib.freenect_process_events.argtypes = [vp]
+    lib.freenect_process_events_timeout.argtypes = [vp, ctypes.POINTER(_Timeval)]
     lib.freenect_update_tilt_state.argtypes = [vp]
     lib.freenect_get_tilt_state.argtypes = [vp]
     lib.freenect_get_tilt_state.restype = ctypes.POINTER(_RawTiltState)
@@ -177,12 +182,13 @@ def _stream(lib: ctypes.CDLL, ctx: ctypes.c_void_p, dev: ctypes.c_void_p, out: D
     if lib.freenect_start_depth(dev) < 0:
         raise SensorError("the Kinect did not start its depth stream")
     last_tilt = -math.inf
+    timeout = _Timeval(0, EVENTS_TIMEOUT_US)
     try:
         while not out.stopping.is_set():
             for cmd in out.commands():
                 if "tilt_deg" in cmd:
                     lib.freenect_set_tilt_degs(dev, max(-30.0, min(30.0, float(cmd["tilt_deg"]))))
-            if lib.freenect_process_events(ctx) < 0:
+            if lib.freenect_process_events_timeout(ctx, ctypes.byref(timeout)) < 0:
                 if replay:
                     return  # the recording's end
                 raise SensorError("the Kinect stopped delivering frames (unplugged?)")
