@@ -224,3 +224,18 @@ def test_close_ends_a_stopped_child():
     src.close()
     assert child_gone(src) and src._proc.returncode == -signal.SIGKILL
     print(f"close() of a stopped child took {time.monotonic() - t:.2f} s")
+
+
+def test_ctrl_c_is_the_parents_to_handle():
+    # the terminal sends SIGINT to the whole process group; the child leaves the stop to the parent
+    src = source("none")
+    try:
+        src.start()
+        assert src.read(5.0) is not None
+        os.kill(src.pid, signal.SIGINT)
+        for _ in range(10):
+            assert src.read(2.0) is not None  # frames go on
+        assert not child_gone(src)
+    finally:
+        src.close()
+    assert src._proc.returncode == 0  # closed through its lifeline, not killed

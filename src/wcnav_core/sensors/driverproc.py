@@ -496,6 +496,9 @@ def child_main(argv: list[str]) -> int:
     import faulthandler
 
     faulthandler.enable()  # a native crash leaves its stack in the driver's log
+    # Ctrl-C at the terminal reaches the whole process group: the parent stops the chair and then
+    # closes us; dying first would turn the operator's stop into a "driver exited" sensor fault
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     p = argparse.ArgumentParser(prog="wcnav driver child")
     p.add_argument("--shm", required=True)
     p.add_argument("--fd", type=int, required=True)
