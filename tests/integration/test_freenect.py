@@ -513,3 +513,27 @@ def test_the_drivers_own_output_goes_to_the_log_asked_for(monkeypatch, tmp_path)
     assert frames == 20 and src.ended
     # fakenect's end-of-dump line, which a user's terminal never shows
     assert f"No more lines in [{NYU_DUMP}]" in log.read_text()
+
+
+@needs_lib
+def test_ctrl_c_during_a_kinect_run_is_the_operators_stop(dump90):
+    from waiting import wait_until
+
+    # a terminal's Ctrl-C: SIGINT to the whole process group, the driver child included
+    proc = subprocess.Popen([sys.executable, "-m", "wcnav_core.cli", "run", "--sensor", "freenect", "--drive", "sim",
+                             "--target", "2,0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=fake_env(dump90), start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    try:
+        child: list[int] = []
+        assert wait_until(lambda: bool(child.append(c) or True) if (c := _driver_child_of(proc.pid)) else False,
+                          60.0, 0.01), "no driver child"
+        assert wait_until(lambda: _bytes_read(child[0]) > 40 * 614_400, 60.0, 0.01)
+        os.killpg(proc.pid, signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, (out, err)
+    assert err.splitlines() == ["wcnav run: interrupted (Ctrl-C); the chair was stopped"], err
+    assert shm_of(proc.pid) == []
