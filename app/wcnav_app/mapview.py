@@ -1,5 +1,5 @@
-"""The top-down map: room, obstacles, start, target, the previewed path coloured by mode, the planned route
-(dashed teal), the chair.
+"""The top-down map: room, obstacles, drop-offs (dark patches with a yellow edge), start, target, the previewed
+path coloured by mode, the planned route (dashed teal), the chair.
 
 A left click on the map sets the target (the model validates and broadcasts it). Obstacles that are
 entirely above the chair body are drawn dashed: the chair may pass under them.
@@ -19,9 +19,12 @@ from wcnav_core.config import Params
 
 from .models import Preview, SessionModel, Telemetry
 from .scene import (
+    DROPOFF_EDGE,
+    DROPOFF_FILL,
     MODE_COLORS,
     ROUTE_COLOR,
     body_corners,
+    dropoff_outline,
     grid_extent,
     obstacle_footprint,
     obstacle_z_range,
@@ -39,9 +42,10 @@ class QtMapView(pg.PlotWidget):
 
     targetClicked = Signal(float, float)
 
-    def __init__(self, model: SessionModel, parent: QWidget | None = None) -> None:
+    def __init__(self, model: SessionModel, parent: QWidget | None = None, *, clickable: bool = True) -> None:
         super().__init__(parent, background="w")
         self.model = model
+        self.clickable = clickable  # the operator screen's map only shows (its targets are the place tiles)
         self.setObjectName("map")
         pi = self.getPlotItem()
         pi.setAspectLocked(True)
@@ -52,6 +56,7 @@ class QtMapView(pg.PlotWidget):
         self.room_item = pg.PlotDataItem(pen=_pen((0.2, 0.2, 0.2, 1.0), 3))
         self.addItem(self.room_item)
         self.obstacle_items: list[QGraphicsPolygonItem] = []
+        self.dropoff_items: list[QGraphicsPolygonItem] = []  # one per scenario [[dropoffs]] region
         self.path_items = {m: pg.PlotDataItem(pen=_pen(c, 3), connect="finite") for m, c in MODE_COLORS.items()}
         for item in self.path_items.values():
             self.addItem(item)
@@ -65,6 +70,10 @@ class QtMapView(pg.PlotWidget):
         self.tolerance_item = pg.PlotDataItem(pen=pg.mkPen(200, 0, 160, width=1, style=Qt.PenStyle.DashLine))
         for item in (self.start_item, self.target_item, self.tolerance_item):
             self.addItem(item)
+        # the user's places: a marker and the name beside it
+        self.places_item = pg.ScatterPlotItem(symbol="o", size=11, brush=pg.mkBrush(255, 170, 0), pen=pg.mkPen(90, 60, 0))
+        self.addItem(self.places_item)
+        self.place_labels: list[pg.TextItem] = []
         self.scene().sigMouseClicked.connect(self._on_click)
         model.scenarioChanged.connect(self._on_scenario)
         model.targetChanged.connect(self._on_target)
@@ -73,7 +82,9 @@ class QtMapView(pg.PlotWidget):
         model.paramsChanged.connect(lambda _p: self._redraw_obstacles())
         model.scrubChanged.connect(self._on_scrub)
         model.telemetryChanged.connect(self._on_telemetry)
+        model.placesChanged.connect(self._on_places)
         self._on_scenario(model.scenario)
+        self._on_places(model.places)
 
     # --- interaction ------------------------------------------------------------------------
     def view_to_widget(self, x: float, y: float) -> QPointF:
@@ -83,7 +94,7 @@ class QtMapView(pg.PlotWidget):
         return self.mapFromScene(scene_pt).toPointF()
 
     def _on_click(self, ev: Any) -> None:
-        if ev.button() != Qt.MouseButton.LeftButton:
+        if not self.clickable or ev.button() != Qt.MouseButton.LeftButton:
             return
         vb = self.getPlotItem().getViewBox()
         pos = ev.scenePos()
@@ -109,6 +120,7 @@ class QtMapView(pg.PlotWidget):
             self.start_item.setData([], [])
             self.chair_item.setData([], [])
         self._redraw_obstacles()
+        self._redraw_dropoffs()
         for item in self.path_items.values():
             item.setData([], [])
         self.clear_route()
@@ -134,6 +146,24 @@ class QtMapView(pg.PlotWidget):
             item.setBrush(pg.mkBrush(120, 120, 120, 40 if above else 140))
             item.setVisible(True)
         for item in self.obstacle_items[len(obstacles):]:
+            item.setVisible(False)
+
+    def _redraw_dropoffs(self) -> None:
+        regions = list(getattr(self.model.scenario, "dropoffs", ()) or ())
+        while len(self.dropoff_items) < len(regions):
+            item = QGraphicsPolygonItem()
+            item.setZValue(-1)  # under the path and the chair, which may be drawn over its edge
+            self.addItem(item)
+            self.dropoff_items.append(item)
+        for item, d in zip(self.dropoff_items, regions):
+            item.setPolygon(QPolygonF([QPointF(float(px), float(py)) for px, py in dropoff_outline(d)]))
+            pen = _pen(DROPOFF_EDGE, 2.5)
+            pen.setCosmetic(True)
+            item.setPen(pen)
+            item.setBrush(pg.mkBrush(tuple(int(255 * c) for c in DROPOFF_FILL)))
+            item.setToolTip(d.describe() if hasattr(d, "describe") else "drop-off")
+            item.setVisible(True)
+        for item in self.dropoff_items[len(regions):]:
             item.setVisible(False)
 
     def clear_route(self) -> None:
@@ -168,6 +198,17 @@ class QtMapView(pg.PlotWidget):
             self._draw_chair(sample.x, sample.y, sample.heading_rad)
             if any(getattr(ob, "velocity", None) or getattr(ob, "waypoints", None) for ob in self._obstacles()):
                 self._redraw_obstacles(sample.t)
+
+    def _on_places(self, places: list[Any]) -> None:
+        self.places_item.setData([p.x for p in places], [p.y for p in places])
+        for item in self.place_labels:
+            self.removeItem(item)
+        self.place_labels = []
+        for p in places:
+            label = pg.TextItem(p.name, color=(120, 70, 0), anchor=(0, 1))
+            label.setPos(p.x + 0.05, p.y + 0.05)
+            self.addItem(label)
+            self.place_labels.append(label)
 
     def _on_telemetry(self, tel: Telemetry) -> None:
         self._draw_chair(tel.x, tel.y, tel.heading)

@@ -5,10 +5,15 @@ Suites (issue 8):
 - ``paper``: the five built-in paper scenarios;
 - ``random``: ``runs`` (default 100) worlds of :func:`wcnav_core.sim.worldgen.random_world`, seeds
   ``RANDOM_SEED0``, ``RANDOM_SEED0 + 1``, ...;
-- ``barn``: the BARN worlds (:mod:`wcnav_core.bench.barn`), the 50 test worlds or all 300.
+- ``barn``: the BARN worlds (:mod:`wcnav_core.bench.barn`), the 50 test worlds or all 300;
+- ``dropoffs``: ``runs`` (default 4) worlds of each drop-off family of
+  :mod:`wcnav_core.sim.dropoff_worlds` (a stair landing beside the route, a kerb across the way with a gap,
+  a hole in a corridor, a drop-off behind the chair in its blind band, and a world whose only way crosses
+  a drop-off, where "no route" or blocked is the right answer and the run counts as stopped), seeds 0, 1, ...
 
 A run succeeds when the target is reached in time with no collision. Per controller the suite reports
-``runs``, ``success`` (a rate in [0, 1]), ``collisions`` and ``timeouts`` (counts), ``stopped`` (runs
+``runs``, ``success`` (a rate in [0, 1]), ``collisions`` (counts; a fall over a drop-off is one, and
+``falls`` counts those apart in the JSON) and ``timeouts``, ``stopped`` (runs
 that ended blocked or without a route), ``mean_time_s`` and ``mean_path_ratio`` (means over the
 successful runs; ``null`` when there are none) and ``score``, the mean over all runs of the BARN score
 (:func:`wcnav_core.bench.barn.barn_score`). The reference of the score: for ``barn`` the official one
@@ -37,12 +42,15 @@ from ..scenario import Scenario, builtin_scenarios, load_scenario
 from .barn import barn_scenario, barn_score, barn_worlds, official_path_length
 from .baselines import BASELINES, BaselineFactory
 
-SUITES = ("paper", "random", "barn")
+SUITES = ("paper", "random", "barn", "dropoffs", "people", "suspended", "deadends")
 # "wcnav" is the product's default (route planner over the reactive FLC + DVZ); "wcnav-reactive" the
 # paper's reactive system alone, so the planner's contribution shows in the same table.
 CONTROLLERS = ("wcnav", "wcnav-reactive", *BASELINES)
 RANDOM_SEED0 = 1000  # first seed of the random suite
 RANDOM_RUNS = 100
+DROPOFF_RUNS = 4  # worlds per drop-off family
+PEOPLE_RUNS = 8  # worlds per people family (five families)
+SCENE_RUNS = 10  # suspended boxes and dead ends: worlds per suite
 SIM_SEED = 0  # the simulated Kinect's noise seed of every run
 
 
@@ -55,7 +63,7 @@ class WorldSpec:
     """One world of a suite, cheap to send to a worker: the worker builds the scenario itself."""
 
     suite: str
-    key: str  # paper: the scenario name; random: the seed; barn: the world index
+    key: str  # paper: the scenario name; random: the seed; barn: the world index; dropoffs: FAMILY-SEED
 
     def scenario(self, params: Params) -> Scenario:
         if self.suite == "paper":
@@ -66,6 +74,14 @@ class WorldSpec:
             return random_world(int(self.key), params)
         if self.suite == "barn":
             return barn_scenario(int(self.key))
+        if self.suite == "dropoffs":
+            from ..sim.dropoff_worlds import dropoff_world, family_of
+
+            return dropoff_world(*family_of(f"dropoffs-{self.key}"), params)
+        if self.suite in ("people", "suspended", "deadends"):
+            from ..sim import scene_worlds
+
+            return scene_worlds.scene_world(*scene_worlds.family_of(self.key), params)
         raise BenchError(f"unknown suite {self.suite!r}")
 
 
@@ -81,6 +97,20 @@ def suite_worlds(suite: str, *, runs: int | None = None, all_worlds: bool = Fals
         if runs is not None:
             worlds = worlds[:runs]
         return [WorldSpec("barn", str(i)) for i in worlds]
+    if suite == "dropoffs":
+        from ..sim.dropoff_worlds import FAMILIES
+
+        n = DROPOFF_RUNS if runs is None else runs
+        return [WorldSpec("dropoffs", f"{family}-{seed}") for family in FAMILIES for seed in range(n)]
+    if suite == "people":
+        from ..sim.scene_worlds import PEOPLE_FAMILIES
+
+        n = PEOPLE_RUNS if runs is None else runs
+        return [WorldSpec("people", f"{family}-{seed}") for family in PEOPLE_FAMILIES for seed in range(n)]
+    if suite in ("suspended", "deadends"):
+        n = SCENE_RUNS if runs is None else runs
+        family = "suspended" if suite == "suspended" else "dead-end"
+        return [WorldSpec(suite, f"{family}-{seed}") for seed in range(n)]
     raise BenchError(f"unknown suite {suite!r} (known: {', '.join(SUITES)})")
 
 
@@ -137,8 +167,10 @@ def run_world(spec: WorldSpec, controllers: Sequence[str], base: Params, seed: i
             outcome, time_s, path_m = res.outcome, res.time_s, res.path_length_m
             clearance = res.min_clearance_m if math.isfinite(res.min_clearance_m) else None
             reason = res.reason
+            contact = res.contacts[0].kind if res.contacts else ""
         except Exception as e:  # a controller that raises fails its run; the suite goes on and says why
             outcome, time_s, path_m, clearance, reason = "error", math.nan, math.nan, None, f"{type(e).__name__}: {e}"
+            contact = ""
         success = outcome == "reached"
         out.append(
             {
@@ -146,6 +178,7 @@ def run_world(spec: WorldSpec, controllers: Sequence[str], base: Params, seed: i
                 "controller": name,
                 "outcome": outcome,
                 "reason": reason,
+                "contact": contact,  # the first contact's kind: driven_into | struck_while_standing | ""
                 "success": success,
                 "time_s": time_s if math.isfinite(time_s) else None,
                 "path_length_m": path_m if math.isfinite(path_m) else None,
@@ -172,9 +205,15 @@ def summarize(records: list[dict[str, Any]], controllers: Sequence[str]) -> dict
         out[name] = {
             "runs": len(rs),
             "success": len(ok) / len(rs) if rs else 0.0,
-            "collisions": sum(r["outcome"] == "collision" for r in rs),
+            # a fall over a drop-off is a collision with the world in every table (issue 15)
+            "collisions": sum(r["outcome"] in ("collision", "fell") for r in rs),
+            "falls": sum(r["outcome"] == "fell" for r in rs),
+            # who moved: the chair into something, or something into a chair that stood still (issue 13)
+            "driven_into": sum(r.get("contact") == "driven_into" for r in rs),
+            "struck_while_standing": sum(r.get("contact") == "struck_while_standing" for r in rs),
+            "blocked": sum(r["outcome"] == "blocked" for r in rs),
             "timeouts": sum(r["outcome"] == "timeout" for r in rs),
-            "stopped": sum(r["outcome"] in ("stopped", "no_route") for r in rs),
+            "stopped": sum(r["outcome"] in ("stopped", "no_route", "blocked") for r in rs),
             "errors": sum(r["outcome"] == "error" for r in rs),
             "mean_time_s": _mean([r["time_s"] for r in ok]),
             "mean_path_ratio": _mean([r["path_ratio"] for r in ok if r["path_ratio"] is not None]),
@@ -190,11 +229,13 @@ def _fmt(v: Any, spec: str) -> str:
 
 def format_table(suite: str, summary: dict[str, dict[str, Any]]) -> str:
     """The suite's figures as a plain-text table."""
-    head = f"{'controller':<10} {'runs':>5} {'success':>8} {'collisions':>10} {'timeouts':>8} {'stopped':>7} {'mean_time_s':>11} {'path_ratio':>10} {'score':>6}"
+    head = (f"{'controller':<10} {'runs':>5} {'success':>8} {'collisions':>10} {'driven_into':>11} {'struck':>6} "
+            f"{'timeouts':>8} {'stopped':>7} {'mean_time_s':>11} {'path_ratio':>10} {'score':>6}")
     lines = [f"suite {suite}", head, "-" * len(head)]
     for name, s in summary.items():
         lines.append(
-            f"{name:<10} {s['runs']:>5d} {s['success']:>8.2f} {s['collisions']:>10d} {s['timeouts']:>8d} "
+            f"{name:<10} {s['runs']:>5d} {s['success']:>8.2f} {s['collisions']:>10d} {s['driven_into']:>11d} "
+            f"{s['struck_while_standing']:>6d} {s['timeouts']:>8d} "
             f"{s['stopped'] + s['errors']:>7d} {_fmt(s['mean_time_s'], '11.1f')} {_fmt(s['mean_path_ratio'], '10.2f')} "
             f"{s['score']:>6.3f}"
         )
@@ -264,8 +305,9 @@ def run_suite(
 
 
 def _key_of(world_name: str) -> str:
-    """The WorldSpec key of a record's world name (for ordering): 'barn-12' -> '12', 'random-1003' -> '1003'."""
-    for prefix in ("barn-", "random-"):
+    """The WorldSpec key of a record's world name (for ordering): 'barn-12' -> '12', 'random-1003' -> '1003',
+    'dropoffs-kerb-gap-2' -> 'kerb-gap-2'."""
+    for prefix in ("barn-", "random-", "dropoffs-"):
         if world_name.startswith(prefix):
             return world_name[len(prefix) :]
     return world_name

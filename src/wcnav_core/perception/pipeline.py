@@ -25,7 +25,7 @@ from functools import lru_cache
 import numpy as np
 
 from ..config import Params
-from ..geometry import camera_to_wheelchair, pixel_rays
+from ..geometry import camera_to_wheelchair, pixel_rays, zone_top
 from ..types import DepthFrame, Intrinsics, Observation, Pose, Track
 from .calibration import MountCheck, MountEstimate, check_mount, estimate_mount, transform_plane
 from .clusters import (
@@ -42,17 +42,6 @@ from .tracking import Tracker, TrackerSettings
 
 _CAMERA_UP = np.array([0.0, -1.0, 0.0])  # the optical frame's up (y points down)
 _CHAIR_UP = np.array([0.0, 0.0, 1.0])
-
-
-def zone_height(params: Params) -> float:
-    """Top of the security zone [m], as the DVZ resolves it (``dvz.zone_geometry``): ``dvz.zone_height``
-    or the body height + 0.05 when unset, never below the body height (the head stays covered)."""
-    try:
-        from ..dvz import zone_geometry
-    except ImportError:  # pragma: no cover - the controllers' module is part of the package
-        zone = params.dvz.zone_height if params.dvz.zone_height is not None else params.wheelchair.height + 0.05
-        return float(max(zone, params.wheelchair.height))
-    return float(zone_geometry(params).zone_height)
 
 
 def depth_sigma(z: np.ndarray) -> np.ndarray:
@@ -75,6 +64,9 @@ class PerceptionSettings:
     dropoff_half_width_m: float = 1.0  # ... and this far left and right of the centre line
     dropoff_step_m: float = 0.06  # a return this far below the floor (plus the guard) is a step down
     dropoff_min_px: int = 3  # holes narrower than this many pooled pixels are speckle, not a hazard
+    # False: no drop-off / no-return markers at all. Never on a chair: it exists for the test that must
+    # see the chair fall without them (tests/integration/test_dropoff_worlds.py), or that test proves nothing
+    dropoff_markers: bool = True
     dead_band_fraction: float = 0.9  # an image column / row this empty is the sensor's dead border
     mount_tolerance_m: float = 0.05  # warn when the measured floor is this far from the mount ...
     mount_tolerance_deg: float = 3.0  # ... or tilted this much
@@ -276,7 +268,7 @@ class Perception:
         self._chair_transform = camera_to_wheelchair(params.sensor)
         self._mount: MountEstimate | None = None
         self._frames_since_calibration = 0
-        self._zone_top = zone_height(params)
+        self._zone_top = zone_top(params)
 
     # ------------------------------------------------------------------ helpers
     def _geometry(self, intr: Intrinsics, k: int, transform: np.ndarray, body_front: float) -> _Geometry:
@@ -338,9 +330,9 @@ class Perception:
 
     def _dropoffs(self, d: np.ndarray, g: _Geometry) -> np.ndarray:
         """Markers on the floor where it should be seen and is not: no return, or a return below it."""
-        if g.watch.size == 0:
-            return np.zeros((0, 3), dtype=np.float32)
         s = self.settings
+        if g.watch.size == 0 or not s.dropoff_markers:
+            return np.zeros((0, 3), dtype=np.float32)
         dw = d[g.watch]
         zw = np.float32(g.origin[2]) + dw * g.watch_rz  # height of what the watched pixel sees
         below = zw < -(np.float32(s.dropoff_step_m) + np.float32(s.guard_sigmas) * depth_sigma(dw))

@@ -5,7 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-OUTCOMES = ("reached", "collision", "timeout", "no_route", "stopped")
+# "fell": part of the body's footprint went over a drop-off (a kerb, a stair, a hole); a safety failure
+# like "collision", and counted with the collisions wherever runs are tallied
+OUTCOMES = ("reached", "collision", "fell", "timeout", "no_route", "blocked", "stopped")
 
 
 @dataclass(frozen=True)
@@ -34,6 +36,20 @@ class Sample:
         }
 
 
+@dataclass(frozen=True)
+class Contact:
+    """A contact of the body with a solid: when [s], with what, and of which kind - ``driven_into`` (the chair
+    moved, |v| > 0.02 m/s or |w| > 0.05 rad/s, at some time in the second before) or
+    ``struck_while_standing`` (something moved into a chair that stood still)."""
+
+    t: float
+    obstacle: str
+    kind: str
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"t": round(self.t, 4), "obstacle": self.obstacle, "kind": self.kind}
+
+
 @dataclass
 class SimResult:
     scenario: str
@@ -44,10 +60,11 @@ class SimResult:
     min_clearance_m: float = float("inf")
     mode_switches: int = 0
     max_intrusion: float = 0.0
-    collision_t: float | None = None
+    collision_t: float | None = None  # [s] the first contact, or the moment the body went over a drop-off
     samples: list[Sample] = field(default_factory=list)
     route: list[tuple[float, float]] = field(default_factory=list)  # the first plan, from the start
     replans: int = 0  # how many different routes the planner produced during the run
+    contacts: list[Contact] = field(default_factory=list)  # the first contact, if any
 
     @property
     def reached(self) -> bool:
@@ -55,7 +72,12 @@ class SimResult:
 
     @property
     def collided(self) -> bool:
-        return self.outcome == "collision"
+        """The run failed safety: the body touched a solid, or went over a drop-off (``fell``)."""
+        return self.outcome in ("collision", "fell")
+
+    @property
+    def fell(self) -> bool:
+        return self.outcome == "fell"
 
     def verdict(self) -> str:
         """One line for the user, with units."""
@@ -64,7 +86,9 @@ class SimResult:
             "reached": "reached the target",
             "collision": f"COLLISION at t = {self.collision_t:.2f} s" if self.collision_t is not None else "COLLISION",
             "timeout": "did not reach the target in time",
+            "fell": f"FELL over a drop-off at t = {self.collision_t:.2f} s" if self.collision_t is not None else "FELL",
             "no_route": "no route to the target",
+            "blocked": "blocked: no way on",
             "stopped": "stopped",
         }[self.outcome]
         extra = f" ({self.reason})" if self.reason else ""
@@ -80,6 +104,7 @@ class SimResult:
             "reason": self.reason,
             "reached": self.reached,
             "collided": self.collided,
+            "fell": self.fell,
             "time_s": self.time_s,
             "path_length_m": self.path_length_m,
             "min_clearance_m": None if self.min_clearance_m == float("inf") else self.min_clearance_m,
@@ -87,5 +112,6 @@ class SimResult:
             "max_intrusion": self.max_intrusion,
             "route": [list(p) for p in self.route],
             "replans": self.replans,
+            "contacts": [c.to_dict() for c in self.contacts],
             "trajectory": [s.to_dict() for s in self.samples],
         }
