@@ -17,6 +17,7 @@ import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
 PROFILE_VERSION = 1
@@ -192,10 +193,57 @@ class WheelchairParams(_Section):
 
 
 @dataclass(frozen=True)
+class SensorModel:
+    """One depth camera's nominal figures: what ``sensor.model`` sets (a camera's own stream, live or
+    recorded, reports its exact intrinsics with every frame, and perception uses those)."""
+
+    width_px: int
+    height_px: int
+    fx: float  # [px]
+    fy: float  # [px]
+    cx: float  # [px]
+    cy: float  # [px]
+    min_range: float  # [m]
+    max_range: float  # [m]
+    noise_sigma0: float  # [m] sigma(z) = noise_sigma0 + noise_k (z - noise_z0)^2
+    noise_k: float  # [1/m]
+    noise_z0: float  # [m]
+
+
+#: The cameras ``sensor.model`` names.
+#:
+#: - ``kinect_v1``: libfreenect's example calibration at 640x480 (shared/data/README.md), range 0.5-4 m,
+#:   random depth error sigma(z) = 1.2 mm + 1.9 mm/m² (z - 0.4 m)² (Nguyen, Izadi, Lovell, "Modeling
+#:   Kinect sensor noise for improved 3D reconstruction and tracking", 3DIMPVT 2012).
+#: - ``realsense_d435`` / ``realsense_d455``: Intel RealSense D400 Series Product Family Datasheet
+#:   (document 337029): depth field of view 87° x 58° (±3°) for both; stereo baseline 50 mm (D435) and
+#:   95 mm (D455); minimum depth (Min-Z) at the largest resolution about 0.28 m (D435) and 0.52 m (D455),
+#:   which scales with the focal length: about 0.2 m and 0.35 m at 848x480; ideal range 0.3-3 m (D435)
+#:   and 0.6-6 m (D455). Here at 848x480 with fx = fy = 430 px (square pixels: 89° x 58°, the nominal
+#:   field of view within its tolerance). Depth RMS error grows with the square of distance,
+#:   RMS(z) = z² subpixel / (fx baseline) with subpixel = 0.08 px (Grunnet-Jepsen, Sweetser, Woodfill,
+#:   "Best-Known-Methods for Tuning Intel RealSense D400 Depth Cameras for Best Performance", Intel white
+#:   paper, 2018): noise_k = 0.08 / (430 px x 0.050 m) = 3.7 mm/m² (D435), 0.08 / (430 x 0.095) = 2.0 mm/m²
+#:   (D455): 15 mm and 8 mm at 2 m, within the datasheets' "<2 % at 2 m" (D435) and "<2 % at 4 m" (D455).
+SENSOR_MODELS: Mapping[str, SensorModel] = MappingProxyType(dict(
+    kinect_v1=SensorModel(640, 480, 594.21, 591.04, 339.5, 242.7, 0.5, 4.0, 0.0012, 0.0019, 0.4),
+    realsense_d435=SensorModel(848, 480, 430.0, 430.0, 423.5, 239.5, 0.2, 3.0, 0.0, 0.08 / (430.0 * 0.050), 0.0),
+    realsense_d455=SensorModel(848, 480, 430.0, 430.0, 423.5, 239.5, 0.35, 6.0, 0.0, 0.08 / (430.0 * 0.095), 0.0),
+))
+
+
+@dataclass(frozen=True)
 class SensorParams(_Section):
-    """The Kinect v1 model and its mount in the wheelchair frame."""
+    """The depth camera's model and its mount in the wheelchair frame.
+
+    ``model`` names a camera of ``SENSOR_MODELS``; setting it (``--set sensor.model=realsense_d435``, a
+    profile's ``[sensor] model = ...``) sets the resolution, intrinsics, range and noise fields to that
+    camera's, and the other keys given with it (or after it) then override those.
+    """
 
     SECTION = "sensor"
+    model: str = param("kinect_v1", "", "The depth camera (sets resolution, intrinsics, range and noise)",
+                       choices=tuple(SENSOR_MODELS))
     mount_x: float = param(0.25, "m", "Sensor position ahead of the axle", lo=-3.0, hi=3.0)
     mount_y: float = param(0.0, "m", "Sensor position left of the centre line", lo=-2.0, hi=2.0)
     mount_z: float = param(0.9, "m", "Sensor height above the floor", lo=0.05, hi=3.0)
@@ -222,10 +270,29 @@ class SensorParams(_Section):
     rs_spatial: bool = param(False, "", "RealSense spatial (edge-preserving smoothing) filter")
     rs_temporal: bool = param(False, "", "RealSense temporal filter (off: it smears moving people)")
     rs_hole_filling: bool = param(False, "", "RealSense hole filling (off: it hides drop-offs and glass)")
+    noise_sigma0: float = param(0.0012, "m", "Depth error at noise_z0: sigma(z) = noise_sigma0 + noise_k (z - noise_z0)²",
+                                lo=0.0, hi=1.0)
+    noise_k: float = param(0.0019, "1/m", "Growth of the depth error with distance (see noise_sigma0)", lo=0.0, hi=1.0)
+    noise_z0: float = param(0.4, "m", "Distance of the smallest depth error (see noise_sigma0)", lo=0.0, hi=20.0)
 
     def _check(self) -> None:
         if self.min_range >= self.max_range:
             raise ConfigError("sensor.min_range: must be less than sensor.max_range")
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any], base: Any = None) -> Any:
+        base = base if base is not None else cls()
+        if "model" in data:
+            name = data["model"]
+            if name not in SENSOR_MODELS:
+                raise ConfigError(f"sensor.model: must be one of {', '.join(SENSOR_MODELS)}, got {name!r}")
+            base = replace(base, model=name, **dataclasses.asdict(SENSOR_MODELS[name]))
+        return super().from_mapping({k: v for k, v in data.items() if k != "model"}, base)
+
+    def depth_sigma(self, z: Any) -> Any:
+        """The random depth error's standard deviation [m] at depth z [m] (a number or an array)."""
+        d = z - self.noise_z0
+        return self.noise_sigma0 + self.noise_k * d * d
 
 
 @dataclass(frozen=True)

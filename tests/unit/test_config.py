@@ -122,3 +122,27 @@ def test_params_are_immutable():
     with pytest.raises(AttributeError):
         p.wheelchair.width = 1.0  # type: ignore[misc]
     assert math.isclose(p.wheelchair.front, 0.75)
+
+
+def test_sensor_model_sets_the_cameras_figures_and_later_keys_override_them():
+    from wcnav_core.config import SENSOR_MODELS, Params, apply_sets
+
+    # the default camera's figures are the table's kinect_v1: one source for both
+    kinect = SENSOR_MODELS["kinect_v1"]
+    s = Params().sensor
+    assert s.model == "kinect_v1"
+    assert (s.width_px, s.height_px, s.fx, s.fy, s.cx, s.cy, s.min_range, s.max_range,
+            s.noise_sigma0, s.noise_k, s.noise_z0) == tuple(vars(kinect).values())
+    d435 = apply_sets(Params(), ["sensor.model=realsense_d435"]).sensor
+    assert (d435.width_px, d435.height_px, d435.fx, d435.min_range, d435.max_range) == (848, 480, 430.0, 0.2, 3.0)
+    assert d435.depth_sigma(2.0) == pytest.approx(4.0 * 0.08 / (430.0 * 0.050))  # 15 mm at 2 m
+    assert d435.mount_z == s.mount_z  # the mount is the chair's, not the camera's
+    d455 = apply_sets(Params(), ["sensor.mount_z=1.1", "sensor.model=realsense_d455", "sensor.max_range=5"]).sensor
+    assert (d455.mount_z, d455.max_range, d455.min_range) == (1.1, 5.0, 0.35)
+    assert d455.depth_sigma(4.0) < 0.02 * 4.0  # the datasheet's "< 2 % at 4 m"
+    profile = Params().with_sections({"sensor": {"model": "realsense_d435", "fx": 425.0}}).sensor
+    assert (profile.fx, profile.width_px) == (425.0, 848)
+    back = apply_sets(Params(), ["sensor.model=realsense_d435", "sensor.model=kinect_v1"]).sensor
+    assert back == Params().sensor
+    with pytest.raises(ConfigError, match=r"sensor.model: must be one of kinect_v1, realsense_d435, realsense_d455"):
+        apply_sets(Params(), ["sensor.model=kinect2"])

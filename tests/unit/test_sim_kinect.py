@@ -205,3 +205,23 @@ def test_the_noise_draws_are_standard_normal() -> None:
     assert stats.kstest(x.ravel(), "norm").pvalue > 0.01
     assert abs(float(np.mean(np.abs(x) > 2.0)) - 2 * stats.norm.sf(2.0)) < 0.002  # the tails too
     assert np.array_equal(x, standard_normal_f32(np.random.default_rng(1), (301, 333)))
+
+
+@pytest.mark.parametrize("model", ["realsense_d435", "realsense_d455"])
+def test_a_realsense_model_renders_its_view_and_its_noise(model: str) -> None:
+    from wcnav_core.config import Params
+
+    sensor = Params().with_value("sensor.model", model).sensor
+    k = SimulatedKinect(world_of(), sensor, 848, 480, np.random.default_rng(2))
+    assert (k.intrinsics.width, k.intrinsics.height, k.intrinsics.fx) == (848, 480, 430.0)
+    truth = floor_depth(sensor, k.intrinsics)
+    noisy = np.stack([k.render(Pose(0.0, 0.0, 0.0), 0.1 * i).depth for i in range(3)])
+    ok = np.isfinite(noisy) & (truth[None] > sensor.min_range + 0.1) & (truth[None] < sensor.max_range - 0.2)
+    z = np.broadcast_to(truth, noisy.shape)[ok]
+    # the D4xx's error grows with the square of distance from zero (stereo: z² subpixel / (f baseline))
+    r = (noisy[ok] - z) / (sensor.noise_k * z * z)
+    assert r.size > 100_000
+    assert abs(float(r.mean())) < 0.02 and float(r.std()) == pytest.approx(1.0, abs=0.02)
+    assert not np.allclose(sensor.depth_sigma(z), depth_sigma(z))  # not the Kinect's
+    # its wider view: the floor fills the image's corners out to the camera's range
+    assert float(np.nanmax(noisy)) <= sensor.max_range

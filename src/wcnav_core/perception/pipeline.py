@@ -45,7 +45,8 @@ _CHAIR_UP = np.array([0.0, 0.0, 1.0])
 
 
 def depth_sigma(z: np.ndarray) -> np.ndarray:
-    """Kinect v1 random depth error σ(z) = 0.0012 + 0.0019 (z − 0.4)² [m] (Nguyen et al. 2012)."""
+    """Kinect v1 random depth error σ(z) = 0.0012 + 0.0019 (z − 0.4)² [m] (Nguyen et al. 2012); the
+    pipeline itself uses its camera's, ``SensorParams.depth_sigma`` (``sensor.model``)."""
     return 0.0012 + 0.0019 * (z - 0.4) ** 2
 
 
@@ -314,7 +315,7 @@ class Perception:
 
     def _obstacle_mask(self, pts: np.ndarray, depth: np.ndarray, heights: np.ndarray, body: bool) -> np.ndarray:
         s = self.settings
-        keep = heights > np.float32(s.floor_band_m) + np.float32(s.guard_sigmas) * depth_sigma(depth)
+        keep = heights > np.float32(s.floor_band_m) + np.float32(s.guard_sigmas) * self.params.sensor.depth_sigma(depth)
         keep &= heights <= np.float32(self._zone_top)
         if body:
             wc = self.params.wheelchair
@@ -335,7 +336,7 @@ class Perception:
             return np.zeros((0, 3), dtype=np.float32)
         dw = d[g.watch]
         zw = np.float32(g.origin[2]) + dw * g.watch_rz  # height of what the watched pixel sees
-        below = zw < -(np.float32(s.dropoff_step_m) + np.float32(s.guard_sigmas) * depth_sigma(dw))
+        below = zw < -(np.float32(s.dropoff_step_m) + np.float32(s.guard_sigmas) * self.params.sensor.depth_sigma(dw))
         # no return (NaN, 0), a return beyond the range (no floor where the floor should be), or below it;
         # a return nearer than min_range is something close, not a hole
         hole = ~(dw > 0) | (dw > self.params.sensor.max_range) | below

@@ -2,7 +2,8 @@
 
 DESIGN.md, "Frames and units": libfreenect's intrinsics at 640x480 (scaled for other resolutions by
 binning, :meth:`Intrinsics.scaled`), valid depth 0.5-4 m (NaN outside, and where nothing is hit),
-random depth error σ(z) = 0.0012 + 0.0019 (z − 0.4)² m (Nguyen et al. 2012), and invalid pixels near
+random depth error σ(z) = 0.0012 + 0.0019 (z − 0.4)² m (Nguyen et al. 2012; another camera's with
+``sensor.model``: ``SensorParams.depth_sigma``), and invalid pixels near
 depth edges (the Kinect's mixed pixels and projector shadows drop out there), all drawn from the
 generator passed in, so a seed gives the same frames.
 
@@ -159,10 +160,11 @@ class SimulatedKinect:
             edges = _near_depth_edges(depth)
             noise = standard_normal_f32(self.rng, depth.shape)
             with np.errstate(invalid="ignore"):  # no-hit pixels (inf) end up inf or NaN: invalid either way
-                sigma = depth - np.float32(0.4)  # σ(z) = 0.0012 + 0.0019 (z - 0.4)², in place
+                # σ(z) = noise_sigma0 + noise_k (z - noise_z0)² (sensor.model's camera), in place
+                sigma = depth - np.float32(sensor.noise_z0)
                 sigma *= sigma
-                sigma *= np.float32(0.0019)
-                sigma += np.float32(0.0012)
+                sigma *= np.float32(sensor.noise_k)
+                sigma += np.float32(sensor.noise_sigma0)
                 sigma *= noise
                 depth += sigma
             # a random draw only for the edge pixels (few): cheap, and still the same for the same seed
