@@ -144,7 +144,7 @@ class DriverProcessSource(ThreadedSource):
         self.shm_name = ""
         self.log_path: Path | None = None
         self.pid: int | None = None
-        self.failed = False  # the driver failed (crash, garbage, error): its log is kept
+        self.failed = False  # the driver failed (crash, garbage, error): its log was given a name
         self._proc: subprocess.Popen[bytes] | None = None
         self._shm: shared_memory.SharedMemory | None = None
         self._shm_lock = threading.Lock()
@@ -175,8 +175,13 @@ class DriverProcessSource(ThreadedSource):
 
     def _spawn(self) -> None:
         token = os.urandom(4).hex()
-        self.shm_name = f"wcnav-{self.name}-{os.getpid()}-{token}"
-        self._shm = shared_memory.SharedMemory(name=self.shm_name, create=True, size=self._layout.size)
+        name = f"wcnav-{self.name}-{os.getpid()}-{token}"
+        try:
+            self._shm = shared_memory.SharedMemory(name=name, create=True, size=self._layout.size)
+        except OSError as e:  # /dev/shm full, or not mounted
+            raise SensorError(f"the {self.spec.label} cannot be started: no shared memory for its frames "
+                              f"({e.strerror or e})") from None
+        self.shm_name = name
         self._layout.write_header(self._shm.buf)
         log_env = os.environ.get("WCNAV_DRIVER_LOG", "")
         out: IO[bytes] | None
@@ -191,7 +196,11 @@ class DriverProcessSource(ThreadedSource):
         else:
             # a file without a name: it only gets one (``_log_note``) when the driver failed, so a driver
             # that ends well - or a process that never closes its source - leaves nothing behind
-            out = tempfile.TemporaryFile(prefix=f"wcnav-{self.name}-driver-")
+            try:
+                out = tempfile.TemporaryFile(prefix=f"wcnav-{self.name}-driver-")
+            except OSError as e:
+                raise SensorError(f"the {self.spec.label} cannot be started: no temporary file for its log "
+                                  f"({e.strerror or e})") from None
             self._log_fd = os.dup(out.fileno())
         r, w = os.pipe()
         self._read_fd = r
