@@ -211,3 +211,17 @@ def test_perceive_reads_frame_n_of_a_recording(floor60, tmp_path):
     p = subprocess.run([sys.executable, "-m", "wcnav_core.cli", "perceive", str(floor60), "--frame", "99"],
                        capture_output=True, text=True, timeout=120, env=_env())
     assert p.returncode == 2 and len(p.stderr.splitlines()) == 1 and "no depth frame 99" in p.stderr
+
+
+def test_replay_of_a_db3_is_the_realsense_playback(floor60):
+    # the GUI's "Replay recording…" field gives replay:PATH
+    from wcnav_core.sensors.base import is_live_source
+    from wcnav_core.sensors.realsense import RealSenseSource
+
+    src = open_source(f"replay:{floor60}", Params())
+    assert isinstance(src, RealSenseSource) and not is_live_source(f"replay:{floor60}")
+    try:
+        src.start()
+        assert src.read(5.0) is not None
+    finally:
+        src.close()

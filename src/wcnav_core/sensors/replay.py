@@ -4,6 +4,7 @@ frames back through the loop, at the recorded rate.
 - ``.mcap``: the ``/depth`` messages of a recording, paced by their ``stamp``s.
 - a fakenect dump (a folder with ``INDEX.txt``): its depth frames, paced by their walltimes,
   converted with ``sensor.disparity_a/b`` - without libfreenect.
+- a librealsense recording (``.db3``, ``.bag``): played by the RealSense SDK (``realsense:PATH``).
 - any other folder: its depth images (``.npy``, ``.pgm``, ``.png``, ``.tif``/``.tiff``) in name
   order at ``sensor.rate_hz``, read by ``wcnav_core.perception.readers.read_depth_file``.
 
@@ -109,6 +110,12 @@ class ReplaySource(ThreadedSource):
 def _open_replay(arg: str, params: Params, context: SourceContext) -> FrameSource:
     if not arg:
         raise SensorError("--sensor replay:PATH: a recording (.mcap) or a folder of depth frames is required")
+    from .realsense import is_recording
+
+    if is_recording(arg):  # a librealsense recording: the RealSense SDK plays it (the GUI's replay field too)
+        from .base import open_source
+
+        return open_source(f"realsense:{arg}", params, context)
     return ReplaySource(arg, params)
 
 
