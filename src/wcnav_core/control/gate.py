@@ -20,6 +20,7 @@ A stop is always allowed, at once. Candidates are tried in the order given; the 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -300,10 +301,28 @@ class SafetyGate:
             return False
         return True
 
+    def _near(self, scene: GateScene, proposals: Sequence[Proposal], dt: float) -> GateScene:
+        """``scene`` with its still points cut to the reach of the farthest roll-out of ``proposals``."""
+        pts = scene.points
+        if len(pts) < 64 or not proposals:
+            return scene
+        wc, spv = self.params.wheelchair, self.params.supervisor
+        lim = [self.limited(q.v, q.w, dt) for q in proposals]
+        v_top = max(abs(v) for v, _ in lim)
+        wheel_top = max(abs(v) + 0.5 * wc.wheelbase * abs(w) for v, w in lim)
+        duration = max(self.latency_s(scene, dt) + 0.5 * wheel_top / wc.stop_decel, spv.check_horizon_s)
+        reach = math.hypot(max(wc.front, wc.axle_from_rear), 0.5 * wc.width) + spv.safety_margin + v_top * duration
+        keep = (np.abs(pts[:, 0]) <= reach) & (np.abs(pts[:, 1]) <= reach)
+        return dataclasses.replace(scene, points=pts[keep])
+
     def decide(self, proposals: Sequence[Proposal], scene: GateScene, dt: float, stop_reason: str = "no safe motion"
                ) -> GateDecision:
         """Send the first proposal that is safe as it would really be sent (limited from the last command);
-        a proposal that is no motion is a deliberate stop. None safe: a stop."""
+        a proposal that is no motion is a deliberate stop. None safe: a stop.
+
+        The points are cut once to the reach of the farthest roll-out any proposal can make (every candidate
+        is limited from the same last command), so each candidate's sweep works on the near ones only."""
+        scene = self._near(scene, proposals, dt)
         for prop in proposals:
             if not prop.is_motion:
                 self._prev = (0.0, 0.0)
