@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 from collections.abc import Sequence
@@ -147,6 +148,28 @@ def build_parser() -> argparse.ArgumentParser:
     _add_common(p)
 
     p = sub.add_parser(
+        "commission",
+        help="measure a real chair's latency and braking into its profile",
+        description="Commission a real chair (README, 'Commissioning a chair'): on a clear, level 3 m stretch "
+        "facing a wall 3.5 to 5 m ahead, two straight runs at two speeds, each followed by a stop, odometry and "
+        "the sensor's view of the wall logged. Writes wheelchair.latency_s, wheelchair.stop_decel, "
+        "commissioned = true and commissioned_on into --profile FILE (created when missing). wcnav run refuses a "
+        "real drive whose profile is not commissioned.",
+    )
+    p.add_argument("--drive", required=True, help="bridge:PORT | whill:PORT")
+    p.add_argument("--sensor", required=True, help="freenect (sees the wall ahead); sim/replay only with --bench-test")
+    p.add_argument(
+        "--speeds", default=None, metavar="V1,V2",
+        help="the two test speeds [m/s] (default 0.4,0.7, within wheelchair.max_wheel_speed)",
+    )
+    p.add_argument("--log", metavar="FILE.json", help="write every run's odometry samples and wall distances")
+    p.add_argument(
+        "--bench-test", action="store_true",
+        help="the chair on blocks: measure the wiring, but do not mark the profile commissioned",
+    )
+    _add_common(p)
+
+    p = sub.add_parser(
         "bench", help="benchmarks against baselines", description="Benchmarks: speed and navigation quality."
     )
     p.add_argument(
@@ -231,8 +254,6 @@ def parse_resolution(text: str) -> tuple[int, int]:
 
 
 def parse_target(text: str) -> tuple[float, float]:
-    import math
-
     try:
         x, y = (float(v) for v in text.split(","))
     except ValueError:
@@ -324,6 +345,25 @@ def cmd_run(args: argparse.Namespace, params: Params) -> int:
     )
 
 
+def cmd_commission(args: argparse.Namespace, params: Params) -> int:
+    from .commission import commission_main
+
+    check_output(args.log, "--log")
+    speeds = None
+    if args.speeds:
+        try:
+            speeds = tuple(float(v) for v in args.speeds.split(","))
+        except ValueError:
+            raise UsageError(f"--speeds {args.speeds}: expected two speeds in m/s, e.g. 0.4,0.7") from None
+        if len(speeds) != 2 or not all(math.isfinite(v) for v in speeds):
+            raise UsageError(f"--speeds {args.speeds}: expected two finite speeds in m/s, e.g. 0.4,0.7")
+    if args.sets:
+        # what commissioning writes is the profile: a --set would end up in it without anyone choosing so
+        raise UsageError("commission: --set is not taken here; edit the profile, which commissioning then updates")
+    return commission_main(drive=args.drive, sensor=args.sensor, profile=args.profile, params=params,
+                           bench_test=args.bench_test, speeds=speeds, log=args.log)
+
+
 def cmd_bench(args: argparse.Namespace, params: Params) -> int:
     from .bench.runner import bench_main
 
@@ -373,6 +413,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(join_negative_values(list(sys.argv[1:] if argv is None else argv)))
     try:
+        if args.command == "commission":  # its --profile may not exist yet: commissioning creates it
+            return cmd_commission(args, Params())
         params = load_params(args)
         if args.command == "scenarios":
             return cmd_scenarios(args)

@@ -620,6 +620,10 @@ def run_main(*, sensor: str, drive: str, target: tuple[float, float], params: Pa
     if is_real_drive(drive) and not is_live_source(sensor) and not bench_test:
         return usage(f"a real drive ({drive}) with a sensor that does not see the room ({sensor}) needs "
                      "--bench-test (the chair on blocks)")
+    from .commission import commissioning_refusal
+
+    if refusal := commissioning_refusal(drive, params, bench_test):  # the gate's chair model must be measured
+        return usage(refusal)
 
     try:
         link = open_drive(drive, params)

@@ -33,6 +33,58 @@ from .whill import (
 )
 
 
+class MotorModel:
+    """The chair's wheels behind a board: a dead time, then a ramp at a finite acceleration or braking rate.
+
+    What the real chair does and the boards' plain models (the motors obey at once) do not: commissioning
+    (``wcnav commission``) measures ``latency_s`` and ``decel`` from the odometry the board reports, so the
+    simulated board must have them for that measurement to mean anything. Speeds in m/s, per wheel.
+    """
+
+    def __init__(self, latency_s: float = 0.15, accel: float = 0.7, decel: float = 1.1) -> None:
+        if not (latency_s >= 0.0 and accel > 0.0 and decel > 0.0):
+            raise ValueError("MotorModel: latency_s >= 0, accel > 0 and decel > 0")
+        self.latency_s = latency_s
+        self.accel = accel
+        self.decel = decel
+        self._lock = threading.Lock()  # commands arrive on the board's thread, speeds are read on any
+        self._pending: list[tuple[float, tuple[float, float]]] = []  # (when it takes effect, target)
+        self._target: tuple[float, float] = (0.0, 0.0)
+        self._speeds: tuple[float, float] = (0.0, 0.0)
+        self._t: float | None = None
+
+    def command(self, now: float, target: tuple[float, float]) -> None:
+        """A new wheel-speed target, received at ``now``: the wheels start answering ``latency_s`` later."""
+        with self._lock:
+            self._pending.append((now + self.latency_s, target))
+
+    def speeds(self, now: float) -> tuple[float, float]:
+        """The wheels' speeds at ``now`` [m/s]."""
+        with self._lock:
+            if self._t is None:
+                self._t = now
+            while self._pending and self._pending[0][0] <= now:
+                when, target = self._pending.pop(0)
+                self._advance(max(when, self._t))
+                self._target = target
+            self._advance(now)
+            return self._speeds
+
+    def _advance(self, now: float) -> None:
+        assert self._t is not None
+        dt = now - self._t
+        if dt <= 0.0:
+            return
+        out = []
+        for v, goal in zip(self._speeds, self._target):
+            # braking while the speed's magnitude falls or its sign changes, accelerating otherwise
+            rate = self.decel if (abs(goal) < abs(v) or goal * v < 0.0) else self.accel
+            step = rate * dt
+            out.append(goal if abs(goal - v) <= step else v + step * (1.0 if goal > v else -1.0))
+        self._speeds = (out[0], out[1])
+        self._t = now
+
+
 @dataclass
 class BoardLog:
     """What a board received, for the tests' assertions."""
@@ -212,8 +264,9 @@ class BridgeBoard(_PtyBoard):
     WATCHDOG_S = 0.3  # [s] motors stop after this long without a valid command
 
     def __init__(self, link_path: str | Path | None = None, *, report_speeds: bool = True,
-                 rng_seed: int = 0) -> None:
+                 rng_seed: int = 0, motor_model: MotorModel | None = None) -> None:
         self.report_speeds = report_speeds
+        self.motor_model = motor_model  # None: the wheels turn at the commanded speed at once
         self.status = 0
         self.motors: tuple[int, int] = (0, 0)  # [mm/s] what the motor controller is told
         self.last_valid = time.monotonic()
@@ -238,6 +291,8 @@ class BridgeBoard(_PtyBoard):
         self._splitter = LineSplitter()
         self.motors = (0, 0)
         self.last_valid = time.monotonic()
+        if getattr(self, "motor_model", None) is not None:
+            self._command_motors(self.last_valid)
         self.log.resets.append(self.last_valid)
         self.log.motor_events.append((self.last_valid, 0, 0, "reset"))
 
@@ -262,6 +317,7 @@ class BridgeBoard(_PtyBoard):
             self.last_valid = now
             if self.status != 0:
                 self.motors = (0, 0)  # the chair's own e-stop wins
+            self._command_motors(now)
             if self._silent:
                 continue
             ack = encode(Message("A", msg.seq, (self.status,)))
@@ -271,12 +327,24 @@ class BridgeBoard(_PtyBoard):
             out = ack
             if self.report_speeds:
                 self._odo_seq = (self._odo_seq + 1) % 65536
-                out += encode(Message("O", self._odo_seq, self.motors))
+                out += encode(Message("O", self._odo_seq, self.wheel_mm_s(now)))
             self._write(out)
+
+    def _command_motors(self, now: float) -> None:
+        if self.motor_model is not None:
+            self.motor_model.command(now, (self.motors[0] / 1000.0, self.motors[1] / 1000.0))
+
+    def wheel_mm_s(self, now: float | None = None) -> tuple[int, int]:
+        """The wheels' actual speeds [mm/s], as the board reports them on ``O`` lines."""
+        if self.motor_model is None:
+            return self.motors
+        vl, vr = self.motor_model.speeds(time.monotonic() if now is None else now)
+        return (round(vl * 1000.0), round(vr * 1000.0))
 
     def _tick(self, now: float) -> None:
         if self.motors != (0, 0) and now - self.last_valid > self.WATCHDOG_S:
             self.motors = (0, 0)
+            self._command_motors(now)
             self.log.watchdog_stops += 1
             self.log.watchdog_times.append(now)
             self.log.motor_events.append((now, 0, 0, "watchdog"))
@@ -296,8 +364,10 @@ class WhillBoard(_PtyBoard):
     """
 
     def __init__(self, link_path: str | Path | None = None, *, profile: JoystickProfile | None = None,
-                 hold_timeout_s: float | None = None, rng_seed: int = 0) -> None:
+                 hold_timeout_s: float | None = None, rng_seed: int = 0,
+                 motor_model: MotorModel | None = None) -> None:
         self.profile = profile or JoystickProfile()
+        self.motor_model = motor_model  # None: the wheels turn at the joystick's speed at once
         self.hold_timeout_s = hold_timeout_s
         self.error_code = 0
         self.power_on = True
@@ -313,8 +383,15 @@ class WhillBoard(_PtyBoard):
 
     @property
     def wheel_speeds(self) -> tuple[float, float]:
-        """The chair's motor speeds [m/s] (no acceleration model: the chair's profile does that)."""
+        """The chair's motor speeds [m/s]: the joystick's at once, or through ``motor_model``."""
+        if self.motor_model is not None:
+            return self.motor_model.speeds(time.monotonic())
         return joystick_to_wheels(self.joystick[0], self.joystick[1], self.profile)
+
+    def _set_joystick(self, joystick: tuple[int, int], now: float) -> None:
+        self.joystick = joystick
+        if self.motor_model is not None:
+            self.motor_model.command(now, joystick_to_wheels(joystick[0], joystick[1], self.profile))
 
     def set_error(self, code: int) -> None:
         self.error_code = code
@@ -331,7 +408,7 @@ class WhillBoard(_PtyBoard):
             cmd = p[0]
             if cmd == CMD_JOYSTICK and len(p) == 4:
                 self.user_control = p[1]
-                self.joystick = (s8(p[2]), s8(p[3])) if p[1] == 0 else (0, 0)
+                self._set_joystick((s8(p[2]), s8(p[3])) if p[1] == 0 else (0, 0), now)
                 self.joystick_log.append((now, p[1], s8(p[2]), s8(p[3])))
                 self.last_cmd = now
             elif cmd == CMD_START and len(p) == 5:
@@ -349,7 +426,7 @@ class WhillBoard(_PtyBoard):
         if self.hold_timeout_s is not None and now - self.last_cmd > self.hold_timeout_s:
             if self.joystick != (0, 0):
                 self.log.watchdog_stops += 1
-            self.joystick = (0, 0)
+                self._set_joystick((0, 0), now)
         if self.interval_s is None or self._silent or now < self._next_data:
             return
         self._next_data = now + self.interval_s
