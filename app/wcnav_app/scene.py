@@ -17,14 +17,12 @@ import numpy as np
 from wcnav_core.config import Params
 from wcnav_core.geometry import camera_rotation
 
-#: RGBA per mode, shared by the map, the 3D view and the plots so the colours mean the same everywhere.
-MODE_COLORS: dict[str, tuple[float, float, float, float]] = {
-    "FLC": (0.20, 0.75, 0.30, 1.0),
-    "DVZ": (1.00, 0.55, 0.10, 1.0),
-    "STOP": (0.90, 0.15, 0.15, 1.0),
-}
-#: the planned route (``SimResult.route``): teal, unlike the mode colours, the blue chair and the magenta target
-ROUTE_COLOR: tuple[float, float, float, float] = (0.0, 0.6, 0.7, 1.0)
+# RGBA per mode and the route's colour, shared by the map, the 3D view, the plots and `simulate --plot`:
+# one palette, in the core (re-exported here for the views)
+from wcnav_core.palette import MODE_COLORS, ROUTE_COLOR
+
+__all__ = ["MODE_COLORS", "ROUTE_COLOR"]
+
 BLIND_RANGE_M = 0.5  # the Kinect v1 sees nothing closer (DESIGN.md); the sensor's min_range is used when set
 #: the most points of a live cloud the 3D view draws (and the execution child sends): with Mesa's software
 #: OpenGL each point costs the GUI thread about 0.5 us per frame, so 30,000 points are about 14 ms a frame

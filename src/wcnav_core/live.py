@@ -591,6 +591,104 @@ def _default_observe_fn(params: Params) -> ObserveFn:
     return lambda frame, pose: perception.fast(frame, pose)
 
 
+_OUTCOME_WORDS = {
+    "reached": "reached the target",
+    "fault": "stopped by a fault",
+    "blocked": "stopped: the way stayed blocked",
+    "no_route": "stopped: no route to the target",
+    "interrupted": "interrupted",
+}
+
+
+def outcome_words(outcome: str, duration: float | None = None) -> str:
+    """A run's outcome in plain words for the user (the codes are for scripts and recordings)."""
+    if outcome == "duration":
+        return f"the {duration:g} s of --duration ended" if duration else "the duration ended"
+    return _OUTCOME_WORDS.get(outcome, outcome.replace("_", " "))
+
+
+def _is_terminal(stream: TextIO) -> bool:
+    try:
+        return stream.isatty() and sys.stdout.isatty()
+    except (AttributeError, ValueError):
+        return False
+
+
+class _LiveStatusLine:
+    """One status line, rewritten in place twice a second while ``run`` drives (on a terminal only):
+    time, distance to go, mode and speed. The loop is only read (its pose, its last command)."""
+
+    def __init__(self, loop: LiveLoop, target: tuple[float, float], stream: TextIO, period_s: float = 0.5) -> None:
+        self.loop, self.target, self.stream, self.period_s = loop, target, stream, period_s
+        self._done = threading.Event()
+        self._t0 = time.monotonic()
+        self._thread = threading.Thread(target=self._run, name="run-status", daemon=True)
+        self._thread.start()
+
+    def line(self) -> str:
+        p = self.loop.pose()
+        to_go = math.hypot(self.target[0] - p.x, self.target[1] - p.y)
+        vl, vr = self.loop.drive.wheel_speeds()
+        cmd = getattr(self.loop, "_last_cmd", None)
+        mode = getattr(getattr(cmd, "mode", None), "value", "")
+        return (f"  {time.monotonic() - self._t0:6.1f} s   {to_go:6.2f} m to go   {mode:<4}   "
+                f"{0.5 * (vl + vr):+.2f} m/s")
+
+    def _run(self) -> None:
+        while not self._done.wait(self.period_s):
+            try:
+                self.stream.write("\r" + self.line() + "\033[K")
+                self.stream.flush()
+            except (OSError, ValueError):  # the terminal went away: the run goes on without a status
+                return
+
+    def close(self) -> None:
+        self._done.set()
+        self._thread.join(timeout=1.0)
+        try:
+            self.stream.write("\r\033[K")
+            self.stream.flush()
+        except (OSError, ValueError):
+            pass
+
+
+def replay_target_hint(sensor: str) -> str | None:
+    """For ``--sensor replay:FILE.mcap``: which target the replay takes, and where the recorded run's
+    target lies in it (the replay's odometry starts at the recording's first pose, facing +x)."""
+    kind, _, arg = sensor.partition(":")
+    if kind != "replay" or not arg.endswith(".mcap"):
+        return None
+    from .record import RecordingError, iter_messages
+
+    first: Pose | None = None
+    recorded: tuple[float, float] | None = None
+    try:
+        for msg in iter_messages(arg, {"/pose", "/event"}):
+            if msg.topic == "/pose" and first is None:
+                pos = msg.data.get("pose", {}).get("position", {})
+                first = Pose(float(pos.get("x", 0.0)), float(pos.get("y", 0.0)), float(msg.data.get("heading", 0.0)))
+            elif msg.topic == "/event" and recorded is None:
+                text = str(msg.data.get("text", ""))
+                if text.startswith("run: target "):
+                    try:
+                        x, y = (float(v) for v in text[len("run: target "):].split(","))
+                        recorded = (x, y)
+                    except ValueError:
+                        pass
+            if first is not None and recorded is not None:
+                break
+    except RecordingError:
+        return None  # the source reports an unreadable file itself
+    frame = "--target is in the replay's odometry frame: origin at the recording's first pose, x forward, y left"
+    if first is None or recorded is None:
+        return f"replaying {arg}: {frame}"
+    c, s = math.cos(first.heading), math.sin(first.heading)
+    dx, dy = recorded[0] - first.x, recorded[1] - first.y
+    lx, ly = c * dx + s * dy, -s * dx + c * dy
+    return (f"replaying {arg}: {frame}; the recorded run's target {recorded[0]:g},{recorded[1]:g} is "
+            f"--target={lx:.2f},{ly:.2f} here")
+
+
 def run_main(*, sensor: str, drive: str, target: tuple[float, float], params: Params, duration: float | None = None,
              record: str | None = None, bench_test: bool = False, stderr: TextIO | None = None,
              step_fn: StepFn | None = None, observe_fn: ObserveFn | None = None,
@@ -669,10 +767,18 @@ def run_main(*, sensor: str, drive: str, target: tuple[float, float], params: Pa
 
             for sig in (signal.SIGINT, signal.SIGTERM):
                 old_handlers[sig] = signal.signal(sig, on_signal)
-        result = loop.run(target, duration)
+        if (hint := replay_target_hint(sensor)) is not None:
+            print(f"wcnav run: {hint}", file=err)
+        status = _LiveStatusLine(loop, target, err) if _is_terminal(err) else None
+        try:
+            result = loop.run(target, duration)
+        finally:
+            if status is not None:
+                status.close()
         p = result.pose
-        print(f"wcnav run: {result.outcome} after {result.time_s:.1f} s ({result.ticks} control ticks), "
-              f"the chair at x {p.x:.2f} m, y {p.y:.2f} m, heading {math.degrees(p.heading):.0f}°")
+        to_go = math.hypot(target[0] - p.x, target[1] - p.y)
+        print(f"wcnav run: {outcome_words(result.outcome, duration)} after {result.time_s:.1f} s; the chair stopped "
+              f"at x {p.x:.2f} m, y {p.y:.2f} m, heading {math.degrees(p.heading):.0f}°, {to_go:.2f} m from the target")
         if result.exit_code == EXIT_FAULT:
             print(f"wcnav run: stopped: {result.reason}", file=err)
         elif result.exit_code == EXIT_STOPPED:

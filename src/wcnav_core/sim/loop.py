@@ -20,7 +20,7 @@ from ..scenario import Scenario
 from ..types import DepthFrame, Observation, Pose, WheelCommand
 from .collision import sweep_travel, swept_collision_and_clearance
 from .kinect import SimulatedKinect
-from .result import Sample, SimResult
+from .result import Sample, SimResult, is_mode_switch
 from .world import World
 
 
@@ -158,7 +158,7 @@ class SimSession:
         mode = cmd.mode.value if hasattr(cmd.mode, "value") else str(cmd.mode)
         sample = Sample(self.t, self.pose.x, self.pose.y, self.pose.heading, applied[0], applied[1], mode, intrusion)
         self.result.samples.append(sample)
-        if self._last_mode is not None and mode != self._last_mode and "STOP" not in (mode, self._last_mode):
+        if self._last_mode is not None and is_mode_switch(self._last_mode, mode):  # defined in result.py
             self.result.mode_switches += 1
         self._last_mode = mode
         self.result.max_intrusion = max(self.result.max_intrusion, intrusion)

@@ -7,9 +7,11 @@ import math
 from pathlib import Path
 from typing import Any
 
-from .result import SimResult
+from ..palette import MODE_COLORS, ROUTE_COLOR, TARGET_COLOR
+from .result import SimResult, is_mode_switch
 
-MODE_COLOURS = {"FLC": "#1f77b4", "DVZ": "#d62728", "STOP": "#7f7f7f"}
+# the GUI's palette (wcnav_core.palette): the figure's colours mean what they mean on screen
+MODE_COLOURS = MODE_COLORS
 
 
 def _obstacle_patches(scenario: Any, ax: Any, t: float) -> None:
@@ -61,10 +63,10 @@ def plot_result(result: SimResult, scenario: Any, path: str | Path) -> None:
         ax.plot([a.x, b.x], [a.y, b.y], color=MODE_COLOURS.get(a.mode, "k"), lw=2)
     if result.route:
         rx, ry = zip(*result.route)
-        ax.plot(rx, ry, "--", color="#2ca02c", lw=1, label="planned route")
+        ax.plot(rx, ry, "--", color=ROUTE_COLOR, lw=1, label="planned route")
     start, target = scenario.start, scenario.target
     ax.plot(start.x, start.y, "o", color="k", label="start")
-    ax.plot(target.x, target.y, "*", color="#ff7f0e", ms=14, label="target")
+    ax.plot(target.x, target.y, "+", color=TARGET_COLOR, ms=14, mew=3, label="target")
     for mode, colour in MODE_COLOURS.items():
         ax.plot([], [], color=colour, lw=2, label=mode)
     ax.set_aspect("equal")
@@ -75,15 +77,20 @@ def plot_result(result: SimResult, scenario: Any, path: str | Path) -> None:
     ax.grid(alpha=0.3)
 
     ts = [s.t for s in samples]
-    axv.plot(ts, [s.v_right for s in samples], label="V_R", color="#2ca02c")
-    axv.plot(ts, [s.v_left for s in samples], label="V_L", color="#9467bd")
+    axv.plot(ts, [s.v_right for s in samples], label="V_R", color="k")
+    axv.plot(ts, [s.v_left for s in samples], label="V_L", color="#777777", ls="-.")
+    switches = 0
     for a, b in zip(samples, samples[1:]):
-        if a.mode != b.mode:
-            axv.axvline(b.t, color=MODE_COLOURS.get(b.mode, "k"), lw=0.8, ls="--")
+        if is_mode_switch(a.mode, b.mode):  # what the verdict's "mode switches" counts
+            switches += 1
+            axv.axvline(b.t, color=MODE_COLOURS[b.mode], lw=0.8, ls="--")
+        if a.mode == "STOP":  # a stop is not a switch: shaded for as long as it lasts
+            axv.axvspan(a.t, b.t, color=MODE_COLOURS["STOP"], alpha=0.25, lw=0)
     axv.set_xlabel("time [s]")
     axv.set_ylabel("wheel speed [m/s]")
     axv.set_xlim(0, max(t_end, 1e-3))
-    axv.set_title("wheel speeds (dashed: switch to the mode of its colour)", fontsize=9)
+    axv.set_title(f"wheel speeds: {switches} mode switches (dashed, in the new mode's colour), STOP shaded",
+                  fontsize=9)
     axv.legend(fontsize=8)
     axv.grid(alpha=0.3)
     fig.tight_layout()

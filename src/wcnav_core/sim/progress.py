@@ -39,6 +39,12 @@ class ConsoleProgress:
                 self.stream.flush()
 
     def done(self) -> None:
-        if self._shown and self._tty:
-            self.stream.write("\n")
+        """The job is over: 100 %, even when it ended early (a run that reached its target before its time
+        limit), so that the last figure shown is not a percentage that never finished."""
+        elapsed = time.monotonic() - self._t0
+        if self._tty and self._shown:
+            self.stream.write(f"\r{self.label}: 100.0% ({elapsed:.1f} s)\n")
+            self.stream.flush()
+        elif not self._tty and 0 <= self._last_decile < 10:
+            self.stream.write(f"{self.label}: 100% ({elapsed:.1f} s)\n")
             self.stream.flush()

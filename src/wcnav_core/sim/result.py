@@ -34,6 +34,13 @@ class Sample:
         }
 
 
+def is_mode_switch(before: str, after: str) -> bool:
+    """What ``mode_switches`` counts, the plot marks and the GUI's verdict names: a change between goal
+    tracking and avoidance (FLC <-> DVZ), the hysteresis switch of the paper. A STOP (the supervisor's, or
+    the end of the run) is not a switch; the plot shades it separately."""
+    return before != after and {before, after} == {"FLC", "DVZ"}
+
+
 @dataclass
 class SimResult:
     scenario: str
@@ -70,7 +77,7 @@ class SimResult:
         extra = f" ({self.reason})" if self.reason else ""
         return (
             f"{self.scenario}: {head}{extra} — time {self.time_s:.1f} s, path {self.path_length_m:.2f} m, "
-            f"min clearance {clr}, {self.mode_switches} mode switches, max intrusion {self.max_intrusion:.3g}"
+            f"min clearance {clr}, {self.mode_switches} mode switches (FLC/DVZ), max intrusion {self.max_intrusion:.3g}"
         )
 
     def to_json_dict(self) -> dict[str, Any]:
