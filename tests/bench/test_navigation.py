@@ -91,3 +91,22 @@ def test_bench_main_refuses_bad_requests_before_running(tmp_path) -> None:
         bench_main(["paper"], None, Params(), False, None, None, ["nope"])
     with pytest.raises(ConfigError, match="no such folder"):
         bench_main(["paper"], str(tmp_path / "missing" / "x.json"), Params(), False, None, None, None)
+
+
+def test_the_table_stays_aligned_with_long_names_and_ranks_by_success_first():
+    base = dict(runs=50, collisions=1, timeouts=2, stopped=0, errors=0, mean_time_s=20.0, mean_path_ratio=1.2)
+    summary = {
+        "dwa": dict(base, success=0.8, score=0.30),  # faster, so a higher score, but fails a fifth of the worlds
+        "wcnav-a-rather-long-controller-name": dict(base, success=1.0, score=0.20, mean_time_s=None),
+    }
+    text = format_table("barn", summary)
+    lines = text.splitlines()
+    head, rule, first, second = lines[1:5]
+    assert head.split()[:2] == ["controller", "success"]
+    assert len(first) == len(second) == len(head) == len(rule)
+    # every column's right edge is the same on every row
+    for word in ("success", "runs", "score"):
+        edge = head.index(word) + len(word)
+        assert first[edge - 1] != " " and second[edge - 1] != " " and first[edge:edge + 1] in (" ", "")
+    assert first.startswith("wcnav-a-rather-long-controller-name") and second.startswith("dwa")
+    assert "score" in text.split("\n", 5)[-1] and "BARN" in text  # the legend says what the score is

@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 import os
 import sys
+import textwrap
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -188,17 +189,40 @@ def _fmt(v: Any, spec: str) -> str:
     return f"{'-':>{width}}" if v is None else format(v, spec)
 
 
+def text_table(headers: Sequence[str], rows: Sequence[Sequence[str]], left: Sequence[int] = (0,)) -> list[str]:
+    """Rows of already formatted cells as aligned columns, each as wide as its widest cell (a long name
+    never pushes the others out of line): the columns in ``left`` (names, units) aligned left, figures right."""
+    widths = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h) for i, h in enumerate(headers)]
+
+    def line(cells: Sequence[str]) -> str:
+        return "  ".join(c.ljust(w) if i in left else c.rjust(w) for i, (c, w) in enumerate(zip(cells, widths)))
+
+    head = line(headers)
+    return [head, "-" * len(head), *(line(r) for r in rows)]
+
+
+NAVIGATION_LEGEND = (
+    "success: the share of runs that reached the target in time without a collision (the table is ranked by "
+    "it); collisions, timeouts, stopped (blocked or no route): counts of runs; mean_time_s and path_ratio: "
+    "over the successful runs, path_ratio = path length / the shortest collision-free path; score: the mean "
+    "BARN score over all runs, 1[success] x t_opt / clip(time, 2 t_opt, 8 t_opt) with t_opt the shortest "
+    "path at the reference speed (BARN: the official path at 2 m/s; other suites: the chair's top speed), "
+    "0 for a failed run, at most 0.5: it rewards speed, so rank by success first"
+)
+
+
 def format_table(suite: str, summary: dict[str, dict[str, Any]]) -> str:
-    """The suite's figures as a plain-text table."""
-    head = f"{'controller':<10} {'runs':>5} {'success':>8} {'collisions':>10} {'timeouts':>8} {'stopped':>7} {'mean_time_s':>11} {'path_ratio':>10} {'score':>6}"
-    lines = [f"suite {suite}", head, "-" * len(head)]
-    for name, s in summary.items():
-        lines.append(
-            f"{name:<10} {s['runs']:>5d} {s['success']:>8.2f} {s['collisions']:>10d} {s['timeouts']:>8d} "
-            f"{s['stopped'] + s['errors']:>7d} {_fmt(s['mean_time_s'], '11.1f')} {_fmt(s['mean_path_ratio'], '10.2f')} "
-            f"{s['score']:>6.3f}"
-        )
-    return "\n".join(lines)
+    """The suite's figures as a plain-text table: success first, the controllers ranked by it."""
+    headers = ("controller", "success", "runs", "collisions", "timeouts", "stopped", "mean_time_s",
+               "path_ratio", "score")
+    ranked = sorted(summary.items(), key=lambda kv: (-kv[1]["success"], -kv[1]["score"]))
+    rows = [
+        (name, f"{s['success'] * 100:.0f} %", f"{s['runs']:d}", f"{s['collisions']:d}", f"{s['timeouts']:d}",
+         f"{s['stopped'] + s['errors']:d}", _fmt(s["mean_time_s"], "1.1f").strip(),
+         _fmt(s["mean_path_ratio"], "1.2f").strip(), f"{s['score']:.3f}")
+        for name, s in ranked
+    ]
+    return "\n".join([f"suite {suite}", *text_table(headers, rows), *textwrap.wrap(NAVIGATION_LEGEND, 110)])
 
 
 def default_jobs() -> int:

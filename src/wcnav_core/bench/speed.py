@@ -28,6 +28,7 @@ import dataclasses
 import math
 import statistics
 import sys
+import textwrap
 import time
 from collections.abc import Callable
 from typing import Any, TextIO
@@ -250,17 +251,31 @@ def speed_benchmarks(params: Params) -> list[tuple[str, Callable[[], dict[str, A
     ]
 
 
+SPEED_LEGEND = (
+    "reference: the same figure measured, in this process, for the naive implementation named below; "
+    "ratio: how many times wcnav does better than that reference (> 1: wcnav is faster; for the "
+    "real-time factor, ours / the reference's)"
+)
+
+
 def format_speed_table(entries: list[dict[str, Any]]) -> str:
-    head = f"{'benchmark':<32} {'median':>10} {'p90':>10} {'unit':<12} {'reference':>10} {'ratio':>7}"
-    lines = ["suite speed", head, "-" * len(head)]
+    from .navigation import text_table
+
+    headers = ("benchmark", "median", "p90", "unit", "reference", "ratio")
+    rows = []
+    failed = []
+    notes = []
     for e in entries:
         if "error" in e:
-            lines.append(f"{e['name']:<32} failed: {e['error']}")
+            failed.append(f"{e['name']}: failed: {e['error']}")
             continue
         ratio = "-" if e.get("ratio") is None else f"{e['ratio']:.1f}"
-        lines.append(
-            f"{e['name']:<32} {e['median']:>10.3g} {e['p90']:>10.3g} {e['unit']:<12} {e['reference_median']:>10.3g} {ratio:>7}"
-        )
+        rows.append((e["name"], f"{e['median']:.3g}", f"{e['p90']:.3g}", e["unit"], f"{e['reference_median']:.3g}",
+                     ratio))
+        if e.get("reference"):
+            notes.append(f"  {e['name']}: reference = {e['reference']}")
+    lines = ["suite speed", *text_table(headers, rows, left=(0, 3)), *failed,
+             *textwrap.wrap(SPEED_LEGEND + ":", 110), *notes]
     return "\n".join(lines)
 
 
