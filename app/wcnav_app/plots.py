@@ -17,6 +17,7 @@ from PySide6.QtCore import Qt
 from PySide6.QtWidgets import QVBoxLayout, QWidget
 
 from wcnav_core.config import Params
+from wcnav_core.palette import INTRUSION_COLOR, V_LEFT_COLOR, V_RIGHT_COLOR, rgb255
 
 from .models import Preview, SessionModel, Telemetry
 
@@ -61,8 +62,8 @@ class QtPlots(QWidget):
         self.speed_plot.setLabel("left", "wheel speed", units="m/s")
         self.speed_plot.addLegend(offset=(5, 5))
         self.speed_plot.showGrid(x=True, y=True, alpha=0.25)
-        self.vr = self.speed_plot.plot(pen=pg.mkPen(200, 40, 40, width=2), name="V_R")
-        self.vl = self.speed_plot.plot(pen=pg.mkPen(40, 80, 200, width=2), name="V_L")
+        self.vr = self.speed_plot.plot(pen=pg.mkPen(*rgb255(V_RIGHT_COLOR), width=2), name="V_R")
+        self.vl = self.speed_plot.plot(pen=pg.mkPen(*rgb255(V_LEFT_COLOR), width=2), name="V_L")
         self.int_plot = self.glw.addPlot(row=1, col=0)
         self.int_plot.setLabel("left", "intrusion I")
         self.int_plot.setLabel("bottom", "t", units="s")
@@ -71,7 +72,7 @@ class QtPlots(QWidget):
         for plot in (self.speed_plot, self.int_plot):  # keep m/s and plain I: no mm/s or x0.001 rescaling
             for side in ("left", "bottom"):
                 plot.getAxis(side).enableAutoSIPrefix(False)
-        self.intrusion = self.int_plot.plot(pen=pg.mkPen(120, 0, 160, width=2))
+        self.intrusion = self.int_plot.plot(pen=pg.mkPen(*rgb255(INTRUSION_COLOR), width=2))
         self.th_up = pg.InfiniteLine(angle=0, pen=pg.mkPen(230, 120, 0, width=1, style=Qt.PenStyle.DashLine),
                                      label="I_FLC→DVZ", labelOpts={"position": 0.92, "color": (200, 100, 0)})
         self.th_down = pg.InfiniteLine(angle=0, pen=pg.mkPen(0, 150, 60, width=1, style=Qt.PenStyle.DashLine),

@@ -18,3 +18,12 @@ MODE_COLORS: dict[str, RGBA] = {
 ROUTE_COLOR: RGBA = (0.0, 0.6, 0.7, 1.0)
 CHAIR_COLOR: RGBA = (0.1, 0.3, 0.8, 1.0)
 TARGET_COLOR: RGBA = (200 / 255, 0.0, 160 / 255, 1.0)
+#: the wheel speeds in the plots: V_R red, V_L blue; the intrusion purple
+V_RIGHT_COLOR: RGBA = (200 / 255, 40 / 255, 40 / 255, 1.0)
+V_LEFT_COLOR: RGBA = (40 / 255, 80 / 255, 200 / 255, 1.0)
+INTRUSION_COLOR: RGBA = (120 / 255, 0.0, 160 / 255, 1.0)
+
+
+def rgb255(c: RGBA) -> tuple[int, int, int]:
+    """A colour as 0..255 integers (Qt pens)."""
+    return (round(c[0] * 255), round(c[1] * 255), round(c[2] * 255))

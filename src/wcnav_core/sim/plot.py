@@ -7,7 +7,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from ..palette import MODE_COLORS, ROUTE_COLOR, TARGET_COLOR
+from ..palette import MODE_COLORS, ROUTE_COLOR, TARGET_COLOR, V_LEFT_COLOR, V_RIGHT_COLOR
 from .result import SimResult, is_mode_switch
 
 # the GUI's palette (wcnav_core.palette): the figure's colours mean what they mean on screen
@@ -77,8 +77,8 @@ def plot_result(result: SimResult, scenario: Any, path: str | Path) -> None:
     ax.grid(alpha=0.3)
 
     ts = [s.t for s in samples]
-    axv.plot(ts, [s.v_right for s in samples], label="V_R", color="k")
-    axv.plot(ts, [s.v_left for s in samples], label="V_L", color="#777777", ls="-.")
+    axv.plot(ts, [s.v_right for s in samples], label="V_R", color=V_RIGHT_COLOR)
+    axv.plot(ts, [s.v_left for s in samples], label="V_L", color=V_LEFT_COLOR)
     switches = 0
     for a, b in zip(samples, samples[1:]):
         if is_mode_switch(a.mode, b.mode):  # what the verdict's "mode switches" counts
@@ -89,7 +89,7 @@ def plot_result(result: SimResult, scenario: Any, path: str | Path) -> None:
     axv.set_xlabel("time [s]")
     axv.set_ylabel("wheel speed [m/s]")
     axv.set_xlim(0, max(t_end, 1e-3))
-    axv.set_title(f"wheel speeds: {switches} mode switches (dashed, in the new mode's colour), STOP shaded",
+    axv.set_title(f"wheel speeds; {switches} mode switches (dashed); STOP shaded",
                   fontsize=9)
     axv.legend(fontsize=8)
     axv.grid(alpha=0.3)
