@@ -464,6 +464,12 @@ class MainWindow(QMainWindow):
         if blind and not self.sources.bench_test.isChecked():
             self._error(f"Execute refused: {blind}")
             return None
+        from wcnav_core.commission import commissioning_refusal  # the same rule as `wcnav run`
+
+        if refusal := commissioning_refusal(self.model.drive_spec, self.model.params,
+                                            self.sources.bench_test.isChecked()):
+            self._error(f"Execute refused: {refusal}")
+            return None
         w = ExecutionWorker(self.model.scenario, self.model.params, self.model.target,
                             sensor=self.model.sensor_spec, drive=self.model.drive_spec, seed=self.seed,
                             realtime=self.realtime)

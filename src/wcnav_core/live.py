@@ -684,7 +684,7 @@ def replay_target_hint(sensor: str) -> str | None:
         return f"replaying {arg}: {frame}"
     c, s = math.cos(first.heading), math.sin(first.heading)
     dx, dy = recorded[0] - first.x, recorded[1] - first.y
-    lx, ly = c * dx + s * dy, -s * dx + c * dy
+    lx, ly = round(c * dx + s * dy, 2) + 0.0, round(-s * dx + c * dy, 2) + 0.0  # + 0.0: no "-0.00"
     return (f"replaying {arg}: {frame}; the recorded run's target {recorded[0]:g},{recorded[1]:g} is "
             f"--target={lx:.2f},{ly:.2f} here")
 

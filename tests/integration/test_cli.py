@@ -227,3 +227,82 @@ def test_a_moving_obstacle_starting_at_the_target_simulates(tmp_path: Path):
     run = json.loads((tmp_path / "w.json").read_text())
     assert run["outcome"] == "reached", run["outcome"]
     assert not run["collided"]
+
+
+# --------------------------------------------------------------------------- the first hour (issue 14)
+
+
+def test_run_ends_in_plain_words_with_no_status_line_into_a_pipe():
+    out = wcnav("run", "--sensor", "sim:paper-static", "--drive", "sim", "--target", "2.5,-2.5", "--duration", "0.5",
+                timeout=120)
+    assert out.returncode == 0, out.stderr  # --duration ending before the target is a job done (DESIGN.md)
+    assert "the 0.5 s of --duration ended after" in out.stdout and "m from the target" in out.stdout
+    assert "\r" not in out.stdout + out.stderr and "m to go" not in out.stderr  # no live status off a terminal
+
+
+def test_run_shows_a_live_status_line_on_a_terminal():
+    import pty
+    import select
+
+    master, slave = pty.openpty()
+    p = subprocess.Popen(
+        [sys.executable, "-m", "wcnav_core.cli", "run", "--sensor", "sim:paper-static", "--drive", "sim",
+         "--target", "2.5,-2.5", "--duration", "2"], stdout=slave, stderr=slave, stdin=subprocess.DEVNULL, env=ENV)
+    os.close(slave)
+    chunks = []
+    try:
+        while True:
+            ready, _, _ = select.select([master], [], [], 120)
+            if not ready:
+                break
+            try:
+                data = os.read(master, 4096)
+            except OSError:  # EIO: the child closed the terminal
+                break
+            if not data:
+                break
+            chunks.append(data)
+    finally:
+        os.close(master)
+    assert p.wait(timeout=60) == 0
+    text = b"".join(chunks).decode(errors="replace")
+    status = [s for s in text.split("\r") if "m to go" in s]
+    assert status, text
+    assert all(" s " in s and "m/s" in s for s in status)  # time, distance, mode, speed
+    assert "--duration ended" in text
+
+
+def test_a_replay_says_which_target_it_takes(tmp_path: Path):
+    rec = tmp_path / "session.mcap"
+    out = wcnav("run", "--sensor", "sim:paper-static", "--drive", "sim", "--target", "2.5,-2.5", "--duration", "0.5",
+                "--record", str(rec), timeout=120)
+    assert out.returncode == 0, out.stderr
+    # paper-static starts at (-2.5, 2.5) facing the target: 7.07 m straight ahead in the replay's odometry frame
+    out = wcnav("run", "--sensor", f"replay:{rec}", "--drive", "sim", "--target", "2.5,-2.5", timeout=120)
+    assert "the recorded run's target 2.5,-2.5 is --target=7.07,0.00 here" in out.stderr, out.stderr
+
+
+def test_progress_ends_at_100_percent_when_the_job_ends_early():
+    import io
+
+    from wcnav_core.sim.progress import ConsoleProgress
+
+    stream = io.StringIO()
+    p = ConsoleProgress("simulating", after_s=0.0, stream=stream)
+    p(0.1)
+    p(0.6)  # a run that reached its target at 60 % of its time limit
+    p.done()
+    assert stream.getvalue().splitlines()[-1].startswith("simulating: 100%")
+
+
+def test_simulate_counts_the_mode_switches_its_figure_marks(tmp_path: Path):
+    from wcnav_core.sim.result import is_mode_switch
+
+    out = wcnav("simulate", "paper-dynamic", "--json", str(tmp_path / "d.json"), "--quiet")
+    assert out.returncode == 0, out.stderr
+    run = json.loads((tmp_path / "d.json").read_text())
+    modes = [s["mode"] for s in run["trajectory"]]
+    assert run["mode_switches"] == sum(is_mode_switch(a, b) for a, b in zip(modes, modes[1:]))
+    assert is_mode_switch("FLC", "DVZ") and is_mode_switch("DVZ", "FLC")
+    assert not is_mode_switch("FLC", "STOP") and not is_mode_switch("STOP", "FLC")
+    assert f"{run['mode_switches']} mode switches" in out.stdout
