@@ -112,6 +112,11 @@ class SessionModel(QObject):
         if not (math.isfinite(x) and math.isfinite(y)):
             self.message.emit("target: x and y must be finite numbers")
             return
+        from wcnav_core.scenario import MAX_COORD_M
+
+        if max(abs(x), abs(y)) > MAX_COORD_M:  # what the planner's map is sized for, as in a scenario file
+            self.message.emit(f"target: x and y must be within ±{MAX_COORD_M:g} m")
+            return
         if (x, y) == self.target:
             return
         self.target = (float(x), float(y))

@@ -1,7 +1,8 @@
 """The `wcnav` command (DESIGN.md, "CLI"): a public interface that users script.
 
-Exit codes: 0 the command did its job, 2 bad input or usage (one line on stderr), 3 hardware
-missing or failed, 4 `run` stopped without reaching the target, 130 Ctrl-C, 143 SIGTERM.
+Exit codes: 0 the command did its job (for `run`: the target reached or `--duration` ended), 2 bad input or
+usage (one line on stderr), 3 hardware missing or failed, 4 `run` stopped without reaching the target, 130
+Ctrl-C, 143 SIGTERM, 141 the reader of the output went away (a closed pipe, as for any Unix tool).
 Heavy modules are imported inside each subcommand so that `wcnav --help` stays instant.
 """
 
@@ -73,8 +74,9 @@ def build_parser() -> argparse.ArgumentParser:
         prog="wcnav",
         description="Autonomous wheelchair navigation with a Kinect v1: fuzzy goal tracking (FLC) and the 3D "
         "Deformable Virtual Zone (DVZ). Without a subcommand, starts the GUI on the default scenario.",
-        epilog="Exit codes: 0 done, 2 bad input or usage, 3 hardware missing or failed, "
-        "4 stopped without reaching the target, 130 Ctrl-C, 143 SIGTERM.",
+        epilog="Exit codes: 0 done (run: the target reached or --duration ended), 2 bad input or usage, "
+        "3 hardware missing or failed (run: a fault stopped the chair), 4 run stopped without reaching the "
+        "target, 130 Ctrl-C, 143 SIGTERM, 141 the output's reader went away.",
     )
     _add_common(parser, top=True)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)

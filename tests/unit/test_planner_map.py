@@ -152,3 +152,9 @@ def test_the_floor_seen_under_a_still_suspended_obstacle_does_not_clear_it() -> 
         for _ in range(20):
             m.integrate(np.zeros((0, 3)), ORIGIN, PARAMS, still=np.zeros(0, dtype=bool))
         assert m.state_at(2.01, 0.0) == FREE
+
+
+@pytest.mark.parametrize("far", [1e308, float("inf"), float("nan")])
+def test_a_map_that_cannot_exist_is_a_clear_error_not_an_overflow(far: float) -> None:
+    with pytest.raises(ValueError, match="local map: bounds"):
+        LocalMap(PlannerParams(), (0.0, 0.0, far, 1.0))

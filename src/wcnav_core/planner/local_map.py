@@ -73,6 +73,10 @@ class LocalMap:
         self.resolution = planner.resolution_m
         r = self.resolution
         xmin, ymin, xmax, ymax = bounds
+        # a caller's target of 1e308 once reached here as an OverflowError deep in the planner: say what is wrong
+        # (inputs are bounded where users give them: scenario.MAX_COORD_M, wcnav run's --target)
+        if not all(math.isfinite(v) and abs(v) / r < 1e12 for v in bounds):
+            raise ValueError(f"local map: bounds {bounds} are not finite coordinates the map can hold")
         self.origin = (math.floor(xmin / r) * r, math.floor(ymin / r) * r)
         nx = max(1, math.ceil((xmax - self.origin[0]) / r))
         ny = max(1, math.ceil((ymax - self.origin[1]) / r))
