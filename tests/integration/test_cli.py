@@ -306,3 +306,11 @@ def test_simulate_counts_the_mode_switches_its_figure_marks(tmp_path: Path):
     assert is_mode_switch("FLC", "DVZ") and is_mode_switch("DVZ", "FLC")
     assert not is_mode_switch("FLC", "STOP") and not is_mode_switch("STOP", "FLC")
     assert f"{run['mode_switches']} mode switches" in out.stdout
+
+
+def test_wcnav_gui_and_python_m_wcnav_app_are_one_parser():
+    a = wcnav("gui", "--help")
+    b = subprocess.run([sys.executable, "-m", "wcnav_app", "--help"], capture_output=True, text=True, timeout=60,
+                       env=ENV, stdin=subprocess.DEVNULL)
+    assert a.returncode == b.returncode == 0
+    assert a.stdout == b.stdout and "--execute-s" in a.stdout
