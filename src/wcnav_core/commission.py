@@ -36,6 +36,8 @@ from typing import TextIO
 import numpy as np
 
 from .config import ConfigError, Params, load_profile, save_profile
+from .drive.base import DriveLink
+from .sensors.base import FrameSource
 from .types import Pose
 
 PROCEDURE = "wcnav commission (README, 'Commissioning a chair')"
@@ -65,7 +67,7 @@ class StopRun:
     odometry_m: float  # the whole run's odometry distance
     wall_before_m: float | None  # the sensor's distance to the wall ahead, before and after the run
     wall_after_m: float | None
-    samples: tuple[tuple[float, float], ...]  # (t since the stop [s], mean wheel speed [m/s]) around the stop
+    samples: tuple[tuple[float, float], ...]  # (t since the stop [s], mean wheel speed [m/s]): the whole run
 
 
 def commissioning_refusal(drive: str, params: Params, bench_test: bool) -> str:
@@ -122,7 +124,7 @@ def wall_ahead(obs_points: np.ndarray, params: Params) -> float | None:
 class _Sensor:
     """The sensor's view of the wall ahead: a median over a few frames (one frame's noise is not a wall)."""
 
-    def __init__(self, source: object, params: Params) -> None:
+    def __init__(self, source: FrameSource, params: Params) -> None:
         from .perception.pipeline import Perception
 
         self.source = source
@@ -138,9 +140,9 @@ class _Sensor:
         t_end = time.monotonic() + timeout_s
         while got < frames and time.monotonic() < t_end:
             keepalive()
-            frame = self.source.read(0.05)  # type: ignore[attr-defined]
+            frame = self.source.read(0.05)
             if frame is None:
-                if self.source.ended:  # type: ignore[attr-defined]
+                if self.source.ended:
                     raise CommissionError("the sensor's stream ended")
                 continue
             got += 1
@@ -156,7 +158,7 @@ class _Sensor:
         return float(np.median(seen)) if seen else None
 
 
-def measure(link: object, sensor: _Sensor | None, params: Params, speeds: tuple[float, ...],
+def measure(link: DriveLink, sensor: _Sensor | None, params: Params, speeds: tuple[float, ...],
             say: Callable[[str], None] = lambda s: None, clock: Callable[[], float] = time.monotonic
             ) -> list[StopRun]:
     """Drive the procedure's runs on ``link`` (a DriveLink); the chair is stopped on every way out."""
@@ -167,7 +169,7 @@ def measure(link: object, sensor: _Sensor | None, params: Params, speeds: tuple[
         raise CommissionError(f"the runs need {need:.1f} m, more than the {RUN_STRETCH_M:g} m stretch: "
                               "choose lower speeds")
     def keepalive() -> None:
-        link.stop("commissioning: standing")  # type: ignore[attr-defined]
+        link.stop("commissioning: standing")
         _check(link)
 
     try:
@@ -197,29 +199,31 @@ def measure(link: object, sensor: _Sensor | None, params: Params, speeds: tuple[
                         f"odometry says the chair drove {run.odometry_m:.2f} m, the sensor saw the wall come "
                         f"{seen:.2f} m closer: check the wheel size, slipping wheels and the sensor")
     finally:
-        link.stop("commissioning")  # type: ignore[attr-defined]
+        link.stop("commissioning")
     return runs
 
 
-def _mean_speed(link: object) -> float:
-    vl, vr = link.wheel_speeds()  # type: ignore[attr-defined]
+def _mean_speed(link: DriveLink) -> float:
+    vl, vr = link.wheel_speeds()
     return 0.5 * (vl + vr)
 
 
-def _check(link: object) -> None:
-    fault = link.fault  # type: ignore[attr-defined]
+def _check(link: DriveLink) -> None:
+    fault = link.fault
     if fault:
         raise CommissionError(f"drive fault: {fault}")
 
 
-def _one_run(link: object, params: Params, speed: float, period: float, clock: Callable[[], float]) -> StopRun:
+def _one_run(link: DriveLink, params: Params, speed: float, period: float, clock: Callable[[], float]) -> StopRun:
     wc = params.wheelchair
     poll = 1.0 / POLL_HZ
     t0 = clock()
     next_cmd = t0
-    start_pose: Pose = link.odometry()  # type: ignore[attr-defined]
+    start_pose: Pose = link.odometry()
     cruise_since: float | None = None
     cruise_samples: list[float] = []
+    before: list[tuple[float, float]] = []  # (time, mean wheel speed) of every new report before the stop
+    last_before = None
     # accelerate at max_accel, then cruise for CRUISE_S once the wheels report the speed
     while True:
         now = clock()
@@ -228,9 +232,12 @@ def _one_run(link: object, params: Params, speed: float, period: float, clock: C
             raise CommissionError(f"the wheels never reached {speed:.2f} m/s (the chair does not answer)")
         if now >= next_cmd:
             v = min(speed, wc.max_accel * (now - t0))
-            link.send(v, v)  # type: ignore[attr-defined]
+            link.send(v, v)
             next_cmd += period
         measured = _mean_speed(link)
+        if measured != last_before:
+            before.append((now, measured))
+            last_before = measured
         if cruise_since is None and measured >= 0.97 * speed:
             cruise_since = now
         if cruise_since is not None:
@@ -239,10 +246,10 @@ def _one_run(link: object, params: Params, speed: float, period: float, clock: C
                 break
         time.sleep(poll)
     cruise = float(np.mean(cruise_samples[len(cruise_samples) // 2 :]))
-    stop_pose: Pose = link.odometry()  # type: ignore[attr-defined]
+    stop_pose: Pose = link.odometry()
     t_stop = clock()
-    link.stop("commissioning: the measured stop")  # type: ignore[attr-defined]
-    samples: list[tuple[float, float]] = [(0.0, cruise)]
+    link.stop("commissioning: the measured stop")
+    samples: list[tuple[float, float]] = [(t - t_stop, v) for t, v in before] + [(0.0, cruise)]
     last = None
     still_since: float | None = None
     next_cmd = t_stop + period / 2  # stops at twice the command rate: more odometry reports while braking
@@ -252,7 +259,7 @@ def _one_run(link: object, params: Params, speed: float, period: float, clock: C
         if now - t_stop > MAX_RUN_S:
             raise CommissionError("the chair did not come to rest after the stop")
         if now >= next_cmd:
-            link.stop("commissioning")  # type: ignore[attr-defined]
+            link.stop("commissioning")
             next_cmd += period / 2
         v = _mean_speed(link)
         if v != last:  # a new report: stamped when first seen
@@ -265,7 +272,7 @@ def _one_run(link: object, params: Params, speed: float, period: float, clock: C
         else:
             still_since = None
         time.sleep(poll)
-    end_pose: Pose = link.odometry()  # type: ignore[attr-defined]
+    end_pose: Pose = link.odometry()
     latency, decel = fit_stop(samples, cruise)
     return StopRun(
         speed_mps=speed, cruise_mps=cruise, latency_s=max(0.0, latency), decel_mps2=decel,
