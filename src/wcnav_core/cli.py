@@ -265,7 +265,7 @@ def parse_target(text: str) -> tuple[float, float]:
     from .scenario import MAX_COORD_M
 
     if max(abs(x), abs(y)) > MAX_COORD_M:  # the planner's local map is sized for this (see scenario.py)
-        raise UsageError(f"--target {text}: each coordinate must be within ±{MAX_COORD_M:g} m of the start")
+        raise UsageError(f"--target {text}: each coordinate must be within ±{MAX_COORD_M:g} m (what the planner's map holds)")
     return x, y
 
 

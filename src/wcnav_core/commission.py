@@ -26,7 +26,9 @@ from __future__ import annotations
 import datetime as _dt
 import json
 import math
+import signal
 import sys
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
@@ -340,6 +342,14 @@ def commission_main(*, drive: str, sensor: str | None, profile: str | None, para
         msg = str(e)
         return fail(EXIT_USAGE if "expected" in msg or "unknown drive" in msg else EXIT_FAULT, msg)
     source = None
+    old_term = None
+    terminated: list[bool] = []
+    if threading.current_thread() is threading.main_thread():
+        def on_term(signum: int, frame: object) -> None:
+            terminated.append(True)
+            raise KeyboardInterrupt  # the same way out as Ctrl-C: stop, nothing written
+
+        old_term = signal.signal(signal.SIGTERM, on_term)
     try:
         start: dict[str, Pose] = {}
 
@@ -372,7 +382,8 @@ def commission_main(*, drive: str, sensor: str | None, profile: str | None, para
         except (CommissionError, SensorError) as e:
             return fail(EXIT_FAULT, f"{e}; the chair was stopped and nothing was written")
         except KeyboardInterrupt:
-            return fail(130, "interrupted; the chair was stopped and nothing was written")
+            how, code = ("terminated (SIGTERM)", 143) if terminated else ("interrupted (Ctrl-C)", 130)
+            return fail(code, f"{how}; the chair was stopped and nothing was written")
         if log:
             try:
                 Path(log).write_text(json.dumps([asdict(r) for r in runs], indent=1), encoding="utf-8")
@@ -390,6 +401,8 @@ def commission_main(*, drive: str, sensor: str | None, profile: str | None, para
         return EXIT_OK
     finally:
         link.stop("commissioning ended")
+        if old_term is not None:
+            signal.signal(signal.SIGTERM, old_term)
         if source is not None:
             source.close()
         link.close()

@@ -172,3 +172,29 @@ def test_commission_usage_errors_are_one_line(tmp_path: Path, args: tuple[str, .
     assert out.returncode == 2, out.stderr
     assert out.stderr.count("\n") == 1 and "Traceback" not in out.stderr, out.stderr
     assert not (tmp_path / "p.toml").exists()
+
+
+def test_sigterm_mid_run_stops_the_chair_and_writes_nothing(tmp_path: Path) -> None:
+    import signal
+    import time
+
+    board = BridgeBoard(motor_model=MotorModel(latency_s=0.1, accel=0.7, decel=1.0))
+    profile = tmp_path / "chair.toml"
+    p = subprocess.Popen([sys.executable, "-m", "wcnav_core.cli", "commission", "--drive", f"bridge:{board.port}",
+                          "--sensor", f"sim:{stretch(tmp_path)}", "--bench-test", "--profile", str(profile)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV, stdin=subprocess.DEVNULL)
+    try:
+        t_end = time.monotonic() + 60
+        while time.monotonic() < t_end and not any(c[2] > 0 for c in board.log.commands):
+            time.sleep(0.02)  # until the chair is driving
+        assert any(c[2] > 0 for c in board.log.commands)
+        p.send_signal(signal.SIGTERM)
+        _out, err = p.communicate(timeout=30)
+    finally:
+        if p.poll() is None:
+            p.kill()
+        board.close()
+    assert p.returncode == 143, err
+    assert "SIGTERM" in err and "nothing was written" in err and "Traceback" not in err
+    assert board.log.stops and board.log.stops[-1][0] > max(c[0] for c in board.log.commands)  # a stop came last
+    assert not profile.exists()
