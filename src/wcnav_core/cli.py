@@ -1,7 +1,8 @@
 """The `wcnav` command (DESIGN.md, "CLI"): a public interface that users script.
 
-Exit codes: 0 the command did its job, 2 bad input or usage (one line on stderr), 3 hardware
-missing or failed, 4 `run` stopped without reaching the target, 130 Ctrl-C, 143 SIGTERM.
+Exit codes: 0 the command did its job (for `run`: the target reached or `--duration` ended), 2 bad input or
+usage (one line on stderr), 3 hardware missing or failed, 4 `run` stopped without reaching the target, 130
+Ctrl-C, 143 SIGTERM, 141 the reader of the output went away (a closed pipe, as for any Unix tool).
 Heavy modules are imported inside each subcommand so that `wcnav --help` stays instant.
 """
 
@@ -9,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 from collections.abc import Sequence
@@ -75,8 +77,9 @@ def build_parser() -> argparse.ArgumentParser:
         prog="wcnav",
         description="Autonomous wheelchair navigation with a Kinect v1: fuzzy goal tracking (FLC) and the 3D "
         "Deformable Virtual Zone (DVZ). Without a subcommand, starts the GUI on the default scenario.",
-        epilog="Exit codes: 0 done, 2 bad input or usage, 3 hardware missing or failed, "
-        "4 stopped without reaching the target, 130 Ctrl-C, 143 SIGTERM.",
+        epilog="Exit codes: 0 done (run: the target reached or --duration ended), 2 bad input or usage, "
+        "3 hardware missing or failed (run: a fault stopped the chair), 4 run stopped without reaching the "
+        "target, 130 Ctrl-C, 143 SIGTERM, 141 the output's reader went away.",
     )
     _add_common(parser, top=True)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
@@ -157,6 +160,28 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--start", metavar="X,Y,HEADING_DEG",
                    help="the chair's pose at the start, in the floor plan's frame [m, m, deg]")
     p.add_argument("--places", metavar="FILE", help="the places file for --target PLACE (TOML, version = 1)")
+    _add_common(p)
+
+    p = sub.add_parser(
+        "commission",
+        help="measure a real chair's latency and braking into its profile",
+        description="Commission a real chair (README, 'Commissioning a chair'): on a clear, level 3 m stretch "
+        "facing a wall 3.5 to 5 m ahead, two straight runs at two speeds, each followed by a stop, odometry and "
+        "the sensor's view of the wall logged. Writes wheelchair.latency_s, wheelchair.stop_decel, "
+        "commissioned = true and commissioned_on into --profile FILE (created when missing). wcnav run refuses a "
+        "real drive whose profile is not commissioned.",
+    )
+    p.add_argument("--drive", required=True, help="bridge:PORT | whill:PORT")
+    p.add_argument("--sensor", required=True, help="freenect (sees the wall ahead); sim/replay only with --bench-test")
+    p.add_argument(
+        "--speeds", default=None, metavar="V1,V2",
+        help="the two test speeds [m/s] (default 0.4,0.7, within wheelchair.max_wheel_speed)",
+    )
+    p.add_argument("--log", metavar="FILE.json", help="write every run's odometry samples and wall distances")
+    p.add_argument(
+        "--bench-test", action="store_true",
+        help="the chair on blocks: measure the wiring, but do not mark the profile commissioned",
+    )
     _add_common(p)
 
     p = sub.add_parser(
@@ -245,8 +270,6 @@ def parse_resolution(text: str) -> tuple[int, int]:
 
 
 def parse_target(text: str) -> tuple[float, float]:
-    import math
-
     try:
         x, y = (float(v) for v in text.split(","))
     except ValueError:
@@ -256,7 +279,7 @@ def parse_target(text: str) -> tuple[float, float]:
     from .scenario import MAX_COORD_M
 
     if max(abs(x), abs(y)) > MAX_COORD_M:  # the planner's local map is sized for this (see scenario.py)
-        raise UsageError(f"--target {text}: each coordinate must be within ±{MAX_COORD_M:g} m of the start")
+        raise UsageError(f"--target {text}: each coordinate must be within ±{MAX_COORD_M:g} m (what the planner's map holds)")
     return x, y
 
 
@@ -354,6 +377,25 @@ def cmd_run(args: argparse.Namespace, params: Params) -> int:
     )
 
 
+def cmd_commission(args: argparse.Namespace, params: Params) -> int:
+    from .commission import commission_main
+
+    check_output(args.log, "--log")
+    speeds = None
+    if args.speeds:
+        try:
+            speeds = tuple(float(v) for v in args.speeds.split(","))
+        except ValueError:
+            raise UsageError(f"--speeds {args.speeds}: expected two speeds in m/s, e.g. 0.4,0.7") from None
+        if len(speeds) != 2 or not all(math.isfinite(v) for v in speeds):
+            raise UsageError(f"--speeds {args.speeds}: expected two finite speeds in m/s, e.g. 0.4,0.7")
+    if args.sets:
+        # what commissioning writes is the profile: a --set would end up in it without anyone choosing so
+        raise UsageError("commission: --set is not taken here; edit the profile, which commissioning then updates")
+    return commission_main(drive=args.drive, sensor=args.sensor, profile=args.profile, params=params,
+                           bench_test=args.bench_test, speeds=speeds, log=args.log)
+
+
 def cmd_bench(args: argparse.Namespace, params: Params) -> int:
     from .bench.runner import bench_main
 
@@ -404,6 +446,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(join_negative_values(list(sys.argv[1:] if argv is None else argv)))
     try:
+        if args.command == "commission":  # its --profile may not exist yet: commissioning creates it
+            return cmd_commission(args, Params())
         params = load_params(args)
         if args.command == "scenarios":
             return cmd_scenarios(args)

@@ -107,4 +107,24 @@ def test_the_dropoffs_suite_lists_every_family_and_counts_a_fall_as_a_collision(
 
     summary = summarize([rec("fell"), rec("collision"), rec("reached"), rec("no_route")], ["wcnav"])["wcnav"]
     assert (summary["collisions"], summary["falls"], summary["stopped"]) == (2, 1, 1)
-    assert " 2 " in format_table("dropoffs", {"wcnav": summary}).splitlines()[-1]
+    row = next(ln for ln in format_table("dropoffs", {"wcnav": summary}).splitlines() if ln.startswith("wcnav"))
+    assert " 2 " in row
+
+
+def test_the_table_stays_aligned_with_long_names_and_ranks_by_success_first():
+    base = dict(runs=50, collisions=1, timeouts=2, stopped=0, errors=0, mean_time_s=20.0, mean_path_ratio=1.2)
+    summary = {
+        "dwa": dict(base, success=0.8, score=0.30),  # faster, so a higher score, but fails a fifth of the worlds
+        "wcnav-a-rather-long-controller-name": dict(base, success=1.0, score=0.20, mean_time_s=None),
+    }
+    text = format_table("barn", summary)
+    lines = text.splitlines()
+    head, rule, first, second = lines[1:5]
+    assert head.split()[:2] == ["controller", "success"]
+    assert len(first) == len(second) == len(head) == len(rule)
+    # every column's right edge is the same on every row
+    for word in ("success", "runs", "score"):
+        edge = head.index(word) + len(word)
+        assert first[edge - 1] != " " and second[edge - 1] != " " and first[edge:edge + 1] in (" ", "")
+    assert first.startswith("wcnav-a-rather-long-controller-name") and second.startswith("dwa")
+    assert "score" in text.split("\n", 5)[-1] and "BARN" in text  # the legend says what the score is
