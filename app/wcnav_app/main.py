@@ -53,6 +53,7 @@ from .panels import (
     QtParamsPanel,
     QtPlacesPanel,
     QtSourcesPanel,
+    QtStartPanel,
     QtTargetPanel,
     fix_label_size,
     name_unnamed_controls,
@@ -252,12 +253,16 @@ class MainWindow(QMainWindow):
         self.sources.scenarioRequested.connect(self.load_scenario)
         self.sources.openScenarioRequested.connect(self._open_scenario_dialog)
         self.target_panel = QtTargetPanel(model)
+        self.start_panel = QtStartPanel(model)
+        self.start_panel.pickRequested.connect(lambda on: setattr(self.map, "start_mode", on))
+        self.map.startPicked.connect(self.start_panel.picked)
         self.places_panel = QtPlacesPanel(model)
         self.params_panel = QtParamsPanel(model)
         side = QWidget()
         sv = QVBoxLayout(side)
         sv.addWidget(self.sources)
         sv.addWidget(self.target_panel)
+        sv.addWidget(self.start_panel)
         sv.addWidget(self.places_panel)
         self.access_panel = QtAccessPanel(self.operator.access)
         self.access_panel.changed.connect(self.operator.apply_access)

@@ -38,11 +38,14 @@ class QtMapView(pg.PlotWidget):
     """2D map of the world frame (x right, y up, metres)."""
 
     targetClicked = Signal(float, float)
+    startPicked = Signal(float, float, float)  # x, y [m], heading [rad]: a press where, a drag for the heading
 
     def __init__(self, model: SessionModel, parent: QWidget | None = None, *, clickable: bool = True) -> None:
         super().__init__(parent, background="w")
         self.model = model
         self.clickable = clickable  # the operator screen's map only shows (its targets are the place tiles)
+        self.start_mode = False  # the next press and drag on the map set the start pose (the caregiver's)
+        self._start_press: tuple[float, float] | None = None
         self.setObjectName("map")
         pi = self.getPlotItem()
         pi.setAspectLocked(True)
@@ -71,6 +74,7 @@ class QtMapView(pg.PlotWidget):
         self.addItem(self.places_item)
         self.place_labels: list[pg.TextItem] = []
         self.scene().sigMouseClicked.connect(self._on_click)
+        self.viewport().installEventFilter(self)
         model.scenarioChanged.connect(self._on_scenario)
         model.targetChanged.connect(self._on_target)
         model.previewChanged.connect(self._on_preview)
@@ -89,8 +93,40 @@ class QtMapView(pg.PlotWidget):
         scene_pt = vb.mapViewToScene(QPointF(x, y))
         return self.mapFromScene(scene_pt).toPointF()
 
+    def _world_at(self, pos: Any) -> tuple[float, float]:
+        p = self.getPlotItem().getViewBox().mapSceneToView(self.mapToScene(pos.toPoint()))
+        return float(p.x()), float(p.y())
+
+    def eventFilter(self, obj: Any, event: Any) -> bool:
+        """In start mode: press where the chair stands, drag the way it faces, release (no pan, no target)."""
+        from PySide6.QtCore import QEvent
+
+        if not self.start_mode or obj is not self.viewport():
+            return False
+        t = event.type()
+        if t == QEvent.Type.MouseButtonPress and event.button() == Qt.MouseButton.LeftButton:
+            self._start_press = self._world_at(event.position())
+            return True
+        if t == QEvent.Type.MouseMove and self._start_press is not None:
+            x, y = self._start_press
+            ex, ey = self._world_at(event.position())
+            if np.hypot(ex - x, ey - y) > 0.05:
+                self._draw_chair(x, y, float(np.arctan2(ey - y, ex - x)))
+            return True
+        if t == QEvent.Type.MouseButtonRelease and self._start_press is not None:
+            x, y = self._start_press
+            ex, ey = self._world_at(event.position())
+            self._start_press = None
+            self.start_mode = False
+            # a plain click keeps the heading the start had; a drag gives the new one
+            heading = float(np.arctan2(ey - y, ex - x)) if np.hypot(ex - x, ey - y) > 0.05 else \
+                float(getattr(getattr(self.model.scenario, "start", None), "heading", 0.0))
+            self.startPicked.emit(round(x, 2), round(y, 2), heading)
+            return True
+        return False
+
     def _on_click(self, ev: Any) -> None:
-        if not self.clickable or ev.button() != Qt.MouseButton.LeftButton:
+        if not self.clickable or self.start_mode or ev.button() != Qt.MouseButton.LeftButton:
             return
         vb = self.getPlotItem().getViewBox()
         pos = ev.scenePos()

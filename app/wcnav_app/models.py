@@ -154,6 +154,33 @@ class SessionModel(QObject):
         """Make a place the target (the verdict then names it)."""
         self.set_target(place.x, place.y, place.name)
 
+    def set_start(self, x: float, y: float, heading: float) -> bool:
+        """Where the chair stands at the start (x, y [m], heading [rad]): the caregiver's start pose. It is a
+        new world for the gating (a preview from the old start does not hold); refused, with a message, when
+        the chair cannot stand there."""
+        if self.scenario is None or self.live_world:
+            self.message.emit("Start pose: choose a simulated world first (a live sensor's start is where the chair is)")
+            return False
+        if not all(math.isfinite(v) for v in (x, y, heading)):
+            self.message.emit("Start pose: x, y and the heading must be finite numbers")
+            return False
+        from dataclasses import replace
+
+        from wcnav_core.types import Pose
+
+        pose = Pose(float(x), float(y), math.atan2(math.sin(heading), math.cos(heading)))
+        why = start_problem(self.scenario, pose, self.params)
+        if why:
+            self.message.emit(f"Start pose refused: {why}")
+            return False
+        self.scenario = replace(self.scenario, start=pose)
+        self._world_rev += 1
+        self.have_pose = False
+        self.scenarioChanged.emit(self.scenario)
+        self._update_gate()
+        self.message.emit(f"Start pose: x {pose.x:.2f} m, y {pose.y:.2f} m, heading {math.degrees(pose.heading):.0f}°")
+        return True
+
     def chair_pose(self) -> tuple[float, float, float]:
         """Where the chair is: its last pose of an execution in this world, else the world's start (x, y [m],
         heading [rad])."""
@@ -239,6 +266,24 @@ class SessionModel(QObject):
         self.telemetry = tel
         self.have_pose = True
         self.telemetryChanged.emit(tel)
+
+
+def start_problem(scenario: Any, pose: Any, params: Params) -> str:
+    """Why the chair cannot start at ``pose`` in ``scenario`` ('' when it can): outside the room, or its body
+    touching an obstacle or a wall (the scenario file's own rule for its start)."""
+    from wcnav_core.sim.collision import body_solid_distances
+
+    room = getattr(scenario, "room", None)
+    if room is not None and not room.contains(pose.x, pose.y):
+        return f"({pose.x:.2f}, {pose.y:.2f}) m lies outside the room"
+    solids = scenario.solids(0.0)
+    if solids:
+        d = body_solid_distances(pose, solids, params.wheelchair)
+        for i, dist in enumerate(d):
+            if dist <= 0.0:
+                name = getattr(solids[i], "name", "") or f"obstacle {i + 1}"
+                return f"the chair's body there touches {name}"
+    return ""
 
 
 def places_frame_for(model: SessionModel) -> str:

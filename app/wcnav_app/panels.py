@@ -270,6 +270,67 @@ class QtTargetPanel(QGroupBox):
             spin.blockSignals(False)
 
 
+class QtStartPanel(QGroupBox):
+    """The chair's start pose: typed (x, y [m], heading [deg]) or set on the map (press where the chair
+    stands, drag the way it faces). ``pickRequested`` asks the map for the press and drag."""
+
+    pickRequested = Signal(bool)
+
+    def __init__(self, model: SessionModel, parent: QWidget | None = None) -> None:
+        super().__init__("Start pose", parent)
+        self.model = model
+        lay = QFormLayout(self)
+        self.x = self._spin("start.x", "x", -100.0, 100.0, " m")
+        self.y = self._spin("start.y", "y", -100.0, 100.0, " m")
+        self.heading = self._spin("start.heading_deg", "heading", -180.0, 180.0, "°")
+        self.heading.setDecimals(0)
+        self.heading.setSingleStep(5.0)
+        self.heading.setWrapping(True)
+        for label, w in (("x", self.x), ("y", self.y), ("heading", self.heading)):
+            lay.addRow(label, w)
+        self.pick = QPushButton("Set on the map")
+        self.pick.setObjectName("pick_start")
+        self.pick.setCheckable(True)
+        self.pick.setToolTip("Then press on the map where the chair stands and drag the way it faces")
+        self.pick.setAccessibleName("Set the start pose on the map")
+        self.pick.setAccessibleDescription(self.pick.toolTip())
+        self.pick.toggled.connect(self.pickRequested.emit)
+        lay.addRow(self.pick)
+        model.scenarioChanged.connect(self._on_scenario)
+        self._on_scenario(model.scenario)
+
+    def _spin(self, name: str, what: str, lo: float, hi: float, suffix: str) -> QDoubleSpinBox:
+        s = QDoubleSpinBox()
+        s.setObjectName(name)
+        s.setRange(lo, hi)
+        s.setDecimals(2)
+        s.setSingleStep(0.1)
+        s.setSuffix(suffix)
+        s.setKeyboardTracking(False)
+        s.setToolTip(f"The chair's start {what} in the world frame (the floor plan's, if any)")
+        s.setAccessibleName(f"Start {what} in {'degrees' if suffix == '°' else 'metres'}")
+        s.valueChanged.connect(lambda _v: self._commit())
+        return s
+
+    def _commit(self) -> None:
+        if not self.model.set_start(self.x.value(), self.y.value(), math.radians(self.heading.value())):
+            self._on_scenario(self.model.scenario)  # refused: show the pose that holds
+
+    def picked(self, x: float, y: float, heading: float) -> None:
+        self.pick.setChecked(False)
+        self.model.set_start(x, y, heading)
+
+    def _on_scenario(self, scenario: Any) -> None:
+        start = getattr(scenario, "start", None)
+        self.setEnabled(start is not None and not self.model.live_world)
+        if start is None:
+            return
+        for spin, v in ((self.x, start.x), (self.y, start.y), (self.heading, math.degrees(start.heading))):
+            spin.blockSignals(True)
+            spin.setValue(float(v))
+            spin.blockSignals(False)
+
+
 class QtPlacesPanel(QGroupBox):
     """The user's places: pick one to make it the target; add the current target (click the map first) or
     the chair's pose ("here") under a name; remove one. The model keeps them; the window saves them."""

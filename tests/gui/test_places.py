@@ -98,3 +98,42 @@ def test_the_gui_starts_with_the_saved_places(qapp, tmp_path: Path, world_file: 
     assert gui_main(str(world_file), False, str(out), Params(), settings_dir=isolated_settings) == 0
     (isolated_settings / "places.toml").write_text("garbage [", encoding="utf-8")
     assert gui_main(str(world_file), False, str(out), Params(), settings_dir=isolated_settings) == 0
+
+
+def test_the_start_pose_is_typed_or_set_on_the_map_with_a_drag(window, qtbot) -> None:
+    import math
+
+    from wcnav_app.models import Preview
+    from wcnav_core.sim.result import SimResult
+
+    m = window.model
+    r = SimResult("w", outcome="reached", time_s=1.0)
+    m.set_preview(Preview(r, m.fingerprint()))
+    assert m.execute_allowed()[0]
+    window.start_panel.y.setValue(-0.5)
+    assert (m.scenario.start.x, m.scenario.start.y) == (0.0, -0.5)
+    assert not m.execute_allowed()[0]  # a preview from the old start does not hold
+    window.start_panel.x.setValue(1.2)
+    messages: list[str] = []
+    m.message.connect(messages.append)
+    window.start_panel.y.setValue(1.4)  # inside the box at (1.2, 1.4): refused, the last pose holds
+    assert (m.scenario.start.x, m.scenario.start.y) == (1.2, -0.5)
+    assert window.start_panel.y.value() == -0.5
+    assert "Start pose refused" in messages[-1] and "touches" in messages[-1]
+    # on the map: press where the chair stands, drag the way it faces (here: +y, 90°)
+    qtbot.mouseClick(window.start_panel.pick, Qt.MouseButton.LeftButton)
+    assert window.map.start_mode
+    a, b = window.map.view_to_widget(-0.5, -1.0), window.map.view_to_widget(-0.5, 0.0)
+    vp = window.map.viewport()
+    target_before = m.target
+    qtbot.mousePress(vp, Qt.MouseButton.LeftButton, pos=QPoint(round(a.x()), round(a.y())))
+    qtbot.mouseMove(vp, QPoint(round(b.x()), round(b.y())))
+    qtbot.mouseRelease(vp, Qt.MouseButton.LeftButton, pos=QPoint(round(b.x()), round(b.y())))
+    s = m.scenario.start
+    assert (s.x, s.y) == pytest.approx((-0.5, -1.0), abs=0.05)
+    assert math.degrees(s.heading) == pytest.approx(90.0, abs=3.0)
+    assert m.target == target_before  # setting the start is not a target click
+    assert not window.map.start_mode and not window.start_panel.pick.isChecked()
+    qtbot.keyClicks(window.places_panel.name, "Start")
+    window.places_panel.add_here()  # "here" is the new start
+    assert m.places[-1].heading_deg == pytest.approx(round(math.degrees(s.heading), 1))
