@@ -46,7 +46,7 @@ from wcnav_core.places import PlacesError, load_places, places_path_for, save_pl
 
 from .access import AccessSettings, hash_pin, pin_matches
 from .mapview import QtMapView
-from .models import IDLE, LATCHED, RUNNING, Preview, SessionModel, Telemetry
+from .models import IDLE, LATCHED, RUNNING, Preview, SessionModel, Telemetry, places_frame_for
 from .operator import OperatorInputFilter, QtOperatorScreen
 from .panels import (
     QtAccessPanel,
@@ -407,6 +407,13 @@ class MainWindow(QMainWindow):
         a = QAction("Open &scenario…", self)
         a.triggered.connect(self._open_scenario_dialog)
         m.addAction(a)
+        a = QAction("Load &floor plan…", self)
+        a.setToolTip("A ROS map_server map (YAML + PGM) in the world's frame: the route planner starts from it")
+        a.triggered.connect(self._load_floor_plan_dialog)
+        m.addAction(a)
+        a = QAction("&Clear floor plan", self)
+        a.triggered.connect(lambda: self.model.set_floor_plan(None))
+        m.addAction(a)
         m.addSeparator()
         a = QAction("&Quit", self)
         self._quit_action = a
@@ -607,7 +614,8 @@ class MainWindow(QMainWindow):
         if spec.partition(":")[0] == "replay" and not spec.partition(":")[2]:
             self._error("Replay: give the recording's path")
             return None
-        w = PreviewWorker(self.model.scenario, self.model.params, self.model.fingerprint(), seed=self.seed)
+        w = PreviewWorker(self.model.scenario, self.model.params, self.model.fingerprint(), seed=self.seed,
+                          floor_plan=self._plan_for_run())
         w.world.connect(self.model.show_world)
         w.progressed.connect(lambda f: self.progress.setValue(int(100 * f)))
         if not spec.startswith("sim"):
@@ -624,6 +632,32 @@ class MainWindow(QMainWindow):
         self.model.preview_started()
         w.start()
         return w
+
+    def _plan_for_run(self) -> Any:
+        """The floor plan for a simulated world; a live sensor's odometry frame is not the plan's (the live
+        start pose in the plan's frame is ``wcnav run --start``'s, not the GUI's yet)."""
+        return self.model.floor_plan if self.model.sensor_spec.startswith("sim") else None
+
+    def load_floor_plan(self, path: str) -> bool:
+        from wcnav_core.planner import FloorPlanError, load_floor_plan
+
+        try:
+            plan = load_floor_plan(path)
+        except FloorPlanError as e:
+            self._error(f"Floor plan not loaded: {e}")
+            return False
+        self.model.set_floor_plan(plan)
+        self.model.message.emit(f"Floor plan loaded: {path}")
+        frame = places_frame_for(self.model)
+        if self.model.places and self.model.places_frame and self.model.places_frame != frame:
+            self.model.message.emit(f"The places were set in the {self.model.places_frame}'s frame, the floor plan "
+                                    f"is the {frame}: check that they are where they should be")
+        return True
+
+    def _load_floor_plan_dialog(self) -> None:
+        path, _ = QFileDialog.getOpenFileName(self, "Load floor plan", "", "map_server maps (*.yaml *.yml)")
+        if path:
+            self.load_floor_plan(path)
 
     def cancel_preview(self) -> None:
         if self.preview_worker is not None:
@@ -689,7 +723,7 @@ class MainWindow(QMainWindow):
             return None
         w = ExecutionWorker(self.model.scenario, self.model.params, self.model.target,
                             sensor=self.model.sensor_spec, drive=self.model.drive_spec, seed=self.seed,
-                            realtime=self.realtime)
+                            realtime=self.realtime, floor_plan=self._plan_for_run())
         w.ended.connect(self._on_exec_ended)
         w.finished.connect(self._on_exec_finished)
         self.exec_worker = w

@@ -73,6 +73,10 @@ class QtMapView(pg.PlotWidget):
         self.places_item = pg.ScatterPlotItem(symbol="o", size=11, brush=pg.mkBrush(255, 170, 0), pen=pg.mkPen(90, 60, 0))
         self.addItem(self.places_item)
         self.place_labels: list[pg.TextItem] = []
+        # the floor plan's occupied cells, under everything else
+        self.plan_item = pg.ImageItem()
+        self.plan_item.setZValue(-10)
+        self.addItem(self.plan_item)
         self.scene().sigMouseClicked.connect(self._on_click)
         self.viewport().installEventFilter(self)
         model.scenarioChanged.connect(self._on_scenario)
@@ -83,6 +87,7 @@ class QtMapView(pg.PlotWidget):
         model.scrubChanged.connect(self._on_scrub)
         model.telemetryChanged.connect(self._on_telemetry)
         model.placesChanged.connect(self._on_places)
+        model.floorPlanChanged.connect(self._on_floor_plan)
         self._on_scenario(model.scenario)
         self._on_places(model.places)
 
@@ -211,6 +216,19 @@ class QtMapView(pg.PlotWidget):
             self._draw_chair(sample.x, sample.y, sample.heading_rad)
             if any(getattr(ob, "velocity", None) or getattr(ob, "waypoints", None) for ob in self._obstacles()):
                 self._redraw_obstacles(sample.t)
+
+    def _on_floor_plan(self, plan: Any) -> None:
+        if plan is None:
+            self.plan_item.clear()
+            return
+        # RGBA, x along the first axis (ImageItem's order): occupied dark, free clear, unknown faint
+        occ, free = plan.occupied.T, plan.free.T
+        rgba = np.zeros((*occ.shape, 4), np.uint8)
+        rgba[occ] = (60, 60, 60, 200)
+        rgba[~occ & ~free] = (150, 150, 150, 50)
+        self.plan_item.setImage(rgba, autoLevels=False)
+        x0, y0, x1, y1 = plan.bounds
+        self.plan_item.setRect(x0, y0, x1 - x0, y1 - y0)
 
     def _on_places(self, places: list[Any]) -> None:
         self.places_item.setData([p.x for p in places], [p.y for p in places])

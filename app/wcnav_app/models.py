@@ -64,6 +64,7 @@ class SessionModel(QObject):
     message = Signal(str)  # one line for the status bar / the user
     sourcesChanged = Signal(str, str)  # sensor spec, drive spec
     placesChanged = Signal(object)  # list[Place]
+    floorPlanChanged = Signal(object)  # FloorPlan | None
 
     def __init__(self, params: Params | None = None, parent: QObject | None = None) -> None:
         super().__init__(parent)
@@ -81,6 +82,7 @@ class SessionModel(QObject):
         self.profile_path: str = ""
         self.telemetry = Telemetry()
         self.have_pose = False  # telemetry of this world arrived (the chair's pose is known, not just its start)
+        self.floor_plan: Any = None  # the planner's FloorPlan, in the world's frame (simulated worlds)
         self.places: list[Place] = []
         self.places_frame = ""  # what the places' coordinates are measured in (see places_frame_for)
         self.target_name = ""  # the place the target was chosen from ('' for a clicked or typed target)
@@ -128,6 +130,13 @@ class SessionModel(QObject):
         self.target_name = name
         self.target = (float(x), float(y))
         self.targetChanged.emit(self.target[0], self.target[1])
+        self._update_gate()
+
+    def set_floor_plan(self, plan: Any) -> None:
+        """A floor plan for the route planner (None: none). A new plan is a new world for the gate."""
+        self.floor_plan = plan
+        self._world_rev += 1
+        self.floorPlanChanged.emit(plan)
         self._update_gate()
 
     # --- places ---------------------------------------------------------------------------
@@ -287,7 +296,11 @@ def start_problem(scenario: Any, pose: Any, params: Params) -> str:
 
 
 def places_frame_for(model: SessionModel) -> str:
-    """The frame new places are measured in: the world's (the GUI has no floor plan of its own yet; a floor
-    plan's frame is the scenario's frame, as ``wcnav simulate --floor-plan`` takes it)."""
+    """The frame new places are measured in: the floor plan's when there is one, else the world's (the plan
+    is drawn in the world's frame, as ``wcnav simulate --floor-plan`` takes it)."""
+    if model.floor_plan is not None:
+        from pathlib import Path
+
+        return f"floor plan {Path(str(model.floor_plan.source)).name}"
     name = getattr(model.scenario, "name", "") if model.scenario is not None else ""
     return f"scenario {name}" if name else ""

@@ -78,6 +78,17 @@ class RunSpec:
     resolution: tuple[int, int] = (160, 120)
     sensor_hz: float = 10.0
     max_duration_s: float | None = None
+    floor_plan: Any = None  # a planner FloorPlan (in the world's frame) the route planner starts from
+
+
+def _controller_factory(spec: RunSpec) -> Any:
+    """The simulator's controller for this run: the default planner, given the floor plan when there is one."""
+    if spec.floor_plan is None:
+        return None
+    from wcnav_core.planner import PlanningNavigator
+
+    plan = spec.floor_plan
+    return lambda params: PlanningNavigator(params, floor_plan=plan)
 
 
 def one_line(e: BaseException) -> str:
@@ -179,7 +190,8 @@ def preview_main(conn: Any, cancel: Any, spec: RunSpec) -> None:
             scenario = snapshot_world(spec.sensor, spec.params, spec.target)
             conn.send(("world", scenario))
         result = simulate(scenario, spec.params, seed=spec.seed, resolution=spec.resolution,
-                          sensor_hz=spec.sensor_hz, progress=progress, cancel=cancel.is_set, target=spec.target)
+                          sensor_hz=spec.sensor_hz, progress=progress, cancel=cancel.is_set, target=spec.target,
+                          controller_factory=_controller_factory(spec))
         conn.send(("cancelled",) if cancel.is_set() else ("result", result))
     except (BrokenPipeError, EOFError):
         return
@@ -299,7 +311,7 @@ def _execute_sim(out: _Outbox, stop: Any, hold: Any, ticks: Any, spec: RunSpec) 
         from wcnav_core.sim.loop import SimSession
 
         session = SimSession(spec.scenario, spec.params, seed=spec.seed, resolution=spec.resolution,
-                             sensor_hz=spec.sensor_hz, target=spec.target)
+                             sensor_hz=spec.sensor_hz, target=spec.target, controller_factory=_controller_factory(spec))
         tap = SensorTap(session)
     except Exception as e:
         out.end("stopped", f"cannot start the simulated world: {one_line(e)}", True, None)

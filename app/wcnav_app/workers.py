@@ -88,11 +88,11 @@ class PreviewWorker(QThread):
     world = Signal(object)  # the world a live sensor's snapshot made (before ``done``)
 
     def __init__(self, scenario: Any, params: Params, fingerprint: Fingerprint, *, seed: int = 0,
-                 resolution: tuple[int, int] = (160, 120), sensor_hz: float = 10.0) -> None:
+                 resolution: tuple[int, int] = (160, 120), sensor_hz: float = 10.0, floor_plan: Any = None) -> None:
         super().__init__()
         self.fingerprint = fingerprint
         self.spec = RunSpec(scenario, params, fingerprint.target, sensor=fingerprint.sensor, seed=seed,
-                            resolution=resolution, sensor_hz=sensor_hz)
+                            resolution=resolution, sensor_hz=sensor_hz, floor_plan=floor_plan)
         ctx = mp_context()
         self._cancel = ctx.Event()
 
@@ -155,10 +155,10 @@ class ExecutionWorker(QThread):
 
     def __init__(self, scenario: Any, params: Params, target: tuple[float, float], *, sensor: str = "sim",
                  drive: str = "sim", seed: int = 0, realtime: float = 1.0, resolution: tuple[int, int] = (160, 120),
-                 sensor_hz: float = 10.0, max_duration_s: float | None = None) -> None:
+                 sensor_hz: float = 10.0, max_duration_s: float | None = None, floor_plan: Any = None) -> None:
         super().__init__()
         self.spec = RunSpec(scenario, params, target, sensor, drive, seed, realtime, resolution, sensor_hz,
-                            max_duration_s)
+                            max_duration_s, floor_plan)
         ctx = mp_context()
         self._stop = ctx.Event()
         self._hold = ctx.Event()

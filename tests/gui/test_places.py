@@ -137,3 +137,34 @@ def test_the_start_pose_is_typed_or_set_on_the_map_with_a_drag(window, qtbot) ->
     qtbot.keyClicks(window.places_panel.name, "Start")
     window.places_panel.add_here()  # "here" is the new start
     assert m.places[-1].heading_deg == pytest.approx(round(math.degrees(s.heading), 1))
+
+
+def _wall_plan(tmp_path: Path) -> Path:
+    """A plan of the corridor world (x -1.5..3.5, y -2..2 at 0.1 m) with a wall right across it at x = 1."""
+    import numpy as np
+
+    img = np.full((40, 50), 254, np.uint8)
+    img[:, 24:27] = 0
+    (tmp_path / "plan.pgm").write_bytes(b"P5\n50 40\n255\n" + img.tobytes())
+    (tmp_path / "plan.yaml").write_text("image: plan.pgm\nresolution: 0.1\norigin: [-1.5, -2.0, 0.0]\n"
+                                        "negate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n")
+    return tmp_path / "plan.yaml"
+
+
+def test_a_floor_plan_reaches_the_preview_and_sets_the_places_frame(window, qtbot, tmp_path: Path) -> None:
+    assert not window.load_floor_plan(str(tmp_path / "none.yaml"))
+    assert "Floor plan not loaded" in window.statusBar().currentMessage()
+    fp = window.model.fingerprint()
+    assert window.load_floor_plan(str(_wall_plan(tmp_path)))
+    assert window.model.fingerprint() != fp  # a new plan is a new world for the gate
+    assert window.map.plan_item.image is not None
+    qtbot.keyClicks(window.places_panel.name, "Hall")
+    window.places_panel.add_at_target()
+    assert window.model.places_frame == "floor plan plan.yaml"
+    # the plan's wall closes the way in the planner of the preview's child process: no route
+    with qtbot.waitSignal(window.model.previewChanged, timeout=120_000, check_params_cb=lambda p: p is not None):
+        window.start_preview()
+    qtbot.waitUntil(lambda: window.preview_worker is None, timeout=120_000)
+    assert window.model.preview.result.outcome == "no_route"
+    window.model.set_floor_plan(None)
+    assert window.map.plan_item.image is None
