@@ -453,6 +453,11 @@ class MainWindow(QMainWindow):
         self.stack.setCurrentWidget(self.operator if on else self.stack.widget(0))
         self.setup_dock.setVisible(not on)
         self.menuBar().setVisible(not on)
+        for menu in self.menuBar().actions():  # no shortcut opens a dialog on the operator's screen
+            menu.setEnabled(not on)
+            if menu.menu() is not None:
+                for a in menu.menu().actions():
+                    a.setEnabled(not on)
         self.statusBar().setVisible(not on)
         if on and fullscreen:
             self.showFullScreen()

@@ -486,6 +486,15 @@ class OperatorInputFilter(QObject):
         t = event.type()
         if not (t in PRESS_EVENTS or t in RELEASE_EVENTS) or not s.isVisible() or not _is_delivery_target(obj):
             return False
+        if t == QEvent.Type.ShortcutOverride:
+            # a key that is some action's shortcut comes first as this event, and the shortcut would take it
+            # before any key press: while moving, the key is claimed (then stops as a key press); else it is
+            # left to the shortcuts (the operator screen disables its window's actions)
+            if s.model.state == RUNNING and s.isVisible():
+                event.accept()
+                s.stopRequested.emit("Stop pressed (operator)")
+                return True
+            return False
         if s.model.state == RUNNING:
             if t in PRESS_EVENTS:
                 self.presses_while_moving += 1

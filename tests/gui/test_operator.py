@@ -264,3 +264,29 @@ def test_every_control_of_the_caregivers_window_has_an_accessible_name(window) -
     assert not missing, missing
     assert window.params_panel.fields["wheelchair.width"].editor.accessibleName() == "Wheelchair width in m"
     assert window.execute_btn.accessibleDescription()
+
+
+def test_a_shortcut_key_while_moving_stops_the_chair_too(qtbot, world_file, isolated_settings) -> None:
+    """Ctrl+S is the caregiver's 'Save profile': on the operator's screen it opens nothing, and while the
+    chair moves it stops it like any key."""
+    w = _operator(qtbot, world_file, isolated_settings, realtime=1.0)
+    assert not any(a.isEnabled() for m in w.menuBar().actions() if m.menu() for a in m.menu().actions())
+    worker = _moving(qtbot, w)
+    qtbot.keyPress(QApplication.focusWidget() or w.operator, Qt.Key.Key_S, Qt.KeyboardModifier.ControlModifier)
+    assert w.model.state == LATCHED
+    _assert_the_next_command_was_a_stop(qtbot, w, worker)
+
+
+def test_a_head_pointer_dwell_clicks_a_tile(qtbot, world_file, isolated_settings) -> None:
+    from PySide6.QtCore import QPointF
+    from PySide6.QtGui import QEnterEvent
+
+    w = _operator(qtbot, world_file, isolated_settings, AccessSettings(mode="mouse", dwell_s=0.5))
+    tile = w.operator.tiles["Kitchen"]
+    centre = QPointF(tile.rect().center())
+    QApplication.sendEvent(tile, QEnterEvent(centre, centre, QPointF(tile.mapToGlobal(tile.rect().center()))))
+    assert w.preview_worker is None  # not at once: only after resting there
+    qtbot.waitUntil(lambda: w.model.target_name == "Kitchen", timeout=5_000)
+    assert w.preview_worker is not None
+    w.cancel_preview()
+    qtbot.waitUntil(lambda: w.preview_worker is None, timeout=PREVIEW_TIMEOUT_MS)
