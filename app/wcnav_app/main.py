@@ -228,6 +228,9 @@ class MainWindow(QMainWindow):
             for w in (self.operator_view.top_btn, self.operator_view.follow_box, self.operator_view.fov_box,
                       self.operator_view.info):
                 w.hide()  # small controls have no place on the operator's screen
+            # a view only: it never takes the focus, so the switch's keys always reach the screen
+            self.operator_view.container.setFocusPolicy(Qt.FocusPolicy.NoFocus)
+            self.operator_view.container.setAccessibleName("3D view of the way")
             op_view: QWidget = self.operator_view
         else:
             op_view = QtMapView(model, clickable=False)
@@ -337,6 +340,9 @@ class MainWindow(QMainWindow):
         ):
             w.setAccessibleName(name)
             w.setAccessibleDescription(desc)
+        if self.view3d is not None:
+            self.view3d.container.setAccessibleName("3D view")
+            self.view3d.container.setAccessibleDescription("The world, the previewed path and the live cloud in 3D")
         for w in self.plots.findChildren(QWidget):
             if w.focusPolicy() != Qt.FocusPolicy.NoFocus and not w.accessibleName():
                 w.setAccessibleName("Plots")

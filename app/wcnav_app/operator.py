@@ -500,7 +500,12 @@ class OperatorInputFilter(QObject):
                 self.presses_while_moving += 1
                 s.stopRequested.emit("Stop pressed (operator)")
             return True
-        if not isinstance(obj, QWidget) or obj.window() is not s.window():
+        if not isinstance(obj, QWidget):
+            # a 3D view's native window has its keys directly when it has the focus: the screen's own view's
+            # keys are still the screen's (any other's belong to their window)
+            if obj is not getattr(s.view, "view", None):
+                return False
+        elif obj.window() is not s.window():
             return False
         if t == QEvent.Type.KeyPress and isinstance(event, QKeyEvent):
             s.key_press(event)
