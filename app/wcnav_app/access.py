@@ -198,9 +198,10 @@ class Speaker:
         self.unavailable = ""
         self.spoken: list[str] = []  # what was said (the screen's log of confirmations)
         if enabled:
-            self._open()
+            self.open()
 
-    def _open(self) -> None:
+    def open(self) -> None:
+        """Find the speech engine (once it is wanted: loading Qt TextToSpeech costs time at start-up)."""
         try:
             from PySide6.QtTextToSpeech import QTextToSpeech
 

@@ -167,6 +167,7 @@ class QtOperatorScreen(QWidget):
         self.go = Tile("Go", "Go", "Drive to the previewed place")
         self.go.setObjectName("op_go")
         self.go.clicked.connect(self._on_go)
+        self.go.dwelled.connect(self.go.click)
         self.resume = Tile("Resume (hold)", "Resume", "")
         self.resume.setObjectName("op_resume")
         self.resume.pressed.connect(lambda: self.start_hold("mouse"))
@@ -178,6 +179,8 @@ class QtOperatorScreen(QWidget):
         self.stop_btn.setMinimumWidth(220)
         # a press, not a click: the chair stops when the button goes down, not when it is let go
         self.stop_btn.pressed.connect(lambda: self.stopRequested.emit("Stop pressed (operator)"))
+        # a head pointer that cannot click stops by resting on STOP (the dwell timer runs while moving too)
+        self.stop_btn.dwelled.connect(lambda: self.stopRequested.emit("Stop (dwell on STOP)"))
 
         left = QVBoxLayout()
         left.addWidget(self.banner)
@@ -226,10 +229,9 @@ class QtOperatorScreen(QWidget):
         self.scanner.set_interval(access.scan_interval_s)
         self.speaker.enabled = access.speak
         if access.speak and not self.speaker.available and not self.speaker.unavailable:
-            self.speaker._open()
+            self.speaker.open()
         for tile in self._all_tiles():
             tile.dwell_s = access.dwell_s
-        self.resume.dwell_s = max(access.dwell_s, 0.0)
         how = {"single-switch": "wait for the highlight on Resume, then hold the switch",
                "two-switch": "move to Resume, then hold the select switch",
                "keyboard": "move to Resume, then hold Space or Enter",

@@ -128,7 +128,7 @@ def test_a_click_anywhere_while_moving_stops_the_chair(qtbot, world_file, isolat
 def test_a_short_press_cannot_resume_and_a_held_one_can(qtbot, world_file, isolated_settings) -> None:
     w = _operator(qtbot, world_file, isolated_settings, realtime=1.0)
     op = w.operator
-    worker = _moving(qtbot, w)
+    _moving(qtbot, w)
     # the stop's own key, held on and repeating, is not a resume: only a press that begins after the stop
     _press(qtbot, w, Qt.Key.Key_Space)
     assert w.model.state == LATCHED
@@ -140,7 +140,6 @@ def test_a_short_press_cannot_resume_and_a_held_one_can(qtbot, world_file, isola
     _release(qtbot, w, Qt.Key.Key_Space)
     qtbot.waitUntil(lambda: w.exec_worker is None, timeout=FINISH_TIMEOUT_MS)
     assert w.model.state == LATCHED
-    del worker
     assert op.scanner.items() == [op.resume] and op.scanner.current is op.resume
     # a stray short press on Resume: nothing moves, the screen says how
     _press(qtbot, w)
@@ -290,3 +289,9 @@ def test_a_head_pointer_dwell_clicks_a_tile(qtbot, world_file, isolated_settings
     assert w.preview_worker is not None
     w.cancel_preview()
     qtbot.waitUntil(lambda: w.preview_worker is None, timeout=PREVIEW_TIMEOUT_MS)
+    # resting on STOP stops (a pointer that cannot click has this way, while moving too)
+    stop = w.operator.stop_btn
+    centre = QPointF(stop.rect().center())
+    QApplication.sendEvent(stop, QEnterEvent(centre, centre, QPointF(stop.mapToGlobal(stop.rect().center()))))
+    assert w.model.state == IDLE
+    qtbot.waitUntil(lambda: w.model.state == LATCHED, timeout=5_000)
