@@ -64,13 +64,18 @@ def flat(tmp_path: Path) -> dict[str, Path]:
     return {"world": _world(tmp_path), "plan": _plan(tmp_path), "places": places}
 
 
-def test_run_reaches_a_place_by_its_name_from_the_given_start(flat) -> None:
+def test_run_reaches_a_place_by_its_name_from_the_given_start(flat, tmp_path: Path) -> None:
+    from wcnav_core.record import iter_messages
+
     # the start differs from the world's own (0, 0, 0°): the chair stands where the caregiver says
+    rec = tmp_path / "trip.mcap"
     out = wcnav("run", "--sensor", f"sim:{flat['world']}", "--drive", "sim", "--floor-plan", str(flat["plan"]),
-                "--start=0.0,1.0,-90", "--target", "kitchen", "--places", str(flat["places"]), "--duration", "100",
-                *SMALL_SENSOR)
+                "--start=0.0,1.0,0", "--target", "kitchen", "--places", str(flat["places"]), "--duration", "100",
+                "--record", str(rec), *SMALL_SENSOR)
     assert out.returncode == 0, out.stderr
     assert "reached" in out.stdout
+    first = next(iter_messages(rec, {"/pose"})).data
+    assert (first["pose"]["position"]["x"], first["pose"]["position"]["y"]) == pytest.approx((0.0, 1.0), abs=0.02)
     # the final pose is printed in the plan's frame: at the Kitchen (3.8, -1.2), beyond the wall
     x = float(out.stdout.split(" x ")[1].split(" m")[0])
     y = float(out.stdout.split(" y ")[1].split(" m")[0])
