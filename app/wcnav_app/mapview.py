@@ -41,11 +41,14 @@ class QtMapView(pg.PlotWidget):
     """2D map of the world frame (x right, y up, metres)."""
 
     targetClicked = Signal(float, float)
+    startPicked = Signal(float, float, float)  # x, y [m], heading [rad]: a press where, a drag for the heading
 
     def __init__(self, model: SessionModel, parent: QWidget | None = None, *, clickable: bool = True) -> None:
         super().__init__(parent, background="w")
         self.model = model
         self.clickable = clickable  # the operator screen's map only shows (its targets are the place tiles)
+        self.start_mode = False  # the next press and drag on the map set the start pose (the caregiver's)
+        self._start_press: tuple[float, float] | None = None
         self.setObjectName("map")
         pi = self.getPlotItem()
         pi.setAspectLocked(True)
@@ -74,7 +77,12 @@ class QtMapView(pg.PlotWidget):
         self.places_item = pg.ScatterPlotItem(symbol="o", size=11, brush=pg.mkBrush(255, 170, 0), pen=pg.mkPen(90, 60, 0))
         self.addItem(self.places_item)
         self.place_labels: list[pg.TextItem] = []
+        # the floor plan's occupied cells, under everything else
+        self.plan_item = pg.ImageItem()
+        self.plan_item.setZValue(-10)
+        self.addItem(self.plan_item)
         self.scene().sigMouseClicked.connect(self._on_click)
+        self.viewport().installEventFilter(self)
         model.scenarioChanged.connect(self._on_scenario)
         model.targetChanged.connect(self._on_target)
         model.previewChanged.connect(self._on_preview)
@@ -83,6 +91,7 @@ class QtMapView(pg.PlotWidget):
         model.scrubChanged.connect(self._on_scrub)
         model.telemetryChanged.connect(self._on_telemetry)
         model.placesChanged.connect(self._on_places)
+        model.floorPlanChanged.connect(self._on_floor_plan)
         self._on_scenario(model.scenario)
         self._on_places(model.places)
 
@@ -93,8 +102,40 @@ class QtMapView(pg.PlotWidget):
         scene_pt = vb.mapViewToScene(QPointF(x, y))
         return self.mapFromScene(scene_pt).toPointF()
 
+    def _world_at(self, pos: Any) -> tuple[float, float]:
+        p = self.getPlotItem().getViewBox().mapSceneToView(self.mapToScene(pos.toPoint()))
+        return float(p.x()), float(p.y())
+
+    def eventFilter(self, obj: Any, event: Any) -> bool:
+        """In start mode: press where the chair stands, drag the way it faces, release (no pan, no target)."""
+        from PySide6.QtCore import QEvent
+
+        if not self.start_mode or obj is not self.viewport():
+            return False
+        t = event.type()
+        if t == QEvent.Type.MouseButtonPress and event.button() == Qt.MouseButton.LeftButton:
+            self._start_press = self._world_at(event.position())
+            return True
+        if t == QEvent.Type.MouseMove and self._start_press is not None:
+            x, y = self._start_press
+            ex, ey = self._world_at(event.position())
+            if np.hypot(ex - x, ey - y) > 0.05:
+                self._draw_chair(x, y, float(np.arctan2(ey - y, ex - x)))
+            return True
+        if t == QEvent.Type.MouseButtonRelease and self._start_press is not None:
+            x, y = self._start_press
+            ex, ey = self._world_at(event.position())
+            self._start_press = None
+            self.start_mode = False
+            # a plain click keeps the heading the start had; a drag gives the new one
+            heading = float(np.arctan2(ey - y, ex - x)) if np.hypot(ex - x, ey - y) > 0.05 else \
+                float(getattr(getattr(self.model.scenario, "start", None), "heading", 0.0))
+            self.startPicked.emit(round(x, 2), round(y, 2), heading)
+            return True
+        return False
+
     def _on_click(self, ev: Any) -> None:
-        if not self.clickable or ev.button() != Qt.MouseButton.LeftButton:
+        if not self.clickable or self.start_mode or ev.button() != Qt.MouseButton.LeftButton:
             return
         vb = self.getPlotItem().getViewBox()
         pos = ev.scenePos()
@@ -198,6 +239,19 @@ class QtMapView(pg.PlotWidget):
             self._draw_chair(sample.x, sample.y, sample.heading_rad)
             if any(getattr(ob, "velocity", None) or getattr(ob, "waypoints", None) for ob in self._obstacles()):
                 self._redraw_obstacles(sample.t)
+
+    def _on_floor_plan(self, plan: Any) -> None:
+        if plan is None:
+            self.plan_item.clear()
+            return
+        # RGBA, x along the first axis (ImageItem's order): occupied dark, free clear, unknown faint
+        occ, free = plan.occupied.T, plan.free.T
+        rgba = np.zeros((*occ.shape, 4), np.uint8)
+        rgba[occ] = (60, 60, 60, 200)
+        rgba[~occ & ~free] = (150, 150, 150, 50)
+        self.plan_item.setImage(rgba, autoLevels=False)
+        x0, y0, x1, y1 = plan.bounds
+        self.plan_item.setRect(x0, y0, x1 - x0, y1 - y0)
 
     def _on_places(self, places: list[Any]) -> None:
         self.places_item.setData([p.x for p in places], [p.y for p in places])

@@ -167,6 +167,7 @@ class QtOperatorScreen(QWidget):
         self.go = Tile("Go", "Go", "Drive to the previewed place")
         self.go.setObjectName("op_go")
         self.go.clicked.connect(self._on_go)
+        self.go.dwelled.connect(self.go.click)
         self.resume = Tile("Resume (hold)", "Resume", "")
         self.resume.setObjectName("op_resume")
         self.resume.pressed.connect(lambda: self.start_hold("mouse"))
@@ -178,6 +179,8 @@ class QtOperatorScreen(QWidget):
         self.stop_btn.setMinimumWidth(220)
         # a press, not a click: the chair stops when the button goes down, not when it is let go
         self.stop_btn.pressed.connect(lambda: self.stopRequested.emit("Stop pressed (operator)"))
+        # a head pointer that cannot click stops by resting on STOP (the dwell timer runs while moving too)
+        self.stop_btn.dwelled.connect(lambda: self.stopRequested.emit("Stop (dwell on STOP)"))
 
         left = QVBoxLayout()
         left.addWidget(self.banner)
@@ -226,10 +229,9 @@ class QtOperatorScreen(QWidget):
         self.scanner.set_interval(access.scan_interval_s)
         self.speaker.enabled = access.speak
         if access.speak and not self.speaker.available and not self.speaker.unavailable:
-            self.speaker._open()
+            self.speaker.open()
         for tile in self._all_tiles():
             tile.dwell_s = access.dwell_s
-        self.resume.dwell_s = max(access.dwell_s, 0.0)
         how = {"single-switch": "wait for the highlight on Resume, then hold the switch",
                "two-switch": "move to Resume, then hold the select switch",
                "keyboard": "move to Resume, then hold Space or Enter",
@@ -486,12 +488,26 @@ class OperatorInputFilter(QObject):
         t = event.type()
         if not (t in PRESS_EVENTS or t in RELEASE_EVENTS) or not s.isVisible() or not _is_delivery_target(obj):
             return False
+        if t == QEvent.Type.ShortcutOverride:
+            # a key that is some action's shortcut comes first as this event, and the shortcut would take it
+            # before any key press: while moving, the key is claimed (then stops as a key press); else it is
+            # left to the shortcuts (the operator screen disables its window's actions)
+            if s.model.state == RUNNING and s.isVisible():
+                event.accept()
+                s.stopRequested.emit("Stop pressed (operator)")
+                return True
+            return False
         if s.model.state == RUNNING:
             if t in PRESS_EVENTS:
                 self.presses_while_moving += 1
                 s.stopRequested.emit("Stop pressed (operator)")
             return True
-        if not isinstance(obj, QWidget) or obj.window() is not s.window():
+        if not isinstance(obj, QWidget):
+            # a 3D view's native window has its keys directly when it has the focus: the screen's own view's
+            # keys are still the screen's (any other's belong to their window)
+            if obj is not getattr(s.view, "view", None):
+                return False
+        elif obj.window() is not s.window():
             return False
         if t == QEvent.Type.KeyPress and isinstance(event, QKeyEvent):
             s.key_press(event)

@@ -98,3 +98,73 @@ def test_the_gui_starts_with_the_saved_places(qapp, tmp_path: Path, world_file: 
     assert gui_main(str(world_file), False, str(out), Params(), settings_dir=isolated_settings) == 0
     (isolated_settings / "places.toml").write_text("garbage [", encoding="utf-8")
     assert gui_main(str(world_file), False, str(out), Params(), settings_dir=isolated_settings) == 0
+
+
+def test_the_start_pose_is_typed_or_set_on_the_map_with_a_drag(window, qtbot) -> None:
+    import math
+
+    from wcnav_app.models import Preview
+    from wcnav_core.sim.result import SimResult
+
+    m = window.model
+    r = SimResult("w", outcome="reached", time_s=1.0)
+    m.set_preview(Preview(r, m.fingerprint()))
+    assert m.execute_allowed()[0]
+    window.start_panel.y.setValue(-0.5)
+    assert (m.scenario.start.x, m.scenario.start.y) == (0.0, -0.5)
+    assert not m.execute_allowed()[0]  # a preview from the old start does not hold
+    window.start_panel.x.setValue(1.2)
+    messages: list[str] = []
+    m.message.connect(messages.append)
+    window.start_panel.y.setValue(1.4)  # inside the box at (1.2, 1.4): refused, the last pose holds
+    assert (m.scenario.start.x, m.scenario.start.y) == (1.2, -0.5)
+    assert window.start_panel.y.value() == -0.5
+    assert "Start pose refused" in messages[-1] and "touches" in messages[-1]
+    # on the map: press where the chair stands, drag the way it faces (here: +y, 90°)
+    qtbot.mouseClick(window.start_panel.pick, Qt.MouseButton.LeftButton)
+    assert window.map.start_mode
+    a, b = window.map.view_to_widget(-0.5, -1.0), window.map.view_to_widget(-0.5, 0.0)
+    vp = window.map.viewport()
+    target_before = m.target
+    qtbot.mousePress(vp, Qt.MouseButton.LeftButton, pos=QPoint(round(a.x()), round(a.y())))
+    qtbot.mouseMove(vp, QPoint(round(b.x()), round(b.y())))
+    qtbot.mouseRelease(vp, Qt.MouseButton.LeftButton, pos=QPoint(round(b.x()), round(b.y())))
+    s = m.scenario.start
+    assert (s.x, s.y) == pytest.approx((-0.5, -1.0), abs=0.05)
+    assert math.degrees(s.heading) == pytest.approx(90.0, abs=3.0)
+    assert m.target == target_before  # setting the start is not a target click
+    assert not window.map.start_mode and not window.start_panel.pick.isChecked()
+    qtbot.keyClicks(window.places_panel.name, "Start")
+    window.places_panel.add_here()  # "here" is the new start
+    assert m.places[-1].heading_deg == pytest.approx(round(math.degrees(s.heading), 1))
+
+
+def _wall_plan(tmp_path: Path) -> Path:
+    """A plan of the corridor world (x -1.5..3.5, y -2..2 at 0.1 m) with a wall right across it at x = 1."""
+    import numpy as np
+
+    img = np.full((40, 50), 254, np.uint8)
+    img[:, 24:27] = 0
+    (tmp_path / "plan.pgm").write_bytes(b"P5\n50 40\n255\n" + img.tobytes())
+    (tmp_path / "plan.yaml").write_text("image: plan.pgm\nresolution: 0.1\norigin: [-1.5, -2.0, 0.0]\n"
+                                        "negate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n")
+    return tmp_path / "plan.yaml"
+
+
+def test_a_floor_plan_reaches_the_preview_and_sets_the_places_frame(window, qtbot, tmp_path: Path) -> None:
+    assert not window.load_floor_plan(str(tmp_path / "none.yaml"))
+    assert "Floor plan not loaded" in window.statusBar().currentMessage()
+    fp = window.model.fingerprint()
+    assert window.load_floor_plan(str(_wall_plan(tmp_path)))
+    assert window.model.fingerprint() != fp  # a new plan is a new world for the gate
+    assert window.map.plan_item.image is not None
+    qtbot.keyClicks(window.places_panel.name, "Hall")
+    window.places_panel.add_at_target()
+    assert window.model.places_frame == "floor plan plan.yaml"
+    # the plan's wall closes the way in the planner of the preview's child process: no route
+    with qtbot.waitSignal(window.model.previewChanged, timeout=120_000, check_params_cb=lambda p: p is not None):
+        window.start_preview()
+    qtbot.waitUntil(lambda: window.preview_worker is None, timeout=120_000)
+    assert window.model.preview.result.outcome == "no_route"
+    window.model.set_floor_plan(None)
+    assert window.map.plan_item.image is None
