@@ -347,12 +347,13 @@ def cmd_run(args: argparse.Namespace, params: Params) -> int:
     from .live import run_main
 
     # issue 18: a place's name or X,Y; a start pose and a floor plan (all checked before anything moves)
-    from .mapframe import check_start, parse_start, parse_xy, resolve_target
+    from .mapframe import check_start, parse_start, resolve_target
 
-    if parse_xy(args.target) is None and any(c.isdigit() for c in args.target) and "," in args.target:
-        target = parse_target(args.target)  # meant as X,Y: say what is wrong with the numbers
+    if "," in args.target and any(c.isdigit() for c in args.target):
+        target = parse_target(args.target)  # X,Y: finite and within what the planner's map holds
     else:
         target, _place = resolve_target(args.target, args.places, getattr(args, "profile", None))
+        parse_target(f"{target[0]!r},{target[1]!r}")  # a place's coordinates are held to the same bounds
     start = parse_start(args.start) if args.start else None
     plan = None
     if args.floor_plan:

@@ -24,7 +24,7 @@ from .flc import FuzzyGoalTracker
 from .kinematics import wheels_to_body, wrap_angle
 from .supervisor import Supervisor
 from .types import Mode, Observation, Pose, Track, WheelCommand
-from .world_model import WorldModel
+from .world_model import WorldModel, could_be_walker
 
 __all__ = ["Navigator", "StepInfo", "free_distances", "free_heading", "polar_histogram"]
 
@@ -396,7 +396,7 @@ class Navigator:
             return ()
         out = []
         for k, tr in enumerate(tracks):
-            if math.hypot(tr.velocity[0], tr.velocity[1]) <= min_speed:
+            if math.hypot(tr.velocity[0], tr.velocity[1]) <= min_speed or not could_be_walker(tr):
                 continue
             p = pts[labels == k, :2]
             if not len(p):

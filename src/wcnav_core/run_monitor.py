@@ -51,8 +51,8 @@ class Verdict:
 
 
 def remaining_route_m(pose: Pose, route: Sequence[tuple[float, float]], target: tuple[float, float]) -> float:
-    """The length [m] of the route still to drive: from the chair to the nearest point of the route, then
-    along it to its end and on to the target (the straight line when there is no route)."""
+    """The length [m] of the route still to drive: from the point of the route nearest the chair along it to
+    its end and on to the target (the straight line from the chair when there is no route)."""
     pts = [tuple(p) for p in route]
     if not pts or math.dist(pts[-1], target) > 1e-6:
         pts.append((float(target[0]), float(target[1])))
@@ -66,10 +66,12 @@ def remaining_route_m(pose: Pose, route: Sequence[tuple[float, float]], target: 
         d = math.hypot(a[0] + f * dx - pose.x, a[1] + f * dy - pose.y)
         if d < best[0] - 1e-9:
             best = (d, i, f)
-    d, i, f = best
+    _, i, f = best
     seg = math.dist(pts[i], pts[i + 1])
     rest = sum(math.dist(p, q) for p, q in zip(pts[i + 1 :], pts[i + 2 :]))
-    return d + (1.0 - f) * seg + rest
+    # along the route only: how far the chair strays beside it (cutting a corner, a swerve round a pole) is
+    # no loss of progress, and would make the measure's least value a bar set by noise
+    return (1.0 - f) * seg + rest
 
 
 class RunMonitor:

@@ -18,6 +18,15 @@ from .types import Observation, Pose, Track
 
 _OUTLINE_STEP_M = 0.05  # spacing of the body's outline points checked against the known floor
 _WALKING_MS = 0.15  # [m/s] a track faster than this is walking (the gate predicts it)
+# A person's footprint is under a metre across; a cluster wider than this that "moves" is a still obstacle seen in
+# part: a long wall's visible stretch slides along with a chair driving beside it, and its centroid with it
+WALKER_MAX_SIZE_M = 1.0
+
+
+def could_be_walker(track: Track) -> bool:
+    """Whether a track is the size of a person (its horizontal extents within WALKER_MAX_SIZE_M): only those
+    may count as walking, be predicted, or have their cells taken for a walker's trail."""
+    return max(track.size[0], track.size[1]) <= WALKER_MAX_SIZE_M
 
 
 class WorldModel:
@@ -73,7 +82,7 @@ class WorldModel:
         spv = self.params.supervisor
         for tr in self._tracks:
             vx, vy = tr.velocity[0], tr.velocity[1]
-            if math.hypot(vx, vy) <= _WALKING_MS:
+            if math.hypot(vx, vy) <= _WALKING_MS or not could_be_walker(tr):
                 self._coasting.pop(tr.track_id, None)
                 continue
             cx, cy = tr.centroid[0], tr.centroid[1]

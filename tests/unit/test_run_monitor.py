@@ -25,8 +25,8 @@ def test_remaining_route_follows_the_route_not_the_straight_line() -> None:
     route = [(0.0, 0.0), (0.0, 4.0), (4.0, 4.0)]
     # on the first leg, 1 m in: 3 m of it left, then 4 m
     assert remaining_route_m(Pose(0.0, 1.0, 0.0), route, (4.0, 4.0)) == pytest.approx(7.0)
-    # 0.5 m beside the route: that distance counts too
-    assert remaining_route_m(Pose(0.5, 2.0, 0.0), route, (4.0, 4.0)) == pytest.approx(0.5 + 2.0 + 4.0)
+    # 0.5 m beside the route: straying beside it is no loss of progress
+    assert remaining_route_m(Pose(0.5, 2.0, 0.0), route, (4.0, 4.0)) == pytest.approx(2.0 + 4.0)
     assert remaining_route_m(Pose(1.0, 1.0, 0.0), (), (4.0, 5.0)) == pytest.approx(5.0)
 
 

@@ -29,7 +29,7 @@ from ..control.gate import Proposal
 from ..geometry import circumscribed_radius, zone_top
 from ..kinematics import wrap_angle
 from ..types import Mode, Observation, Pose
-from ..world_model import WorldModel
+from ..world_model import WorldModel, could_be_walker
 from .floorplan import FloorPlan, load_floor_plan
 from .grid_search import cheapest_path, cost_grid, segment_cells, shorten_path
 from .local_map import LocalMap, chair_to_world
@@ -348,7 +348,7 @@ class PlanningNavigator:
             wx, wy = chair_to_world(np.array([tr.centroid[:2]], dtype=float), pose)[0]
             x0, y0, _ = self._track_start.get(tr.track_id, (wx, wy, t))
             self._track_start[tr.track_id] = (x0, y0, t)
-            walking[k] = math.hypot(wx - x0, wy - y0) >= _TRAIL_MIN_TRAVEL_M
+            walking[k] = math.hypot(wx - x0, wy - y0) >= _TRAIL_MIN_TRAVEL_M and could_be_walker(tr)
         return walking
 
     @staticmethod
