@@ -13,6 +13,9 @@ Entries (``{"benchmarks": [{"name", "unit", "median", "p90", "reference", "refer
   into the wheelchair frame, and the same ``bin_points``.
 - ``frame_to_command_ms``: one 640x480 frame -> a wheel command: ``Perception.fast`` then
   ``Navigator.step``. Reference: the Open3D chain above, then ``Navigator.step``.
+- ``gate_ms_500``, ``gate_ms_3k``, ``gate_ms_10k``: one tick of the safety gate with that many obstacle
+  points (a wall ahead refusing the first proposals, clutter, a walker): six proposals limited, rolled out
+  and checked. Reference: the same checks per candidate on every point (no cut to the tick's reach).
 - ``preview_realtime_factor`` (160x120 at 10 Hz, the preview's simulated Kinect) and
   ``preview_realtime_factor_640x480``: simulated seconds per wall-clock second of a 20 s run of
   ``paper-static``. Reference: the same run with the simulator's fast paths off (every pixel's ray
@@ -166,6 +169,55 @@ def bench_frame_to_command_ms(params: Params, repeat: int = 30) -> dict[str, Any
     )
 
 
+def _gate_case(params: Params, n_points: int, seed: int = 0) -> tuple[Any, Any, list[Any]]:
+    """A gate, a scene of ``n_points`` obstacle points within 4 m (a wall 0.9 m ahead and clutter), a walker,
+    and the navigator's usual six proposals, the first ones refused."""
+    from ..control.gate import GateScene, MovingObstacle, Proposal, SafetyGate, gate_points
+
+    rng = np.random.default_rng(seed)
+    n_wall = n_points // 5
+    wall = np.column_stack([np.full(n_wall, params.wheelchair.front + 0.9), rng.uniform(-1.5, 1.5, n_wall),
+                            rng.uniform(0.0, 1.2, n_wall)])
+    clutter = np.column_stack([rng.uniform(-4.0, 4.0, (n_points - n_wall, 2)), rng.uniform(0.0, 1.4, n_points - n_wall)])
+    ring = np.column_stack([2.0 + 0.25 * np.cos(np.linspace(0, 6.28, 16)), 1.0 + 0.25 * np.sin(np.linspace(0, 6.28, 16))])
+    scene = GateScene(gate_points(np.concatenate([wall, clutter]), params.wheelchair),
+                      moving=(MovingObstacle(ring, (0.0, -0.5)),))
+    gate = SafetyGate(params)
+    empty = GateScene(np.zeros((0, 3)))
+    for _ in range(15):  # at speed: the first proposals are refused by the wall
+        gate.decide([Proposal(0.6, 0.0, "spin up")], empty, 0.05)
+    props = [Proposal(0.7, 0.0, "command"), Proposal(0.55, 0.0, "braking"), Proposal(0.0, 0.3, "turn"),
+             Proposal(0.15, 0.1, "creep"), Proposal(0.0, 0.6, "turn towards"), Proposal(0.0, -0.6, "turn away")]
+    return gate, scene, props
+
+
+def bench_gate_ms(params: Params, n_points: int, repeat: int = 40) -> dict[str, Any]:
+    """One tick of the safety gate [ms] with ``n_points`` obstacle points: six proposals limited, rolled out and
+    checked (the sweep, the turn room, the walker's prediction), vs the same checks on every point for every
+    candidate (no cut to the tick's reach)."""
+    from ..control.gate import SafetyGate
+
+    # each timed tick gets a gate of its own, brought to speed beforehand (a gate's last command is its own)
+    cases = [_gate_case(params, n_points) for _ in range(repeat + 2)]
+    _, scene, props = cases[0]
+    ref_gate = _gate_case(params, n_points)[0]
+
+    def ours() -> None:
+        gate, _, _ = cases.pop()
+        gate.decide(props, scene, 0.05)
+
+    def ref() -> None:
+        for q in props:  # the checks per candidate on every point, as before the per-tick cut
+            v, w = ref_gate.limited(q.v, q.w, 0.05)
+            if SafetyGate.is_safe(ref_gate, v, w, scene, 0.05):
+                break
+
+    t_ours = _timed(ours, repeat)
+    t_ref = _timed(ref, repeat)
+    label = f"{n_points // 1000}k" if n_points >= 1000 else str(n_points)
+    return time_entry(f"gate_ms_{label}", "ms", 1e3, t_ours, "per-candidate checks on every point", t_ref)
+
+
 def _naive_kinect_class() -> type:
     from ..sim.kinect import SimulatedKinect
 
@@ -246,6 +298,9 @@ def speed_benchmarks(params: Params) -> list[tuple[str, Callable[[], dict[str, A
         ("perception_full_ms", lambda: _helper_entry("perception", "bench_perception_full", params)),
         ("frame_to_grid_ms", lambda: bench_frame_to_grid_ms(params)),
         ("frame_to_command_ms", lambda: bench_frame_to_command_ms(params)),
+        ("gate_ms_500", lambda: bench_gate_ms(params, 500)),
+        ("gate_ms_3k", lambda: bench_gate_ms(params, 3000)),
+        ("gate_ms_10k", lambda: bench_gate_ms(params, 10000)),
         ("preview_realtime_factor", lambda: bench_preview_realtime_factor(params, (160, 120))),
         ("preview_realtime_factor_640x480", lambda: bench_preview_realtime_factor(params, (640, 480), repeat=1)),
     ]
