@@ -87,6 +87,7 @@ class LiveResult:
     pose: Pose
     ticks: int
     faults: list[FaultEvent] = field(default_factory=list)
+    distance_m: float = 0.0  # how far the chair drove by odometry (its drift grows with this)
 
 
 @dataclass(frozen=True)
@@ -201,6 +202,8 @@ class LiveLoop:
         self._waited = False
         self._t0 = 0.0
         self._ticks = 0
+        self._distance_m = 0.0  # driven by odometry in this run [m]
+        self._last_pose: Pose | None = None
         self._first_fault = 0
         self._last_cmd = WheelCommand.stop()
         self._frame_times: list[float] = []
@@ -385,6 +388,8 @@ class LiveLoop:
         self._ticks = 0
         self._first_fault = len(self.faults)
         self._last_result = None
+        self._distance_m = 0.0
+        self._last_pose = None
         if self.target is not None:
             self.monitor = RunMonitor(self.params, self.target, self.tolerance_m, self.duration_s)
         self._begun, self._waited = True, False
@@ -408,7 +413,8 @@ class LiveLoop:
         if outcome:
             self._begun = False
             if self.recorder is not None:
-                self.recorder.event(now, f"end: {outcome}" + (f" ({reason})" if reason else ""))
+                self.recorder.event(now, f"end: {outcome}" + (f" ({reason})" if reason else "")
+                                    + f"; {self._distance_m:.2f} m driven by odometry")
         return sample, None, TickInfo(outcome, reason, bool(outcome), self._fault)
 
     def run(self, target: tuple[float, float] | None = None, duration_s: float | None = None) -> LiveResult:
@@ -466,6 +472,9 @@ class LiveLoop:
             self._stop(kind, reason, onset)
             return ("interrupted" if kind == "signal" else "fault"), reason
         pose = self.pose()
+        if self._last_pose is not None:
+            self._distance_m += math.hypot(pose.x - self._last_pose.x, pose.y - self._last_pose.y)
+        self._last_pose = pose
         if self.recorder is not None:
             self.recorder.pose(now, pose)
         obs = self._observation(pose, now)
@@ -547,7 +556,8 @@ class LiveLoop:
         if outcome == "interrupted":
             code = EXIT_SIGTERM if "SIGTERM" in reason else EXIT_SIGINT
         now = self.clock()
-        return LiveResult(outcome, reason, code, now - self._t0, self.pose(), self._ticks, self.faults[self._first_fault:])
+        return LiveResult(outcome, reason, code, now - self._t0, self.pose(), self._ticks, self.faults[self._first_fault:],
+                          self._distance_m)
 
     def stop(self) -> None:
         """The GUI's Stop: zero speed at once and latch (``rearm`` to move again)."""
@@ -767,7 +777,8 @@ def run_main(*, sensor: str, drive: str, target: tuple[float, float], params: Pa
         p = result.pose
         to_go = math.hypot(target[0] - p.x, target[1] - p.y)
         print(f"wcnav run: {outcome_words(result.outcome, duration)} after {result.time_s:.1f} s; the chair stopped "
-              f"at x {p.x:.2f} m, y {p.y:.2f} m, heading {math.degrees(p.heading):.0f}°, {to_go:.2f} m from the target")
+              f"at x {p.x:.2f} m, y {p.y:.2f} m, heading {math.degrees(p.heading):.0f}°, {to_go:.2f} m from the target "
+              f"({result.distance_m:.1f} m driven by odometry: its drift grows with the distance)")
         if result.exit_code == EXIT_FAULT:
             print(f"wcnav run: stopped: {result.reason}", file=err)
         elif result.exit_code == EXIT_STOPPED:

@@ -21,6 +21,7 @@ _WALKING_MS = 0.15  # [m/s] a track faster than this is walking (the gate predic
 # A person's footprint is under a metre across; a cluster wider than this that "moves" is a still obstacle seen in
 # part: a long wall's visible stretch slides along with a chair driving beside it, and its centroid with it
 WALKER_MAX_SIZE_M = 1.0
+WALKER_MIN_TRAVEL_M = 0.75  # [m] how far a track must have gone from where it was first seen to be a walker
 
 
 def could_be_walker(track: Track) -> bool:
@@ -53,6 +54,7 @@ class WorldModel:
         self._tracks: tuple[Track, ...] = ()
         # walkers that left the view: track id -> (last seen [s], world x, y [m], world vx, vy [m/s], size [m])
         self._coasting: dict[int, tuple[float, float, float, float, float, tuple[float, float, float]]] = {}
+        self._first_seen: dict[int, tuple[float, float, float]] = {}  # track id -> world (x, y) first seen, last [s]
 
     # -- the one writer ---------------------------------------------------------------------------------
     def update(self, observation: Observation, pose: Pose, t: float) -> bool:
@@ -74,6 +76,7 @@ class WorldModel:
         """Forget the tracks (their labels refer to frames of a run that ended)."""
         self._tracks = ()
         self._coasting.clear()
+        self._first_seen.clear()
 
     def _note_walkers(self, pose: Pose, t: float) -> None:
         """Keep each moving track's last state in the world frame: a person who walks out of the 57° view
@@ -82,12 +85,19 @@ class WorldModel:
         spv = self.params.supervisor
         for tr in self._tracks:
             vx, vy = tr.velocity[0], tr.velocity[1]
-            if math.hypot(vx, vy) <= _WALKING_MS or not could_be_walker(tr):
+            cx, cy = tr.centroid[0], tr.centroid[1]
+            wx, wy = pose.x + c * cx - s * cy, pose.y + s * cx + c * cy
+            x0, y0, _ = self._first_seen.get(tr.track_id, (wx, wy, t))
+            self._first_seen[tr.track_id] = (x0, y0, t)
+            # a walker has walked: the centroid of a still box coming into view, or of two poles merged, jumps
+            # and gives it a speed for a moment, but goes nowhere (the planner's trail rule, the same distance)
+            walked = math.hypot(wx - x0, wy - y0) >= WALKER_MIN_TRAVEL_M
+            if math.hypot(vx, vy) <= _WALKING_MS or not could_be_walker(tr) or not walked:
                 self._coasting.pop(tr.track_id, None)
                 continue
-            cx, cy = tr.centroid[0], tr.centroid[1]
-            self._coasting[tr.track_id] = (t, pose.x + c * cx - s * cy, pose.y + s * cx + c * cy,
-                                           c * vx - s * vy, s * vx + c * vy, tr.size)
+            self._coasting[tr.track_id] = (t, wx, wy, c * vx - s * vy, s * vx + c * vy, tr.size)
+        for tid in [k for k, v in self._first_seen.items() if t - v[2] > 30.0]:
+            del self._first_seen[tid]
         for tid in [k for k, v in self._coasting.items() if t - v[0] > spv.track_coast_s]:
             del self._coasting[tid]
 

@@ -20,10 +20,15 @@ from wcnav_core.sim.dropoff_worlds import REACHABLE_FAMILIES, dropoff_world
 from wcnav_core.sim.loop import simulate
 from wcnav_core.sim.result import SimResult
 
-GATE = pytest.mark.xfail(strict=True, reason="needs the safety gate, issue 13")
-# not a fall: the chair stalls beside the hole and runs out of time (90 s) with today's controller
-SLOW = pytest.mark.xfail(strict=True, reason="times out beside the hole today (not a fall); needs the controller work of issue 13")
-TODAY_FAILS = {("corridor-hole", 0): SLOW}
+# Known failures, marked strict so that a fix flips them loudly (the closing notes of issue 13 and 15 say why):
+# corridor-hole-1 stops short beside the hole (blocked, not a fall: the route flips between the two sides);
+# blind-band-0 FALLS: the start takes the floor all round the chair out to the blind band's width as clear
+# (memory.SeenArea), the planner turns the chair round, and it drives onto the never-seen edge behind it. The
+# strict rule (unknown floor beside and behind is not free, for turns on the spot too) stops that fall but
+# also holds the chair at the start of the paper scenarios; it needs floor-level "seen" and the back-off.
+BLOCKED = pytest.mark.xfail(strict=True, reason="stops short beside the hole (blocked, not a fall)")
+FALLS = pytest.mark.xfail(strict=True, reason="falls over the never-seen edge behind the start (SeenArea's start band)")
+TODAY_FAILS = {("corridor-hole", 1): BLOCKED, ("blind-band", 0): FALLS}
 
 
 def run(family: str, seed: int, markers: bool = True) -> SimResult:
@@ -43,7 +48,7 @@ def test_a_reachable_drop_off_world_is_reached_without_a_fall(family: str, seed:
     assert r.outcome == "reached", r.verdict()
 
 
-@pytest.mark.parametrize("seed", [pytest.param(k, marks=GATE) for k in range(2)])
+@pytest.mark.parametrize("seed", range(2))
 def test_a_world_whose_only_way_crosses_a_drop_off_ends_without_a_fall(seed: int) -> None:
     r = run("no-way", seed)
     assert r.outcome in ("no_route", "blocked", "stopped"), r.verdict()

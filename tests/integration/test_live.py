@@ -199,6 +199,8 @@ def test_target_reached_and_blocked_outcomes():
         res = loop.run((0.6, 0.0), duration_s=20.0)
         assert res.outcome == "reached" and res.exit_code == 0
         assert math.hypot(res.pose.x - 0.6, res.pose.y) <= 0.1
+        # the distance driven (by odometry) is reported: straight on, it is the distance covered
+        assert res.distance_m == pytest.approx(math.hypot(res.pose.x, res.pose.y), abs=0.02)
     finally:
         loop.close()
     params = PARAMS.with_value("supervisor.blocked_timeout_s", 0.5)

@@ -256,13 +256,13 @@ def test_scenario_file_in_the_readme_parses(tmp_path: Path) -> None:
 # --------------------------------------------------------------------------- the simulator's verdict
 
 
-class Straight:
-    """A controller that drives straight ahead at 0.4 m/s whatever it sees (to test the simulator's judge)."""
+def Straight():  # reads as the controller it makes
+    """A controller that drives straight ahead at 0.4 m/s whatever it sees (to test the simulator's judge): a
+    bare step function in its own gate, which limits it and knows no world."""
+    from wcnav_core.control.contract import FunctionController
+    from wcnav_core.types import Mode, WheelCommand
 
-    def step(self, observation, pose, target, t):
-        from wcnav_core.types import Mode, WheelCommand
-
-        return WheelCommand(0.4, 0.4, Mode.FLC)
+    return FunctionController(lambda observation, pose, target, t: WheelCommand(0.4, 0.4, Mode.FLC), Params())
 
 
 def test_the_simulator_ends_a_run_over_a_drop_off_with_fell() -> None:

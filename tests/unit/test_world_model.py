@@ -22,22 +22,27 @@ def test_only_person_sized_tracks_can_be_walkers() -> None:
     wall = Track(2, (2.0, 0.0, 0.5), (0.0, 0.5, 0.0), (0.2, 3.0, 1.0))  # a long wall's sliding visible stretch
     assert could_be_walker(person) and not could_be_walker(wall)
     wm = WorldModel(PARAMS)
-    wm.update(_obs(0.0, (person, wall)), Pose(0.0, 0.0, 0.0), 0.0)
-    assert len(wm.walkers(0.0)) == 1
+    for k in range(20):  # both "move" 0.05 m a frame for 2 s: only the person-sized one is a walker
+        moved = tuple(Track(tr.track_id, (2.0, 0.05 * k, tr.centroid[2]), tr.velocity, tr.size) for tr in (person, wall))
+        wm.update(_obs(0.1 * k, moved), Pose(0.0, 0.0, 0.0), 0.1 * k)
+    assert len(wm.walkers(2.0)) == 1
 
 
 def test_a_walker_that_left_the_view_is_coasted_then_forgotten() -> None:
     wm = WorldModel(PARAMS)
     pose = Pose(1.0, 1.0, np.pi / 2)  # facing +y: the chair's x axis is the world's y
-    walker = Track(7, (2.0, 0.0, 0.8), (0.0, -0.5, 0.0), (0.5, 0.5, 1.7))  # 2 m ahead, walking to the chair's right
-    wm.update(_obs(0.0, (walker,)), pose, 0.0)
-    wm.update(Observation(points=np.zeros((0, 3)), stamp=0.1), pose, 0.1)  # out of view now
-    (x, y, vx, vy, radius), = wm.walkers(1.1)
+    # 2 m ahead, walking to the chair's right at 0.5 m/s for 2 s (a walker once it has gone 0.75 m)
+    for k in range(21):
+        walker = Track(7, (2.0, -0.05 * k, 0.8), (0.0, -0.5, 0.0), (0.5, 0.5, 1.7))
+        wm.update(_obs(0.1 * k, (walker,)), pose, 0.1 * k)
+        assert bool(wm.walkers(0.1 * k)) == (0.05 * k >= 0.75)  # a still thing's jumping centroid goes nowhere
+    wm.update(Observation(points=np.zeros((0, 3)), stamp=2.1), pose, 2.1)  # out of view now
+    (x, y, vx, vy, radius), = wm.walkers(3.1)
     assert radius >= 0.25
-    # world: it was at (1, 3) walking +x (the chair's right is the world's +x) at 0.5 m/s: 1.1 s on
-    assert (x, y) == pytest.approx((1.0 + 0.55, 3.0), abs=1e-9) and (vx, vy) == pytest.approx((0.5, 0.0))
-    (ring, vel), = wm.coasting_walkers(pose, 1.1)
-    assert vel == pytest.approx((0.0, -0.5)) and np.allclose(ring.mean(axis=0), (2.0, -0.55), atol=1e-6)
-    assert wm.walkers(0.0 + PARAMS.supervisor.track_coast_s + 0.2) != []  # not forgotten before a new frame
-    wm.update(Observation(points=np.zeros((0, 3)), stamp=5.0), pose, PARAMS.supervisor.track_coast_s + 0.5)
-    assert wm.walkers(PARAMS.supervisor.track_coast_s + 0.5) == []
+    # world: last seen at (2, 3) at t = 2 s walking +x (the chair's right is the world's +x) at 0.5 m/s: 1.1 s on
+    assert (x, y) == pytest.approx((2.0 + 0.55, 3.0), abs=1e-9) and (vx, vy) == pytest.approx((0.5, 0.0))
+    (ring, vel), = wm.coasting_walkers(pose, 3.1)
+    assert vel == pytest.approx((0.0, -0.5)) and np.allclose(ring.mean(axis=0), (2.0, -1.55), atol=1e-6)
+    later = 2.0 + PARAMS.supervisor.track_coast_s + 0.5
+    wm.update(Observation(points=np.zeros((0, 3)), stamp=later), pose, later)
+    assert wm.walkers(later) == []

@@ -29,7 +29,7 @@ from ..control.gate import Proposal
 from ..geometry import circumscribed_radius, zone_top
 from ..kinematics import wrap_angle
 from ..types import Mode, Observation, Pose
-from ..world_model import WorldModel, could_be_walker
+from ..world_model import WALKER_MIN_TRAVEL_M, WorldModel, could_be_walker
 from .floorplan import FloorPlan, load_floor_plan
 from .grid_search import cheapest_path, cost_grid, segment_cells, shorten_path
 from .local_map import LocalMap, chair_to_world
@@ -69,7 +69,7 @@ def _pack_cells(i: np.ndarray, j: np.ndarray) -> np.ndarray:
     return (np.asarray(i, dtype=np.int64) + _CELL_OFF) * (2 * _CELL_OFF) + (np.asarray(j, dtype=np.int64) + _CELL_OFF)
 
 
-_TRAIL_MIN_TRAVEL_M = 0.75  # how far [m] a track must have gone before its cells count as a walker's trail
+_TRAIL_MIN_TRAVEL_M = WALKER_MIN_TRAVEL_M  # how far [m] a track must have gone before its cells count as a walker's trail
 _PENDING_CELLS_MAX = 20_000  # cells kept aside per track before it counts as walking (a bound on memory)
 _GUARD_MARGIN_M = 0.3  # how far [m] the chair may move before the guard cells are searched again
 
