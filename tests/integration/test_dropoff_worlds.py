@@ -20,15 +20,10 @@ from wcnav_core.sim.dropoff_worlds import REACHABLE_FAMILIES, dropoff_world
 from wcnav_core.sim.loop import simulate
 from wcnav_core.sim.result import SimResult
 
-# Known failures, marked strict so that a fix flips them loudly (the closing notes of issue 13 and 15 say why):
-# corridor-hole-1 stops short beside the hole (blocked, not a fall: the route flips between the two sides);
-# blind-band-0 FALLS: the start takes the floor all round the chair out to the blind band's width as clear
-# (memory.SeenArea), the planner turns the chair round, and it drives onto the never-seen edge behind it. The
-# strict rule (unknown floor beside and behind is not free, for turns on the spot too) stops that fall but
-# also holds the chair at the start of the paper scenarios; it needs floor-level "seen" and the back-off.
+# A known failure, marked strict so that a fix flips it loudly (the closing notes of issue 13 and 15 say why):
+# corridor-hole-1 stops short beside the hole (blocked, not a fall: the route flips between the two sides).
 BLOCKED = pytest.mark.xfail(strict=True, reason="stops short beside the hole (blocked, not a fall)")
-FALLS = pytest.mark.xfail(strict=True, reason="falls over the never-seen edge behind the start (SeenArea's start band)")
-TODAY_FAILS = {("corridor-hole", 1): BLOCKED, ("blind-band", 0): FALLS}
+TODAY_FAILS = {("corridor-hole", 1): BLOCKED}
 
 
 def run(family: str, seed: int, markers: bool = True) -> SimResult:

@@ -492,6 +492,10 @@ class PlanningNavigator:
             rr, cc = np.nonzero(occ)
             keys = _pack_cells(cc + (c0 + oi), rr + (r0 + oj)).tolist()
             trail = np.fromiter((k in self._moving_cells for k in keys), dtype=bool, count=len(keys))
+            # ... unless a still obstacle was hit there too: a divider's end seen in part through a door makes
+            # a small cluster whose centroid slides as the chair moves, taken for a walker; its cells must not
+            # leave the gate's guard while still points keep hitting them (door-rooms: a corner was driven onto)
+            trail &= ~lm.still_hit[rr + r0, cc + c0]
             occ[rr[trail], cc[trail]] = False
         orr, occ_c = np.nonzero(occ)
         centers = lm.cell_center(orr + r0, occ_c + c0)
