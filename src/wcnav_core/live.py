@@ -368,6 +368,11 @@ class LiveLoop:
         return LiveCloud(np.array(pts, dtype=np.float32, order="C"), float(stamp), seq, frame)
 
     @property
+    def last_mode(self) -> Mode:
+        """The mode of the last command the controller decided (STOP before the first)."""
+        return self._last_cmd.mode
+
+    @property
     def status(self) -> LiveStatus:
         """Health at a glance (for the GUI's status line)."""
         with self._lock:
@@ -626,8 +631,7 @@ class _LiveStatusLine:
         p = self.loop.pose()
         to_go = math.hypot(self.target[0] - p.x, self.target[1] - p.y)
         vl, vr = self.loop.drive.wheel_speeds()
-        cmd = getattr(self.loop, "_last_cmd", None)
-        mode = getattr(getattr(cmd, "mode", None), "value", "")
+        mode = self.loop.last_mode.value
         return (f"  {time.monotonic() - self._t0:6.1f} s   {to_go:6.2f} m to go   {mode:<4}   "
                 f"{0.5 * (vl + vr):+.2f} m/s")
 

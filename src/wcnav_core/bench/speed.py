@@ -195,8 +195,6 @@ def bench_gate_ms(params: Params, n_points: int, repeat: int = 40) -> dict[str, 
     """One tick of the safety gate [ms] with ``n_points`` obstacle points: six proposals limited, rolled out and
     checked (the sweep, the turn room, the walker's prediction), vs the same checks on every point for every
     candidate (no cut to the tick's reach)."""
-    from ..control.gate import SafetyGate
-
     # each timed tick gets a gate of its own, brought to speed beforehand (a gate's last command is its own)
     cases = [_gate_case(params, n_points) for _ in range(repeat + 2)]
     _, scene, props = cases[0]
@@ -209,7 +207,7 @@ def bench_gate_ms(params: Params, n_points: int, repeat: int = 40) -> dict[str, 
     def ref() -> None:
         for q in props:  # the checks per candidate on every point, as before the per-tick cut
             v, w = ref_gate.limited(q.v, q.w, 0.05)
-            if SafetyGate.is_safe(ref_gate, v, w, scene, 0.05):
+            if ref_gate.is_safe(v, w, scene, 0.05):
                 break
 
     t_ours = _timed(ours, repeat)

@@ -327,13 +327,12 @@ class SafetyGate:
             if not prop.is_motion:
                 self._prev = (0.0, 0.0)
                 return GateDecision(0.0, 0.0, 0.0, 0.0, prop, prop.reason)
-            v, w = self.limited(prop.v, prop.w, dt)
+            wb = self.params.wheelchair.wheelbase
+            out = limit_command(self._prev, body_to_wheels(prop.v, prop.w, wb), self.params.wheelchair, dt)
+            v, w = wheels_to_body(out[0], out[1], wb)
             if not (abs(v) >= V_STOPPED or abs(w) >= W_STOPPED):
                 continue  # the limiter leaves no motion of it (braking through zero): not what was proposed
             if self.is_safe(v, w, scene, dt):
-                wb = self.params.wheelchair.wheelbase
-                out = limit_command(self._prev, body_to_wheels(prop.v, prop.w, wb), self.params.wheelchair, dt)
                 self._prev = out
-                vv, ww = wheels_to_body(out[0], out[1], wb)
-                return GateDecision(out[0], out[1], vv, ww, prop, prop.reason)
+                return GateDecision(out[0], out[1], v, w, prop, prop.reason)
         return self.stop(stop_reason)
