@@ -371,7 +371,7 @@ def _execute_live(out: _Outbox, stop: Any, ticks: Any, spec: RunSpec) -> None:
     on every path."""
     try:
         from wcnav_core.drive import open_drive
-        from wcnav_core.live import LiveLoop, _default_observe_fn, _default_step_fn
+        from wcnav_core.live import LiveLoop, _default_observe_fn, _default_step_fn, adopt_stream_model
         from wcnav_core.sensors.base import SourceContext, open_source
     except ImportError as e:
         out.end("stopped", f"live execution is not available: {one_line(e)}", True, None)
@@ -387,8 +387,9 @@ def _execute_live(out: _Outbox, stop: Any, ticks: Any, spec: RunSpec) -> None:
             source = open_source(spec.sensor, spec.params, SourceContext(
                 pose_fn=lambda: holder["loop"].pose() if "loop" in holder else link.odometry()))
             source.start()
-            loop = LiveLoop(source, link, _default_step_fn(spec.params), spec.params, None,
-                            observe_fn=_default_observe_fn(spec.params))
+            params, _note = adopt_stream_model(spec.params, source)  # the camera's own intrinsics, if it has any
+            loop = LiveLoop(source, link, _default_step_fn(params), params, None,
+                            observe_fn=_default_observe_fn(params))
             holder["loop"] = loop
             loop.begin(spec.target, spec.max_duration_s)
         except Exception as e:

@@ -52,6 +52,7 @@ from .sensors.base import (
     SourceContext,
     is_live_source,
     open_source,
+    sensor_from_stream,
     source_names,
     valid_fraction,
 )
@@ -578,6 +579,35 @@ class LiveLoop:
 
 
 # ----- wcnav run -------------------------------------------------------------------------
+def adopt_stream_model(params: Params, source: FrameSource) -> tuple[Params, str]:
+    """The one sensor model of a run: ``params`` with ``params.sensor`` rebuilt from what the started
+    ``source``'s camera reports for its stream (``FrameSource.stream_model``: a live or recorded RealSense
+    gives its intrinsics, and its depth range where it has one), and a line for the user saying so when
+    that differs from the nominal ``sensor.model`` ('' when it does not, or the source reports nothing).
+
+    Every consumer is then built from the returned ``Params``: perception, the navigator's world model
+    (what it may clear as seen), the mount check and the loop's own valid-pixel count. SensorError when
+    the camera reports figures outside the ``sensor`` parameters' bounds."""
+    stream = source.stream_model
+    if stream is None:
+        return params, ""
+    old = params.sensor
+    new = sensor_from_stream(old, stream)
+    # a camera stores its intrinsics as float32 (594.21 comes back as 594.2100219...): within a thousandth
+    # of a pixel (and a tenth of a millimetre) it agrees with the model, whose exact figures then stand
+    if (new.width_px, new.height_px) == (old.width_px, old.height_px) and all(
+            abs(getattr(new, k) - getattr(old, k)) <= 1e-3 for k in ("fx", "fy", "cx", "cy")) and all(
+            abs(getattr(new, k) - getattr(old, k)) <= 1e-4 for k in ("min_range", "max_range")):
+        return params, ""
+    i = stream.intrinsics
+    said = (f"{i.width}x{i.height}, fx {i.fx:.1f}, fy {i.fy:.1f}, cx {i.cx:.1f}, cy {i.cy:.1f} px"
+            + (f", {new.min_range:g}-{new.max_range:g} m" if stream.depth_range_m is not None else ""))
+    nominal = (f"{old.width_px}x{old.height_px}, fx {old.fx:.1f}, fy {old.fy:.1f}, cx {old.cx:.1f}, cy {old.cy:.1f} px"
+               + (f", {old.min_range:g}-{old.max_range:g} m" if stream.depth_range_m is not None else ""))
+    note = f"the camera's own intrinsics ({said}) replace the {old.model} model's nominal ones ({nominal})"
+    return replace(params, sensor=new), note
+
+
 def _default_step_fn(params: Params, floor_plan: Any = None) -> Controller:
     # the same controller as the preview: the route planner over the reactive FLC + DVZ, so a
     # target with no way to it ends as "no route to the target" (exit 4) instead of wandering
@@ -589,8 +619,7 @@ def _default_step_fn(params: Params, floor_plan: Any = None) -> Controller:
 def _default_observe_fn(params: Params) -> ObserveFn:
     from .perception.pipeline import Perception
 
-    perception = Perception(params)
-    return lambda frame, pose: perception.fast(frame, pose)
+    return Perception(params).fast  # a bound method: its ``__self__`` is the perception the loop uses
 
 
 _OUTCOME_WORDS = {
@@ -693,11 +722,15 @@ def replay_target_hint(sensor: str) -> str | None:
 def run_main(*, sensor: str, drive: str, target: tuple[float, float], params: Params, duration: float | None = None,
              record: str | None = None, bench_test: bool = False, stderr: TextIO | None = None,
              step_fn: Controller | StepFn | None = None, observe_fn: ObserveFn | None = None,
-             install_signals: bool = True, floor_plan: Any = None, start: Pose | None = None) -> int:
+             install_signals: bool = True, floor_plan: Any = None, start: Pose | None = None,
+             on_loop: Callable[[LiveLoop], None] | None = None) -> int:
     """``wcnav run``: exit 0 reached or duration ended, 2 bad usage, 3 fault (reason on stderr),
     4 stopped without reaching, 130 Ctrl-C, 143 SIGTERM - always after a stop command was sent.
     ``floor_plan`` (a planner FloorPlan) and ``start`` (the chair's pose in its frame) make a run in the
-    plan's frame: the planner starts from the plan, the target and the poses are in its frame."""
+    plan's frame: the planner starts from the plan, the target and the poses are in its frame.
+    The sensor model is ``params.sensor`` updated from the opened camera's own stream
+    (``adopt_stream_model``; one line on stderr when that changes it). ``on_loop`` is called with the
+    loop once it is built, before it runs (a caller that watches the run)."""
     err = stderr or sys.stderr
 
     def usage(msg: str) -> int:
@@ -750,6 +783,12 @@ def run_main(*, sensor: str, drive: str, target: tuple[float, float], params: Pa
         except SensorError as e:
             return fault(str(e)) if is_live_source(sensor) else usage(str(e))
         try:
+            params, model_note = adopt_stream_model(params, source)
+        except SensorError as e:
+            return fault(str(e))
+        if model_note:
+            print(f"wcnav run: {model_note}", file=err)
+        try:
             step = step_fn or _default_step_fn(params, floor_plan)
             observe = observe_fn or _default_observe_fn(params)
         except ImportError as e:
@@ -761,8 +800,12 @@ def run_main(*, sensor: str, drive: str, target: tuple[float, float], params: Pa
                                     metadata={"sensor": sensor, "drive": drive, "target": f"{target[0]},{target[1]}"})
             except RecordingError as e:
                 return usage(str(e))
+            if model_note:
+                recorder.event(time.monotonic(), f"sensor: {model_note}")
         loop = LiveLoop(source, link, step, params, recorder, observe_fn=observe, origin=start)
         holder["loop"] = loop
+        if on_loop is not None:
+            on_loop(loop)
         if install_signals and threading.current_thread() is threading.main_thread():
             def on_signal(signum: int, frame: object) -> None:
                 loop_ = holder["loop"]

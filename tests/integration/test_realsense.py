@@ -23,8 +23,9 @@ NOISELESS = Params().with_sections({"sensor": {"noise": False}}).sensor
 
 
 def record_db3(path: Path, frames_m: list[np.ndarray], intrinsics: tuple[float, float, float, float],
-               depth_units: float, fps: int = 30) -> Path:
-    """A librealsense recording of depth frames [m] (NaN = no return) as z16 in ``depth_units`` [m]."""
+               depth_units: float, fps: int = 30, options: dict | None = None) -> Path:
+    """A librealsense recording of depth frames [m] (NaN = no return) as z16 in ``depth_units`` [m];
+    ``options``: more read-only options of the depth sensor (``rs.option`` -> value)."""
     h, w = frames_m[0].shape
     dev = rs.software_device()
     dev.register_info(rs.camera_info.name, "Intel RealSense D435 (software device)")
@@ -40,6 +41,8 @@ def record_db3(path: Path, frames_m: list[np.ndarray], intrinsics: tuple[float, 
     vs.width, vs.height, vs.fps, vs.bpp, vs.intrinsics = w, h, fps, 2, intr
     profile = sensor.add_video_stream(vs)
     sensor.add_read_only_option(rs.option.depth_units, depth_units)
+    for opt, value in (options or {}).items():
+        sensor.add_read_only_option(opt, value)
     recorder = rs.recorder(str(path), dev)
     sensor.open(profile)
     sensor.start(lambda f: None)
@@ -63,8 +66,9 @@ def record_db3(path: Path, frames_m: list[np.ndarray], intrinsics: tuple[float, 
     return path
 
 
-def floor_frames(n: int) -> list[np.ndarray]:
-    """Our simulated Kinect's view of an open floor, as a 640x480 depth camera at the sensor's mount."""
+def floor_frames(n: int, sensor=NOISELESS) -> list[np.ndarray]:
+    """Our simulated Kinect's view of an open floor, as a 640x480 depth camera at the sensor's mount
+    (``sensor``: its intrinsics)."""
     from wcnav_core.scenario import loads_scenario
     from wcnav_core.sim.kinect import SimulatedKinect
     from wcnav_core.sim.world import World
@@ -73,7 +77,7 @@ def floor_frames(n: int) -> list[np.ndarray]:
     sc = loads_scenario("[start]\nx = 0.0\ny = 0.0\nheading_deg = 0\n[target]\nx = 2.0\ny = 0.0\n")
     # without the simulated noise: a replayed view that stays put while the simulated chair moves turns
     # noise into things that move with the chair, and the navigator may rightly find no route
-    kin = SimulatedKinect(World(sc), NOISELESS, rng=np.random.default_rng(3))
+    kin = SimulatedKinect(World(sc), sensor, rng=np.random.default_rng(3))
     return [kin.render(Pose(0.0, 0.0, 0.0), i / 30).depth for i in range(n)]
 
 
@@ -225,3 +229,70 @@ def test_replay_of_a_db3_is_the_realsense_playback(floor60):
         assert src.read(5.0) is not None
     finally:
         src.close()
+
+
+WIDE = (380.0, 380.0, 319.5, 239.5)  # 640x480 with fx = 380 px: 80° across, where the Kinect model says 57°
+
+
+def test_a_run_takes_the_streams_own_intrinsics_as_its_one_sensor_model(tmp_path):
+    import io
+    from dataclasses import replace
+
+    from wcnav_core.live import run_main
+    from wcnav_core.record import iter_messages
+    from wcnav_core.world_model import WorldModel
+
+    fx, fy, cx, cy = WIDE
+    frames = floor_frames(20, replace(NOISELESS, fx=fx, fy=fy, cx=cx, cy=cy))
+    rec = record_db3(tmp_path / "wide.db3", frames, WIDE, 0.001)
+    loops = []
+    err = io.StringIO()
+    mcap = tmp_path / "R.mcap"
+    code = run_main(sensor=f"realsense:{rec}", drive="sim", target=(2.0, 0.0), params=Params(), stderr=err,
+                    install_signals=False, record=str(mcap), on_loop=loops.append)
+    assert code == 3  # the recording's end
+    (loop,) = loops
+    s = loop.params.sensor
+    assert (s.width_px, s.height_px) == (640, 480)
+    assert (s.fx, s.fy, s.cx, s.cy) == pytest.approx(WIDE)
+    # what the recording does not say stays the model's: its range, noise model and the mount
+    assert (s.model, s.min_range, s.max_range, s.mount_z) == ("kinect_v1", S.min_range, S.max_range, S.mount_z)
+    # one object for everyone: the navigator's world model (what it may clear as seen) and perception
+    # (the mount check) were built from it
+    world = loop.controller.world
+    assert world.params.sensor is s
+    assert loop.observe_fn.__self__.params.sensor is s
+    # a point 2 m ahead of the camera at its height and 1.3 m to the left (34° off its axis): inside the
+    # stream's view (40° half-angle), outside the Kinect's nominal one (28°)
+    side = np.array([[S.mount_x + 2.0, 1.3, S.mount_z]])
+    assert world.visible(side).tolist() == [True]
+    assert WorldModel(Params()).visible(side).tolist() == [False]
+    note = ("the camera's own intrinsics (640x480, fx 380.0, fy 380.0, cx 319.5, cy 239.5 px) replace the "
+            "kinect_v1 model's nominal ones (640x480, fx 594.2, fy 591.0, cx 339.5, cy 242.7 px)")
+    assert err.getvalue().splitlines() == [f"wcnav run: {note}",
+                                           "wcnav run: stopped: sensor ended: the source has no more frames"]
+    events = [m.data["text"] for m in iter_messages(str(mcap), {"/event"})]
+    assert f"sensor: {note}" in events
+
+
+def test_the_nominal_model_stands_when_the_stream_agrees_and_the_range_comes_from_the_device(tmp_path):
+    from wcnav_core.live import adopt_stream_model
+
+    frames = [np.full((480, 640), 2.0, np.float32) for _ in range(3)]
+    same = record_db3(tmp_path / "same.db3", frames, (S.fx, S.fy, S.cx, S.cy), 0.001)
+    ranged = record_db3(tmp_path / "ranged.db3", frames, WIDE, 0.001,
+                        options={rs.option.min_distance: 0.25, rs.option.max_distance: 5.0})
+    for rec, expect in ((same, None), (ranged, (0.25, 5.0))):
+        src = open_source(f"realsense:{rec}", Params())
+        try:
+            src.start()
+            params, note = adopt_stream_model(Params(), src)
+        finally:
+            src.close()
+        if expect is None:
+            assert note == "" and params == Params()
+        else:
+            assert src.stream_model.depth_range_m == pytest.approx(expect)
+            assert (params.sensor.min_range, params.sensor.max_range) == pytest.approx(expect)
+            assert note.endswith("0.25-5 m) replace the kinect_v1 model's nominal ones (640x480, fx 594.2, fy 591.0, "
+                                 "cx 339.5, cy 242.7 px, 0.5-4 m)")

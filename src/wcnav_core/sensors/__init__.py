@@ -5,13 +5,15 @@ from .base import (
     NoDeviceError,
     SensorError,
     SourceContext,
+    StreamModel,
     SyntheticSource,
     ThreadedSource,
     is_live_source,
     open_source,
     register_source,
+    sensor_from_stream,
     source_names,
 )
 
-__all__ = ["FrameSource", "NoDeviceError", "SensorError", "SourceContext", "SyntheticSource", "ThreadedSource",
-           "is_live_source", "open_source", "register_source", "source_names"]
+__all__ = ["FrameSource", "NoDeviceError", "SensorError", "SourceContext", "StreamModel", "SyntheticSource",
+           "ThreadedSource", "is_live_source", "open_source", "register_source", "sensor_from_stream", "source_names"]

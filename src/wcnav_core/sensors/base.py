@@ -14,15 +14,16 @@ under ``sim``).
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..config import Params
+from ..config import Params, SensorParams
 from ..types import DepthFrame, Intrinsics, Pose
 
 
@@ -43,6 +44,54 @@ class SourceContext:
     seed: int = 0
 
 
+@dataclass(frozen=True)
+class StreamModel:
+    """What a camera reports about its own depth stream once opened (live or recorded): the intrinsics
+    of the frames it will send and, where the device has them, its valid depth range. The loop puts them
+    into ``Params.sensor`` in place of the ``sensor.model``'s nominal figures (``sensor_from_stream``)."""
+
+    intrinsics: Intrinsics
+    depth_range_m: tuple[float, float] | None = None  # [m] (min, max); None: the device does not say
+
+    @classmethod
+    def from_message(cls, msg: object) -> StreamModel | None:
+        """From a driver child's ``{"width", "height", "fx", "fy", "cx", "cy"[, "min_range_m", "max_range_m"]}``;
+        None unless every intrinsic is there, finite and positive (a child's garbage never becomes a model)."""
+        if not isinstance(msg, dict):
+            return None
+        try:
+            w, h = int(msg["width"]), int(msg["height"])
+            fx, fy, cx, cy = (float(msg[k]) for k in ("fx", "fy", "cx", "cy"))
+        except (KeyError, TypeError, ValueError):
+            return None
+        if not (w > 0 and h > 0 and all(math.isfinite(v) and v > 0 for v in (fx, fy, cx, cy))):
+            return None
+        rng: tuple[float, float] | None = None
+        try:
+            lo, hi = float(msg["min_range_m"]), float(msg["max_range_m"])
+            if math.isfinite(lo) and math.isfinite(hi) and 0.0 <= lo < hi:
+                rng = (lo, hi)
+        except (KeyError, TypeError, ValueError):
+            pass
+        return cls(Intrinsics(w, h, fx, fy, cx, cy), rng)
+
+
+def sensor_from_stream(sensor: SensorParams, stream: StreamModel) -> SensorParams:
+    """``sensor`` with the camera's reported intrinsics (and depth range, where reported) in place of its
+    model's nominal ones; the mount, noise, filters and everything else stay as configured. SensorError
+    (one line) when the camera reports figures no ``sensor`` parameter may take."""
+    from ..config import ConfigError
+
+    i = stream.intrinsics
+    try:
+        out = replace(sensor, width_px=i.width, height_px=i.height, fx=i.fx, fy=i.fy, cx=i.cx, cy=i.cy)
+        if stream.depth_range_m is not None:
+            out = replace(out, min_range=stream.depth_range_m[0], max_range=stream.depth_range_m[1])
+    except ConfigError as e:
+        raise SensorError(f"the camera reports a stream the sensor model cannot take ({e})") from None
+    return out
+
+
 class FrameSource:
     """Base class of frame sources. Thread safety: ``read`` from one consumer thread."""
 
@@ -50,6 +99,12 @@ class FrameSource:
 
     def start(self) -> None:
         """Begin producing frames (idempotent). May raise SensorError / NoDeviceError."""
+
+    @property
+    def stream_model(self) -> StreamModel | None:
+        """The intrinsics (and range) the opened camera reports for its stream, known after ``start``;
+        None for a source without its own (the simulated Kinect, a file replay: ``sensor.*`` stands)."""
+        return None
 
     def read(self, timeout_s: float) -> DepthFrame | None:
         """The newest frame not returned before (see the module doc for a backlog), waiting up to

@@ -27,7 +27,7 @@ import numpy as np
 
 from ..config import Params
 from ..types import DepthFrame
-from .base import FrameSource, NoDeviceError, SensorError, SourceContext, register_source
+from .base import FrameSource, NoDeviceError, SensorError, SourceContext, StreamModel, register_source
 from .driverproc import DriverOutput, DriverProcessSource, DriverSpec
 
 RECORDING_SUFFIXES = (".db3", ".bag")
@@ -81,22 +81,17 @@ def run_driver(args: dict[str, Any], out: DriverOutput) -> None:
         if serial and serial not in serials:
             raise NoDeviceError(f"no RealSense camera with serial number {serial} (found {', '.join(serials)})")
         cfg.enable_device(serial or serials[0])
-    out.ready(device="RealSense", file=file, serial=serial)
+    pipe = rs.pipeline()
+    stream, errors = _resolve_stream(rs, cfg, pipe, bool(file))
+    # the stream's own intrinsics before the first frame: the parent builds its sensor model from them
+    out.ready(device="RealSense", file=file, serial=serial, **({"stream": stream} if stream else {}))
     if not out.wait_go():
         return
-    pipe = rs.pipeline()
     profile = None
-    errors = []
-    for w, h in ((0, 0),) if file else LIVE_MODES:
-        if not file:
-            cfg.enable_stream(rs.stream.depth, w, h, rs.format.z16, 30)
-        try:
-            profile = pipe.start(cfg)
-            break
-        except RuntimeError as e:
-            errors.append(str(e))
-            if not file:
-                cfg.disable_stream(rs.stream.depth)
+    try:
+        profile = pipe.start(cfg)
+    except RuntimeError as e:
+        errors.append(str(e))
     if profile is None:
         what = "recording cannot be played" if file else "camera offers no 848x480 or 640x480 z16 depth at 30 Hz"
         raise SensorError(f"the RealSense {what} ({'; '.join(errors)})")
@@ -105,6 +100,40 @@ def run_driver(args: dict[str, Any], out: DriverOutput) -> None:
         _stream(rs, pipe, profile, out, _filters(rs, args), bool(file), None if only is None else int(only))
     finally:
         pipe.stop()
+
+
+def _resolve_stream(rs: Any, cfg: Any, pipe: Any, playback: bool) -> tuple[dict[str, Any] | None, list[str]]:
+    """Pick the depth stream ``pipe.start(cfg)`` will open (a live camera: the first of ``LIVE_MODES`` it
+    offers; a recording: its own) and describe it for ``StreamModel.from_message``: its intrinsics and, where
+    the depth sensor has the options, its valid depth range. (None, why) when it cannot be resolved - a
+    recording that is no recording then fails at the start, as before."""
+    errors: list[str] = []
+    wrapper = rs.pipeline_wrapper(pipe)
+    for w, h in ((0, 0),) if playback else LIVE_MODES:
+        if not playback:
+            cfg.enable_stream(rs.stream.depth, w, h, rs.format.z16, 30)
+        try:
+            profile = cfg.resolve(wrapper)
+        except RuntimeError as e:
+            errors.append(str(e))
+            if not playback:
+                cfg.disable_stream(rs.stream.depth)
+            continue
+        intr = profile.get_stream(rs.stream.depth).as_video_stream_profile().get_intrinsics()
+        out: dict[str, Any] = {"width": int(intr.width), "height": int(intr.height), "fx": float(intr.fx),
+                               "fy": float(intr.fy), "cx": float(intr.ppx), "cy": float(intr.ppy)}
+        try:
+            ds = profile.get_device().first_depth_sensor()
+            if ds.supports(rs.option.min_distance) and ds.supports(rs.option.max_distance):
+                out["min_range_m"] = float(ds.get_option(rs.option.min_distance))
+                out["max_range_m"] = float(ds.get_option(rs.option.max_distance))
+        except RuntimeError:
+            pass  # no depth sensor options: the model's range stands
+        return out, errors
+    if not playback:
+        raise SensorError("the RealSense camera offers no 848x480 or 640x480 z16 depth at 30 Hz "
+                          f"({'; '.join(errors)})")
+    return None, errors
 
 
 def _stream(rs: Any, pipe: Any, profile: Any, out: DriverOutput, filters: list[Any], playback: bool,
@@ -171,6 +200,12 @@ class RealSenseSource(DriverProcessSource):
             args["only_frame"] = int(only_frame)
         super().__init__(DriverSpec(entry="wcnav_core.sensors.realsense:run_driver", label="RealSense driver",
                                     max_frame_bytes=MAX_FRAME_BYTES, args=args))
+
+    @property
+    def stream_model(self) -> StreamModel | None:
+        """The depth stream's intrinsics (and range) as the camera or the recording reports them at ``start``
+        (before any filter: decimation scales the frames' intrinsics, not the field of view)."""
+        return StreamModel.from_message(self.info.get("stream"))
 
 
 def read_recording_frame(path: str | Path, index: int = 0, params: Params | None = None,
