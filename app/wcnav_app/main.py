@@ -43,6 +43,7 @@ from PySide6.QtWidgets import (
 
 from wcnav_core.config import ConfigError, Params, load_profile, save_profile
 from wcnav_core.places import PlacesError, load_places, places_path_for, save_places
+from wcnav_core.sensors.base import is_live_source
 
 from .access import AccessSettings, hash_pin, pin_matches
 from .mapview import QtMapView
@@ -117,7 +118,7 @@ def blind_drive_reason(sensor: str, drive: str) -> str:
     """Why this sensor/drive pair may only run with the chair on blocks ('' when it may run): a real drive
     with a sensor that does not see the real room (DESIGN.md, ``wcnav run --bench-test``)."""
     real_drive = drive.partition(":")[0] in ("bridge", "whill")
-    live_sensor = sensor.partition(":")[0] == "freenect"
+    live_sensor = is_live_source(sensor)  # a live Kinect or RealSense (not a camera's recording)
     if real_drive and not live_sensor:
         return (f"the real drive ({drive}) with a sensor that does not see the room ({sensor}) "
                 "needs the chair on blocks: tick 'bench test'")
@@ -337,6 +338,8 @@ class MainWindow(QMainWindow):
             (self.plots, "Plots", "Wheel speeds and the zone's intrusion over time"),
             (self.sources.scenario, "World", "The scenario to preview and execute in"),
             (self.sources.sensor, "Sensor", "Where the depth frames come from"),
+            (self.sources.sensor_model, "Camera model",
+             "The depth camera the preview simulates: its field of view, range and depth noise"),
             (self.sources.drive, "Drive", "What the wheel commands go to"),
             (self.sources.replay_path, "Recording path", "The recording a replay reads"),
             (self.sources.port, "Serial port", "The drive link's serial port"),

@@ -33,7 +33,7 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from wcnav_core.config import SECTIONS, ConfigError, Params, field_info
+from wcnav_core.config import SECTIONS, SENSOR_MODELS, ConfigError, Params, field_info
 from wcnav_core.places import Place, PlacesError
 
 from .access import MODES, AccessSettings
@@ -536,7 +536,10 @@ class QtSourcesPanel(QGroupBox):
     scenarioRequested = Signal(str)  # a built-in name or a file path
     openScenarioRequested = Signal()
 
-    SENSORS = (("Simulated Kinect", "sim"), ("Kinect (libfreenect)", "freenect"), ("Replay recording…", "replay"))
+    SENSORS = (("Simulated camera", "sim"), ("Kinect (libfreenect)", "freenect"),
+               ("RealSense D400 (pyrealsense2)", "realsense"), ("Replay recording…", "replay"))
+    # the cameras of ``sensor.model``, by name; their view and range come from SENSOR_MODELS (model_label)
+    MODEL_NAMES = {"kinect_v1": "Kinect v1", "realsense_d435": "RealSense D435", "realsense_d455": "RealSense D455"}
     DRIVES = (("Simulated chair", "sim"), ("Serial bridge", "bridge"), ("WHILL Model C/CR", "whill"))
 
     def __init__(self, model: SessionModel, scenarios: dict[str, str], parent: QWidget | None = None) -> None:
@@ -567,6 +570,16 @@ class QtSourcesPanel(QGroupBox):
         self.replay_path.setPlaceholderText("recording path (replay)")
         form.addRow("Sensor", self.sensor)
         form.addRow("", self.replay_path)
+        # the camera model (sensor.model): the simulated camera's view in the preview, and the nominal
+        # figures a live or recorded camera's own intrinsics then replace
+        self.sensor_model = QComboBox()
+        self.sensor_model.setObjectName("sensor_model")
+        for name in SENSOR_MODELS:
+            self.sensor_model.addItem(model_label(name, self.MODEL_NAMES.get(name, name)), name)
+        self.sensor_model.setToolTip("The depth camera the preview simulates (its field of view, minimum and "
+                                     "maximum range, depth noise): sensor.model")
+        self.sensor_model.activated.connect(self._on_model_chosen)
+        form.addRow("Camera model", self.sensor_model)
         self.drive = QComboBox()
         self.drive.setObjectName("drive")
         for label, spec in self.DRIVES:
@@ -594,6 +607,8 @@ class QtSourcesPanel(QGroupBox):
         self.replay_path.editingFinished.connect(self._emit_sources)
         self.port.currentTextChanged.connect(self._emit_sources)
         model.scenarioChanged.connect(self._on_scenario)
+        model.paramsChanged.connect(self._on_params)
+        self._on_params(model.params)
         self.refresh_ports()
         self._update_enabled()
 
@@ -649,6 +664,19 @@ class QtSourcesPanel(QGroupBox):
         self._update_enabled()
         self.model.set_sources(self.sensor_spec(), self.drive_spec())
 
+    def _on_model_chosen(self, index: int) -> None:
+        name = str(self.sensor_model.itemData(index))
+        if name != self.model.params.sensor.model:
+            # sets the camera's resolution, intrinsics, range and noise (SensorParams.from_mapping)
+            self.model.set_params(self.model.params.with_value("sensor.model", name))
+
+    def _on_params(self, params: Params) -> None:
+        i = self.sensor_model.findData(params.sensor.model)
+        if i >= 0 and i != self.sensor_model.currentIndex():
+            self.sensor_model.blockSignals(True)
+            self.sensor_model.setCurrentIndex(i)
+            self.sensor_model.blockSignals(False)
+
     def _on_scenario(self, _scenario: Any) -> None:
         i = self.scenario.findData(self.model.world_source)
         if i < 0 and self.model.world_source:
@@ -659,6 +687,14 @@ class QtSourcesPanel(QGroupBox):
             self.scenario.setCurrentIndex(i)
             self.scenario.blockSignals(False)
         self._emit_sources()
+
+
+def model_label(name: str, title: str) -> str:
+    """A camera model's entry: its name, its field of view and its range, from SENSOR_MODELS."""
+    m = SENSOR_MODELS[name]
+    h = 2 * math.degrees(math.atan2(0.5 * m.width_px, m.fx))
+    v = 2 * math.degrees(math.atan2(0.5 * m.height_px, m.fy))
+    return f"{title} ({h:.0f}° x {v:.0f}°, {m.min_range:g}-{m.max_range:g} m)"
 
 
 def fix_label_size(label: QLabel, widest: str) -> None:
