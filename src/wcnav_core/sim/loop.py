@@ -24,6 +24,7 @@ from ..types import DepthFrame, Observation, Pose
 from .collision import sweep_travel, swept_collision_and_clearance, swept_fall
 from .kinect import SimulatedKinect
 from .result import Contact, Sample, SimResult, is_mode_switch
+from .ride import ride_of_wheels
 from .world import World
 
 if TYPE_CHECKING:
@@ -128,6 +129,11 @@ class SimSession:
         # the final pose, reached by the last applied speeds; the chair stands still from here
         last_i = self.result.samples[-1].intrusion if self.result.samples else 0.0
         self.result.samples.append(Sample(self.t, self.pose.x, self.pose.y, self.pose.heading, 0.0, 0.0, "STOP", last_i))
+        # the ride over the control ticks: the final sample above is the end of the run, not a tick (the chair's
+        # braking after it is not simulated, so it would count as a one-tick stop)
+        ticks = self.result.samples[: len(self.result.commands)]
+        self.result.ride = ride_of_wheels([(s.v_left, s.v_right) for s in ticks], self.result.commands, self.dt,
+                                          self.params.wheelchair.wheelbase)
         self.finished = True
 
     def _note_route(self, route: tuple[tuple[float, float], ...]) -> None:
@@ -161,6 +167,7 @@ class SimSession:
         mode = cmd.mode.value
         sample = Sample(self.t, self.pose.x, self.pose.y, self.pose.heading, applied[0], applied[1], mode, intrusion)
         self.result.samples.append(sample)
+        self.result.commands.append((cmd.v_left, cmd.v_right))
         if self._last_mode is not None and is_mode_switch(self._last_mode, mode):  # defined in result.py
             self.result.mode_switches += 1
         self._last_mode = mode

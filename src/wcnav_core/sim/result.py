@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from .ride import RideFigures
 
 # "fell": part of the body's footprint went over a drop-off (a kerb, a stair, a hole); a safety failure
 # like "collision", and counted with the collisions wherever runs are tallied
@@ -72,6 +75,9 @@ class SimResult:
     route: list[tuple[float, float]] = field(default_factory=list)  # the first plan, from the start
     replans: int = 0  # how many different routes the planner produced during the run
     contacts: list[Contact] = field(default_factory=list)  # the first contact, if any
+    # the gate's command (v_left, v_right) [m/s] of each control tick, beside the applied speeds of samples
+    commands: list[tuple[float, float]] = field(default_factory=list)
+    ride: RideFigures | None = None  # the ride figures (sim/ride.py), set when the run ends
 
     @property
     def reached(self) -> bool:
@@ -120,5 +126,6 @@ class SimResult:
             "route": [list(p) for p in self.route],
             "replans": self.replans,
             "contacts": [c.to_dict() for c in self.contacts],
+            "ride": self.ride.to_dict() if self.ride is not None else None,
             "trajectory": [s.to_dict() for s in self.samples],
         }
