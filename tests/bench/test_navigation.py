@@ -60,6 +60,27 @@ def test_summary_counts_and_means_over_successes() -> None:
     assert "dwa" in format_table("x", summarize(records, ["dwa"]))
 
 
+def test_the_ride_summary_takes_medians_and_the_roughest_run() -> None:
+    def rec(speed: float, a_w: float) -> dict:
+        ride = {"mean_speed_ms": speed, "turn_reversals_per_s": 2 * speed, "jerk_p95_ms3": 10 * speed,
+                "wheel_reversed_s": speed, "wheel_commanded_back_s": speed, "a_w_ms2": a_w}
+        return {"controller": "wcnav", "outcome": "reached", "success": True, "time_s": 10.0, "path_ratio": 1.0,
+                "score": 0.1, "ride": ride}
+
+    records = [rec(0.2, 0.1), rec(0.6, 0.5), rec(0.4, 0.2), {**rec(9.0, 9.0), "ride": None}]  # an errored run
+    ride = summarize(records, ["wcnav"])["wcnav"]["ride"]
+    assert ride["median_mean_speed_ms"] == pytest.approx(0.4)
+    assert ride["median_turn_reversals_per_s"] == pytest.approx(0.8)
+    assert ride["median_jerk_p95_ms3"] == pytest.approx(4.0)
+    assert ride["median_wheel_reversed_s"] == pytest.approx(0.4)
+    assert ride["median_a_w_ms2"] == pytest.approx(0.2) and ride["max_a_w_ms2"] == pytest.approx(0.5)
+    row = next(ln for ln in format_table("x", summarize(records, ["wcnav"])).splitlines() if ln.startswith("wcnav"))
+    assert row.split()[-6:] == ["0.40", "0.80", "4.0", "0.40", "0.200", "0.500"]
+    # no ride at all (old records, every run errored): dashes, not a crash
+    empty = summarize([{**rec(0.1, 0.1), "ride": None}], ["wcnav"])
+    assert empty["wcnav"]["ride"]["max_a_w_ms2"] is None and "wcnav" in format_table("x", empty)
+
+
 def test_a_suite_runs_every_controller_on_every_world() -> None:
     out = io.StringIO()
     worlds = [WorldSpec("paper", "paper-static"), WorldSpec("paper", "paper-suspended")]
@@ -74,6 +95,8 @@ def test_a_suite_runs_every_controller_on_every_world() -> None:
             assert r["path_ratio"] >= 0.97  # no run is much shorter than the shortest grid path
             ref = r["shortest_m"]
             assert r["score"] == pytest.approx(barn_score(True, r["time_s"], ref, Params().wheelchair.max_wheel_speed))
+        assert r["ride"] is not None and r["ride"]["mean_speed_ms"] >= 0.0
+    assert res["controllers"]["dwa"]["ride"]["max_a_w_ms2"] >= res["controllers"]["dwa"]["ride"]["median_a_w_ms2"]
     json.dumps(res, allow_nan=False)
 
 

@@ -93,6 +93,12 @@ def test_simulate_writes_the_design_json_and_a_figure(tmp_path: Path):
         assert math.hypot(p.x - b["x"], p.y - b["y"]) < 0.01
     assert png.stat().st_size > 10_000
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # the ride figures (issue 17): the mean speed of the ticks is the path length over the time driven
+    ride = data["ride"]
+    assert set(ride) == {"mean_speed_ms", "turn_reversals_per_s", "jerk_p95_ms3", "wheel_reversed_s",
+                         "wheel_commanded_back_s", "a_w_ms2"}
+    assert ride["mean_speed_ms"] == pytest.approx(data["path_length_m"] / data["time_s"], rel=0.02)
+    assert all(math.isfinite(v) and v >= 0.0 for v in ride.values())
 
 
 def test_simulate_with_a_floor_plan_plans_through_the_gap_from_the_start(tmp_path: Path):

@@ -21,7 +21,9 @@ successful runs; ``null`` when there are none) and ``score``, the mean over all 
 path (:func:`wcnav_core.sim.worldgen.shortest_path_length`, 5 cm cells, the body's half width, no
 extra margin) at the chair's top speed (``wheelchair.max_wheel_speed`` of the world's parameters).
 The path ratio is a run's path length over that same shortest grid path less the target's tolerance
-(a run ends on entering the tolerance disc: 1 m in BARN), on every suite.
+(a run ends on entering the tolerance disc: 1 m in BARN), on every suite. ``ride`` (issue 17) holds the
+medians over all runs (failed ones too) of each run's ride figures (:mod:`wcnav_core.sim.ride`), as
+``median_<figure>``, and ``max_a_w_ms2``, the roughest run's ISO 2631-1 weighted acceleration.
 
 Worlds run in a process pool (one task per world, all controllers in it), progress on stderr.
 """
@@ -30,6 +32,7 @@ from __future__ import annotations
 
 import math
 import os
+import statistics
 import sys
 import textwrap
 import time
@@ -169,9 +172,10 @@ def run_world(spec: WorldSpec, controllers: Sequence[str], base: Params, seed: i
             clearance = res.min_clearance_m if math.isfinite(res.min_clearance_m) else None
             reason = res.reason
             contact = res.contacts[0].kind if res.contacts else ""
+            ride = res.ride.to_dict() if res.ride is not None else None
         except Exception as e:  # a controller that raises fails its run; the suite goes on and says why
             outcome, time_s, path_m, clearance, reason = "error", math.nan, math.nan, None, f"{type(e).__name__}: {e}"
-            contact = ""
+            contact, ride = "", None
         success = outcome == "reached"
         out.append(
             {
@@ -187,6 +191,7 @@ def run_world(spec: WorldSpec, controllers: Sequence[str], base: Params, seed: i
                 "path_ratio": path_m / to_disc if success and math.isfinite(to_disc) and to_disc > 0 else None,
                 "min_clearance_m": clearance,
                 "score": barn_score(success, time_s, ref_path, ref_speed),
+                "ride": ride,  # the run's ride figures (sim/ride.py), null for a run that raised
                 "wall_s": time.perf_counter() - t0,
             }
         )
@@ -195,6 +200,24 @@ def run_world(spec: WorldSpec, controllers: Sequence[str], base: Params, seed: i
 
 def _mean(values: list[float]) -> float | None:
     return sum(values) / len(values) if values else None
+
+
+RIDE_MEDIANS = ("mean_speed_ms", "turn_reversals_per_s", "jerk_p95_ms3", "wheel_reversed_s", "wheel_commanded_back_s",
+                "a_w_ms2")
+
+
+def _median(values: list[float]) -> float | None:
+    return float(statistics.median(values)) if values else None
+
+
+def summarize_ride(records: list[dict[str, Any]]) -> dict[str, float | None]:
+    """The ride figures of a controller's runs (every run that has them, failed ones too: a run that stalls
+    is a slow ride): ``median_<figure>`` of each figure of :data:`RIDE_MEDIANS`, and ``max_a_w_ms2``, the
+    roughest run (issue 17 asks a_w below 0.315 m/s² on every run)."""
+    rides = [r["ride"] for r in records if r.get("ride")]
+    out: dict[str, float | None] = {f"median_{k}": _median([x[k] for x in rides]) for k in RIDE_MEDIANS}
+    out["max_a_w_ms2"] = max((x["a_w_ms2"] for x in rides), default=None)
+    return out
 
 
 def summarize(records: list[dict[str, Any]], controllers: Sequence[str]) -> dict[str, dict[str, Any]]:
@@ -219,6 +242,7 @@ def summarize(records: list[dict[str, Any]], controllers: Sequence[str]) -> dict
             "mean_time_s": _mean([r["time_s"] for r in ok]),
             "mean_path_ratio": _mean([r["path_ratio"] for r in ok if r["path_ratio"] is not None]),
             "score": _mean([r["score"] for r in rs]) or 0.0,
+            "ride": summarize_ride(rs),
         }
     return out
 
@@ -248,23 +272,35 @@ NAVIGATION_LEGEND = (
     "over the successful runs, path_ratio = path length / the shortest collision-free path; score: the mean "
     "BARN score over all runs, 1[success] x t_opt / clip(time, 2 t_opt, 8 t_opt) with t_opt the shortest "
     "path at the reference speed (BARN: the official path at 2 m/s; other suites: the chair's top speed), "
-    "0 for a failed run, at most 0.5: it rewards speed, so rank by success first"
+    "0 for a failed run, at most 0.5: it rewards speed, so rank by success first. Ride (medians over all "
+    "runs, failed ones too): speed_ms, the mean speed; rev_per_s, turn-command reversals per second (sign "
+    "changes of the step in the commanded w, steps above 0.05 rad/s); jerk_p95, the 95th percentile of "
+    "|d2v/dt2| [m/s3]; wheel_back_s, seconds with a wheel turning backwards while the chair moves forward "
+    "(v > 0.02 m/s); a_w / a_w_max: the median / largest ISO 2631-1 overall weighted acceleration (Wd, "
+    "fore-aft dv/dt and lateral v*w) [m/s2], below 0.315 'not uncomfortable'"
 )
 
 
 def format_table(suite: str, summary: dict[str, dict[str, Any]]) -> str:
     """The suite's figures as a plain-text table: success first, the controllers ranked by it."""
     headers = ("controller", "success", "runs", "collisions", "driven_into", "struck", "timeouts", "stopped",
-               "mean_time_s", "path_ratio", "score")
+               "mean_time_s", "path_ratio", "score", "speed_ms", "rev_per_s", "jerk_p95", "wheel_back_s", "a_w",
+               "a_w_max")
     ranked = sorted(summary.items(), key=lambda kv: (-kv[1]["success"], -kv[1]["score"]))
     rows = [
         (name, f"{s['success'] * 100:.0f} %", f"{s['runs']:d}", f"{s['collisions']:d}",
          f"{s.get('driven_into', 0):d}", f"{s.get('struck_while_standing', 0):d}", f"{s['timeouts']:d}",
          f"{s['stopped'] + s['errors']:d}", _fmt(s["mean_time_s"], "1.1f").strip(),
-         _fmt(s["mean_path_ratio"], "1.2f").strip(), f"{s['score']:.3f}")
+         _fmt(s["mean_path_ratio"], "1.2f").strip(), f"{s['score']:.3f}", *_ride_cells(s.get("ride") or {}))
         for name, s in ranked
     ]
     return "\n".join([f"suite {suite}", *text_table(headers, rows), *textwrap.wrap(NAVIGATION_LEGEND, 110)])
+
+
+def _ride_cells(ride: dict[str, Any]) -> tuple[str, ...]:
+    keys = (("median_mean_speed_ms", "1.2f"), ("median_turn_reversals_per_s", "1.2f"), ("median_jerk_p95_ms3", "1.1f"),
+            ("median_wheel_reversed_s", "1.2f"), ("median_a_w_ms2", "1.3f"), ("max_a_w_ms2", "1.3f"))
+    return tuple(_fmt(ride.get(k), spec).strip() for k, spec in keys)
 
 
 def default_jobs() -> int:
