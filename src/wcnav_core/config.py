@@ -392,7 +392,8 @@ class SupervisorParams(_Section):
     # a walker's speed and heading change: the gate grows a track's predicted footprint by this much per second
     track_uncertainty: float = param(0.2, "m/s", "Growth of a moving track's predicted footprint with the time ahead", lo=0.0, hi=2.0)
     # the Kinect sees 57°: a person passing beside the chair leaves the view while still beside it
-    track_coast_s: float = param(3.0, "s", "How long a walker that left the view is still predicted, walking on at its last velocity", lo=0.0, hi=30.0)
+    track_standing_s: float = param(1.5, "s", "A motion may not leave the chair standing, within this time after it stops, where a walker will be (nearer than standing still now)", lo=0.0, hi=10.0)
+    track_coast_s: float = param(6.0, "s", "How long a walker that left the view is still predicted, walking on at its last velocity (unless the view takes in its predicted place without it)", lo=0.0, hi=30.0)
     # The heading selection (navigator.free_heading): the reactive FLC + DVZ alone drove head-on into
     # the paper's table/ball scene and wedged in a corner (stop "blocked" after 0.7 m), since the
     # FLC aims at the target through the obstacle and the DVZ only pushes away. The FLC now aims at

@@ -19,6 +19,7 @@ import numpy as np
 from . import dvz
 from .config import Params, SupervisorParams, WheelchairParams
 from .control.contract import StepInfo, StepResult, StepStatus
+from .control.evade import evade_proposals
 from .control.gate import V_STOPPED, W_STOPPED, GateScene, MovingObstacle, Proposal, SafetyGate, gate_points
 from .flc import FuzzyGoalTracker
 from .kinematics import wheels_to_body, wrap_angle
@@ -343,12 +344,16 @@ class Navigator:
         # a no-motion proposal is a deliberate stop only as the FLC's own command (on the target); otherwise
         # it is no candidate (the gate would stop on it before trying the turns after it)
         deliberate = own[0] if (mode == Mode.FLC and not too_near) else None
-        candidates = [q for q in (*first, *own) if q.is_motion or q is deliberate]
+        movers = self._movers(pts, lab, tracks) + tuple(
+            MovingObstacle(ring, vel) for ring, vel in self.world.coasting_walkers(pose, t))
+        # a walker predicted where the chair stands: getting out of its way comes before everything else
+        escapes = evade_proposals(movers, p)
+        if too_near:
+            escapes = tuple(q for q in escapes if q.v <= 0.0)
+        candidates = [q for q in (*escapes, *first, *own) if q.is_motion or q is deliberate]
         scene = GateScene(self._guard_points(pts, map_pts),
                           lambda v, w, dur: self.world.floor_known_along(pose, v, w, dur),
-                          frame_age_s=t - self._frame_t, forward_allowed=not too_near,
-                          moving=self._movers(pts, lab, tracks)
-                          + tuple(MovingObstacle(ring, vel) for ring, vel in self.world.coasting_walkers(pose, t)))
+                          frame_age_s=t - self._frame_t, forward_allowed=not too_near, moving=movers)
         decision = self.gate.decide(candidates, scene, dt, "no free way: swept footprint blocked")
         chosen = decision.proposal
         if chosen is None or (mode != Mode.FLC and not (abs(decision.v) >= V_STOPPED or abs(decision.w) >= W_STOPPED)):

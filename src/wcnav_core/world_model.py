@@ -21,6 +21,7 @@ _WALKING_MS = 0.15  # [m/s] a track faster than this is walking (the gate predic
 # A person's footprint is under a metre across; a cluster wider than this that "moves" is a still obstacle seen in
 # part: a long wall's visible stretch slides along with a chair driving beside it, and its centroid with it
 WALKER_MAX_SIZE_M = 1.0
+_WALKER_SEEN_AT_M = 1.0  # [m] the height at which a walker's predicted place is looked for in the view (a torso)
 WALKER_MIN_TRAVEL_M = 0.75  # [m] how far a track must have gone from where it was first seen to be a walker
 
 
@@ -98,7 +99,19 @@ class WorldModel:
             self._coasting[tr.track_id] = (t, wx, wy, c * vx - s * vy, s * vx + c * vy, tr.size)
         for tid in [k for k, v in self._first_seen.items() if t - v[2] > 30.0]:
             del self._first_seen[tid]
-        for tid in [k for k, v in self._coasting.items() if t - v[0] > spv.track_coast_s]:
+        current = {tr.track_id for tr in self._tracks}
+        gone = [k for k, v in self._coasting.items() if t - v[0] > spv.track_coast_s]
+        # A walker out of view is forgotten when the view takes in its predicted place and it is not there
+        # (it stopped, turned away, or is in view under a new track), not while it may be beside the chair.
+        # Occlusion is not modelled: one hidden behind a nearer obstacle there is forgotten too.
+        for tid, (t0, x, y, vx, vy, _size) in self._coasting.items():
+            if tid in current or tid in gone:
+                continue
+            px, py = x + vx * (t - t0) - pose.x, y + vy * (t - t0) - pose.y
+            body = np.array([[c * px + s * py, -s * px + c * py, _WALKER_SEEN_AT_M]])
+            if bool(self.visible(body)[0]):
+                gone.append(tid)
+        for tid in gone:
             del self._coasting[tid]
 
     # -- readers ------------------------------------------------------------------------------------------
@@ -115,11 +128,17 @@ class WorldModel:
     def walkers(self, t: float) -> list[tuple[float, float, float, float, float]]:
         """Every walker the model knows (in view or coasting), predicted to ``t``: world (x, y) [m], velocity
         (vx, vy) [m/s] and footprint radius [m]."""
+        current = {tr.track_id for tr in self._tracks}
         out = []
-        for t0, x, y, vx, vy, size in self._coasting.values():
+        for tid, (t0, x, y, vx, vy, size) in self._coasting.items():
             dt = max(t - t0, 0.0)
-            out.append((x + vx * dt, y + vy * dt, vx, vy, max(0.5 * max(size[0], size[1]), 0.2)))
+            out.append((x + vx * dt, y + vy * dt, vx, vy, self._walker_radius(size, 0.0 if tid in current else dt)))
         return out
+
+    def _walker_radius(self, size: tuple[float, float, float], unseen_s: float) -> float:
+        """A walker's footprint radius [m]: its size, grown by ``supervisor.track_uncertainty`` for every second
+        it has been out of view (it may have slowed, turned or sped up since: where it is is known less and less)."""
+        return max(0.5 * max(size[0], size[1]), 0.2) + self.params.supervisor.track_uncertainty * unseen_s
 
     def coasting_walkers(self, pose: Pose, t: float) -> list[tuple[np.ndarray, tuple[float, float]]]:
         """Walkers not in the newest frame, predicted to now at their last velocity: for each, its footprint's
@@ -133,7 +152,7 @@ class WorldModel:
             dt = max(t - t0, 0.0)
             px, py = x + vx * dt - pose.x, y + vy * dt - pose.y
             bx, by = c * px + s * py, -s * px + c * py
-            r = max(0.5 * max(size[0], size[1]), 0.2)
+            r = self._walker_radius(size, dt)
             a = np.linspace(0.0, 2.0 * math.pi, 16, endpoint=False)
             ring = np.column_stack([bx + r * np.cos(a), by + r * np.sin(a)])
             out.append((ring, (c * vx + s * vy, -s * vx + c * vy)))

@@ -194,23 +194,23 @@ def turn_room_blocked(v: float, w: float, points_body: np.ndarray, wc: Wheelchai
     return bool(bad.any())
 
 
-def moving_blocked(v: float, w: float, movers: Sequence[MovingObstacle], wc: WheelchairParams, latency_s: float,
-                   margin: float, uncertainty: float, step_s: float = 0.05) -> bool:
-    """Would the roll-out of (V, w) - held for ``latency_s``, then braked at stop_decel on the same arc, in
-    real time - bring the body, grown by ``margin``, nearer a moving obstacle's predicted footprint than
-    standing still would, and within the margin? Each obstacle walks on at its velocity, its footprint grown by
-    ``uncertainty`` [m/s] times the time ahead. Standing still is the reference: a walker who walks into a
-    chair that stopped is not the chair's doing, and a motion that gets out of the way is let through."""
-    if not movers or (v == 0.0 and w == 0.0):
-        return False
+def mover_clearances(v: float, w: float, movers: Sequence[MovingObstacle], wc: WheelchairParams, hold_s: float,
+                     uncertainty: float, standing_s: float = 0.0, step_s: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
+    """Per moving obstacle, per time step: the body's clearance [m] (box distance proxy) from its predicted
+    footprint along the roll-out of (V, w) - held for ``hold_s``, braked at stop_decel on the same arc, in real
+    time, then standing where it stopped for ``standing_s`` more - and, at the same times, standing still now.
+    Each obstacle walks on at its velocity, its footprint grown by ``uncertainty`` [m/s] times the time ahead.
+    Returns two arrays (n_movers, n_steps); an obstacle with no points gives +inf rows."""
     wl, wr = body_to_wheels(v, w, wc.wheelbase)
     t_b = max(abs(wl), abs(wr)) / wc.stop_decel
-    total = latency_s + t_b
-    n = max(4, math.ceil(total / step_s))
-    ts = np.linspace(total / n, total, n)
+    total = hold_s + t_b
+    end = total + max(standing_s, 0.0)
+    n = max(4, math.ceil(end / step_s))
+    ts = np.linspace(end / n, end, n)
     # the arc parameter: the constant command's time until the braking starts, then slowing linearly to zero
-    over = np.maximum(ts - latency_s, 0.0)
-    s_eff = np.minimum(ts, latency_s) + over - (over * over / (2.0 * t_b) if t_b > 0.0 else 0.0)
+    # (and staying where it stopped after ``total``)
+    over = np.clip(ts - hold_s, 0.0, t_b)
+    s_eff = np.minimum(ts, hold_s) + over - (over * over / (2.0 * t_b) if t_b > 0.0 else 0.0)
     a = w * s_eff
     if abs(w) < 1e-9:
         tx, ty = v * s_eff, np.zeros_like(s_eff)
@@ -218,18 +218,33 @@ def moving_blocked(v: float, w: float, movers: Sequence[MovingObstacle], wc: Whe
         tx, ty = v / w * np.sin(a), v / w * (1.0 - np.cos(a))
     c, s = np.cos(a)[:, None], np.sin(a)[:, None]
     grow = uncertainty * ts[:, None]
-    for m in movers:
+    moving_out = np.full((len(movers), n), np.inf)
+    standing_out = np.full((len(movers), n), np.inf)
+    for k, m in enumerate(movers):
         p = np.asarray(m.points, dtype=float).reshape(-1, 2)
         if not len(p):
             continue
         qx = p[None, :, 0] + m.velocity[0] * ts[:, None]
         qy = p[None, :, 1] + m.velocity[1] * ts[:, None]
         dx, dy = qx - tx[:, None], qy - ty[:, None]
-        moving = _outside(np.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1), wc) - grow
-        standing = _outside(np.stack([qx, qy], axis=-1), wc) - grow
-        if np.any((moving < margin) & (moving < standing - 1e-4)):
-            return True
-    return False
+        moving_out[k] = (_outside(np.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1), wc) - grow).min(axis=1)
+        standing_out[k] = (_outside(np.stack([qx, qy], axis=-1), wc) - grow).min(axis=1)
+    return moving_out, standing_out
+
+
+def moving_blocked(v: float, w: float, movers: Sequence[MovingObstacle], wc: WheelchairParams, latency_s: float,
+                   margin: float, uncertainty: float, step_s: float = 0.05, standing_s: float = 0.0) -> bool:
+    """Would the roll-out of (V, w) (:func:`mover_clearances`, held for ``latency_s``) bring the body, grown by
+    ``margin``, nearer a moving obstacle's predicted footprint than standing still would, and within the margin?
+
+    Standing still is the reference: a walker who walks into a chair that stopped is not the chair's doing, and
+    a motion that gets out of the way is let through. The standing time after the roll-out is what keeps the
+    chair from driving into a walker's way: a motion that is clear while it lasts but leaves the chair standing
+    where the walker will be a second later is the chair's doing too (it is the walker's way it drove into)."""
+    if not movers or (v == 0.0 and w == 0.0):
+        return False
+    moving, standing = mover_clearances(v, w, movers, wc, latency_s, uncertainty, standing_s, step_s)
+    return bool(np.any((moving < margin) & (moving < standing - 1e-4)))
 
 
 def gate_points(points_body: np.ndarray, wc: WheelchairParams) -> np.ndarray:
@@ -297,7 +312,7 @@ class SafetyGate:
         if abs(v) >= V_STOPPED and scene.over_known_floor is not None and not scene.over_known_floor(v, w, duration):
             return False
         if scene.moving and moving_blocked(v, w, scene.moving, wc, self.latency_s(scene, dt), spv.safety_margin,
-                                           spv.track_uncertainty):
+                                           spv.track_uncertainty, standing_s=spv.track_standing_s):
             return False
         return True
 

@@ -398,20 +398,24 @@ class Perception:
         points = np.concatenate([obstacles, markers]) if len(markers) else obstacles
         obs = Observation(points=points, stamp=frame.stamp, valid_fraction=vf)
         if pose is not None:
-            obs.labels, obs.tracks = self._track(points, pose, frame.stamp)
+            # the image column of each point (markers: none, they are never cut by the side)
+            cols = np.concatenate([np.flatnonzero(valid)[keep] % g.shape[1],
+                                   np.full(len(markers), g.shape[1] // 2, dtype=np.intp)])
+            obs.labels, obs.tracks = self._track(points, pose, frame.stamp, cols, g.shape[1])
         obs.timings_ms["total"] = (time.perf_counter() - t0) * 1e3
         return obs
 
-    def _track(self, points: np.ndarray, pose: Pose, stamp: float) -> tuple[np.ndarray, tuple[Track, ...]]:
+    def _track(self, points: np.ndarray, pose: Pose, stamp: float, cols: np.ndarray, width: int
+               ) -> tuple[np.ndarray, tuple[Track, ...]]:
         labels, clusters = cluster_points(points, self.settings.clusters)
-        return self._track_clusters(labels, clusters, pose, stamp)
+        return self._track_clusters(labels, clusters, pose, stamp, cut_by_side(labels, cols, width, len(clusters)))
 
     def _track_clusters(
-        self, labels: np.ndarray, clusters: list[Cluster], pose: Pose, stamp: float
+        self, labels: np.ndarray, clusters: list[Cluster], pose: Pose, stamp: float, cut: np.ndarray | None = None
     ) -> tuple[np.ndarray, tuple[Track, ...]]:
         cents = np.array([c.centroid for c in clusters], dtype=np.float64).reshape(-1, 3)
         sizes = np.array([c.size for c in clusters], dtype=np.float64).reshape(-1, 3)
-        tracks, per_cluster = self.tracker.update(cents, sizes, pose, stamp)
+        tracks, per_cluster = self.tracker.update(cents, sizes, pose, stamp, cut)
         point_labels = np.full(labels.shape, -1, dtype=np.int32)
         ok = labels >= 0
         if len(per_cluster):
@@ -505,7 +509,8 @@ class Perception:
         labels, clusters = clusters_from_labels(obstacles_pts, raw, count, s.clusters.min_points)
         lap("clusters")
         if frame_name != "camera":
-            point_labels, tracks = self._track_clusters(labels, clusters, pose or Pose(0.0, 0.0, 0.0), frame.stamp)
+            cut = cut_by_side(labels, valid_idx[order[keep_vox]] % g.shape[1], g.shape[1], len(clusters))
+            point_labels, tracks = self._track_clusters(labels, clusters, pose or Pose(0.0, 0.0, 0.0), frame.stamp, cut)
         else:
             point_labels, tracks = np.full(len(obstacles_pts), -1, dtype=np.int32), ()
         lap("tracks")
@@ -534,6 +539,17 @@ class Perception:
             mount_check=mount_check,
             timings_ms=timings,
         )
+
+
+def cut_by_side(labels: np.ndarray, cols: np.ndarray, width: int, n_clusters: int) -> np.ndarray:
+    """Which of ``n_clusters`` clusters reach the image's left or right column (``cols``: each point's column in
+    an image ``width`` wide; ``labels``: each point's cluster, -1 none): what is seen of them is cut by the side
+    of the view, and their centroid is not the obstacle's."""
+    out = np.zeros(n_clusters, dtype=bool)
+    at_side = (labels >= 0) & ((cols <= 0) | (cols >= width - 1))
+    if at_side.any():
+        out[np.unique(labels[at_side])] = True
+    return out
 
 
 def expected_floor_depth(intr: Intrinsics, transform: np.ndarray) -> np.ndarray:

@@ -7,6 +7,13 @@ of the clusters to the tracks' predicted positions, gated by distance. The veloc
 least-squares line through the track's world positions over the last ``velocity_window_s``: with
 centroid noise σ over n frames spread over T seconds its error is about σ·√12 / (T·√n), i.e. 2 cm/s for
 σ = 3 cm over a second at 30 Hz, well inside the 0.2 m/s asked for a walking person.
+
+A cluster cut by the side of the image is only the part of the obstacle still in view: its centroid slides
+along the view's edge as the obstacle (or the chair's turn) carries it out, a motion the obstacle does not
+make (a person walking straight at the chair, leaving the view as it turns, got a sideways velocity of
+0.2 m/s, was coasted the wrong way once out of view, and was driven into). Such a cluster still keeps its
+track alive and gives its position, but not its velocity while the track has frames where it was whole: the
+fit uses those (a track only ever seen cut has nothing better than its cut frames).
 """
 
 from __future__ import annotations
@@ -33,14 +40,15 @@ class TrackerSettings:
 @dataclass
 class _TrackState:
     track_id: int
-    history: deque  # of (t, x, y, z) world positions
+    history: deque  # of (t, x, y, z, whole) world positions; whole: the cluster was not cut by the view's edge
     size: tuple[float, float, float]
     first_seen: float
     last_seen: float
     velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    whole_fit: bool = False  # the velocity was fitted to frames where the cluster was whole
 
     def predict(self, t: float) -> np.ndarray:
-        last = np.asarray(self.history[-1][1:])
+        last = np.asarray(self.history[-1][1:4])
         return last + self.velocity * (t - self.last_seen)
 
 
@@ -55,7 +63,8 @@ def chair_to_world(points: np.ndarray, pose: Pose) -> np.ndarray:
 
 
 def _fit_velocity(history: deque) -> np.ndarray:
-    h = np.asarray(history, dtype=np.float64)
+    """The least-squares velocity through the history's (t, x, y, z) rows."""
+    h = np.asarray(history, dtype=np.float64)[:, :4]
     t = h[:, 0] - h[:, 0].mean()
     denom = float(t @ t)
     if denom <= 0.0:
@@ -75,9 +84,10 @@ class Tracker:
         self._tracks.clear()
 
     def update(
-        self, centroids: np.ndarray, sizes: np.ndarray, pose: Pose, stamp: float
+        self, centroids: np.ndarray, sizes: np.ndarray, pose: Pose, stamp: float, cut: np.ndarray | None = None
     ) -> tuple[tuple[Track, ...], np.ndarray]:
-        """One frame's clusters: centroids and sizes (M, 3) [m] in the wheelchair frame at ``pose``.
+        """One frame's clusters: centroids and sizes (M, 3) [m] in the wheelchair frame at ``pose``; ``cut`` (M,)
+        marks clusters cut by the side of the image (their position counts, their motion does not).
 
         Returns the tracks (in the wheelchair frame, velocities in the world frame expressed along the
         chair's axes) and, per cluster, its index into those tracks. A repeated stamp returns the
@@ -88,6 +98,7 @@ class Tracker:
         centroids = np.asarray(centroids, dtype=np.float64).reshape(-1, 3)
         sizes = np.asarray(sizes, dtype=np.float64).reshape(-1, 3)
         world = chair_to_world(centroids, pose) if len(centroids) else np.zeros((0, 3))
+        cut = np.zeros(len(world), dtype=bool) if cut is None else np.asarray(cut, dtype=bool).reshape(-1)
         self._tracks = [tr for tr in self._tracks if stamp - tr.last_seen <= s.max_missing_s]
         assigned = np.full(len(world), -1, dtype=np.int64)
         if self._tracks and len(world):
@@ -106,16 +117,25 @@ class Tracker:
                 assigned[c] = len(self._tracks) - 1
             else:
                 tr = self._tracks[r]
+            whole = not bool(cut[c])
+            entry = (stamp, *world[c], whole)
             if tr.history and tr.history[-1][0] >= stamp:
-                tr.history[-1] = (stamp, *world[c])
+                tr.history[-1] = entry
             else:
-                tr.history.append((stamp, *world[c]))
+                tr.history.append(entry)
             while tr.history and stamp - tr.history[0][0] > s.velocity_window_s:
                 tr.history.popleft()
             tr.last_seen = stamp
-            tr.size = tuple(float(v) for v in sizes[c])
-            if stamp - tr.first_seen >= s.min_history_s and len(tr.history) >= 3:
-                v = _fit_velocity(tr.history)
+            new_size = tuple(float(v) for v in sizes[c])
+            # a cut cluster is smaller than the obstacle: the size seen whole stands
+            tr.size = new_size if whole else tuple(max(a, b) for a, b in zip(tr.size, new_size))
+            rows = [h for h in tr.history if h[4]]
+            if len(rows) < 3 and not whole and tr.whole_fit:
+                pass  # cut now, its whole frames left the window: the velocity they gave stands
+            elif stamp - tr.first_seen >= s.min_history_s and len(tr.history) >= 3:
+                # the whole frames where there are enough of them; a track never seen whole has only its cut ones
+                tr.whole_fit = len(rows) >= 3
+                v = _fit_velocity(deque(rows) if tr.whole_fit else tr.history)
                 speed = float(np.linalg.norm(v[:2]))
                 tr.velocity = v * (s.max_speed / speed) if speed > s.max_speed else v
             else:
