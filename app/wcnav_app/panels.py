@@ -233,7 +233,9 @@ class QtParamsPanel(QTabWidget):
 
 
 class QtTargetPanel(QGroupBox):
-    """The target as typed x, y [m] (clicking the map sets it too)."""
+    """The target as typed x, y [m] (clicking the map sets it too), and the ride profile to get there."""
+
+    RIDES = (("comfort", "Comfort (gentle)"), ("normal", "Normal"), ("brisk", "Brisk"))
 
     def __init__(self, model: SessionModel, parent: QWidget | None = None) -> None:
         super().__init__("Target", parent)
@@ -246,8 +248,21 @@ class QtTargetPanel(QGroupBox):
         hint = QLabel("or click the map")
         hint.setStyleSheet("color: gray;")
         lay.addRow(hint)
+        # the person's ride profile (supervisor.profile): how gently the chair speeds up, never how it stops
+        self.ride = QComboBox()
+        self.ride.setObjectName("ride_profile")
+        for name, title in self.RIDES:
+            self.ride.addItem(title, name)
+        self.ride.setToolTip("How the chair speeds up and eases off: comfort is the gentlest. Braking and every "
+                             "safety check are the same in each (supervisor.profile)")
+        self.ride.setAccessibleName("Ride profile")
+        self.ride.setAccessibleDescription(self.ride.toolTip())
+        self.ride.activated.connect(self._on_ride_chosen)
+        lay.addRow("Ride", self.ride)
         model.targetChanged.connect(self._on_target)
+        model.paramsChanged.connect(self._on_params)
         self._on_target(*model.target)
+        self._on_params(model.params)
 
     def _spin(self, axis: str) -> QDoubleSpinBox:
         s = QDoubleSpinBox()
@@ -268,6 +283,18 @@ class QtTargetPanel(QGroupBox):
             spin.blockSignals(True)
             spin.setValue(v)
             spin.blockSignals(False)
+
+    def _on_ride_chosen(self, index: int) -> None:
+        name = str(self.ride.itemData(index))
+        if name != self.model.params.supervisor.profile:
+            self.model.set_params(self.model.params.with_value("supervisor.profile", name))
+
+    def _on_params(self, params: Params) -> None:
+        i = self.ride.findData(params.supervisor.profile)
+        if i >= 0 and i != self.ride.currentIndex():
+            self.ride.blockSignals(True)
+            self.ride.setCurrentIndex(i)
+            self.ride.blockSignals(False)
 
 
 class QtStartPanel(QGroupBox):

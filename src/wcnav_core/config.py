@@ -407,6 +407,9 @@ class SupervisorParams(_Section):
     # When the avoidance law or the swept-footprint check leave no motion, the chair used to stop
     # until "blocked" (15 s): it now tries creeping towards the free heading, then turning in place
     # towards it, each only when the swept footprint is clear.
+    # The ride profile (issue 17) shapes how the chair speeds up, never how it stops: the gate's stop_decel and
+    # the DVZ's lambda are the same in every setting (control.gate.RIDE_PROFILES has the figures)
+    profile: str = param("normal", "", "Ride profile: comfort (gentle, jerk-limited starts), normal (the chair's limits alone) or brisk (full acceleration, jerk-limited)", choices=("comfort", "normal", "brisk"))
     creep_speed: float = param(0.15, "m/s", "Speed of the creep towards the free heading when the law leaves no motion", lo=0.0, hi=1.0)
     turn_rate: float = param(0.6, "rad/s", "Turn rate of the turn in place towards the free heading", lo=0.0, hi=3.0)
 

@@ -16,6 +16,12 @@ holder of the command sent last, and the only judge of whether a command is safe
 * driving (|V| above a crawl) must keep the body's outline over known floor for the whole roll-out.
 
 A stop is always allowed, at once. Candidates are tried in the order given; the first safe one is sent.
+
+The ride (issue 17) is shaped here too, never at the cost of a safe command: each candidate is first tried
+*smoothed* - the goal tracker's (FLC mode) speeding up along a jerk-limited profile (:func:`jerk_limited_speed`,
+the ride profile's acceleration and jerk), and, while the chair rolls forward, with no wheel turned backwards (a turn on the spot
+only from standstill) - then, if that is not safe, as limited only. Slowing down is never smoothed: braking is
+as asked, at up to max_decel, and a stop is immediate.
 """
 
 from __future__ import annotations
@@ -33,6 +39,60 @@ from ..types import Mode
 
 V_STOPPED = 0.02  # [m/s] below this (and |w| below W_STOPPED) the chair counts as stopped
 W_STOPPED = 0.05  # [rad/s]
+
+
+@dataclass(frozen=True)
+class RideProfile:
+    """How a ride profile shapes speeding up: the share of ``wheelchair.max_accel`` it uses and the jerk [m/s³]
+    of the forward speed's profile (None: not shaped, the limiter alone). Braking (max_decel, stop_decel) is
+    not the profile's."""
+
+    accel_share: float
+    jerk: float | None
+
+
+#: ``supervisor.profile`` -> its shaping. A seated person's comfort in fore-aft motion falls off above about
+#: 1 m/s² and 2 m/s³; ``comfort`` stays well inside both, ``brisk`` keeps the chair's full acceleration with
+#: a jerk limit. ``normal`` is, for now, the limiter alone (the chair's max_accel, as before profiles): the
+#: shaped ride changed the outcome of three trap worlds (a door off the straight line, a walled-in target, a
+#: hole in a corridor) from reached / no route to blocked, so it stays the person's choice until it does not.
+RIDE_PROFILES: dict[str, RideProfile] = {
+    "comfort": RideProfile(0.5, 0.8),
+    "normal": RideProfile(1.0, None),
+    "brisk": RideProfile(1.0, 4.0),
+}
+
+
+def jerk_limited_speed(v_prev: float, a_prev: float, v_goal: float, a_max: float, jerk: float, dt: float
+                       ) -> tuple[float, float]:
+    """One control period of a jerk-limited approach of the speed ``v_goal`` [m/s] from ``v_prev`` with
+    acceleration ``a_prev`` [m/s²]: the acceleration changes by at most ``jerk`` * dt, stays within
+    ``a_max``, and eases off so that it is about zero when the goal is reached (the time-optimal profile
+    of a velocity target under acceleration and jerk bounds: the largest acceleration a with
+    a² / (2 jerk) + a dt / 2 <= |v_goal - v|). It never moves away from the goal (an acceleration opposite to the
+    way the goal lies is dropped at once) and never past it. Returns (speed, acceleration)."""
+    dv = v_goal - v_prev
+    if dv == 0.0 or dt <= 0.0 or jerk <= 0.0:
+        return v_goal, 0.0
+    # easing a off to zero in steps of jerk * dt from a covers a^2 / (2 jerk) + a dt / 2 (the discrete sum)
+    a_land = jerk * (math.sqrt(0.25 * dt * dt + 2.0 * abs(dv) / jerk) - 0.5 * dt)
+    a_want = math.copysign(min(abs(dv) / dt, a_max, a_land), dv)
+    a = min(max(a_want, a_prev - jerk * dt), a_prev + jerk * dt)
+    if a * dv < 0.0:
+        a = 0.0
+    v = v_prev + a * dt
+    if (v - v_goal) * dv > 0.0:
+        return v_goal, dv / dt
+    return v, a
+
+
+def no_wheel_back(wheels: tuple[float, float], v_sent: float) -> tuple[float, float]:
+    """While the chair rolls forward (the command sent last has V >= V_STOPPED), neither wheel is commanded
+    backwards: a wheel that would be is held at zero (the turn pivots on it), so a turn on the spot, or a
+    reversal, starts only from standstill. From standstill, or backing, the command is unchanged."""
+    if v_sent < V_STOPPED:
+        return wheels
+    return max(wheels[0], 0.0), max(wheels[1], 0.0)
 
 
 @dataclass(frozen=True)
@@ -264,6 +324,12 @@ class SafetyGate:
     def __init__(self, params: Params) -> None:
         self.params = params
         self._prev: tuple[float, float] = (0.0, 0.0)
+        self._accel = 0.0  # [m/s²] the forward acceleration of the command sent last (the ride profile's state)
+        self.profile = RIDE_PROFILES[params.supervisor.profile]
+        # the limiter is the chair's own (turns on the spot, avoidance, braking: the same in every profile); the
+        # goal tracker's speeding up follows the profile's share of that acceleration
+        self._limits = params.wheelchair
+        self._cruise_accel = params.wheelchair.max_accel * self.profile.accel_share
 
     @property
     def last_sent(self) -> tuple[float, float]:
@@ -278,17 +344,56 @@ class SafetyGate:
     def reset(self) -> None:
         """Forget the last command (Re-arm: the chair is standing, a new run starts from rest)."""
         self._prev = (0.0, 0.0)
+        self._accel = 0.0
 
     def stop(self, reason: str) -> GateDecision:
         """A stop: always allowed, at once, never rate-limited."""
         self._prev = (0.0, 0.0)
+        self._accel = 0.0
         return GateDecision(0.0, 0.0, 0.0, 0.0, None, reason)
 
     def limited(self, v: float, w: float, dt: float) -> tuple[float, float]:
         """The body velocity (V, w) that proposing (v, w) now would really send (limits from the last command)."""
         wb = self.params.wheelchair.wheelbase
-        out = limit_command(self._prev, body_to_wheels(v, w, wb), self.params.wheelchair, dt)
+        out = limit_command(self._prev, body_to_wheels(v, w, wb), self._limits, dt)
         return wheels_to_body(out[0], out[1], wb)
+
+    def _shaped(self, wanted: tuple[float, float], dt: float, gentle: bool = True) -> list[tuple[float, float]]:
+        """The wheel speeds to try for a wanted command, smoothest first: the limited command with its forward
+        speed on the jerk-limited profile and no wheel backwards while rolling forward; the limited command with
+        no wheel backwards; the limited command (what braking hardest allows), always last. Duplicates dropped.
+        Only speeding up is smoothed: slowing down is as asked (easing off a proposer's braking, the FLC's
+        slowing into a turn past an obstacle as much as the avoidance law's, cost a quarter of the clearance).
+        ``gentle`` False (the avoidance law, its creeps and turns): the limited command alone. Beside obstacles
+        each tick's proposal differs, and a profile begun afresh every tick held the chair to a crawl until it
+        counted as blocked; a turn held to a pivot, or put off until a standstill, turned too little to get
+        out of a trap (three trap worlds that are passed ended blocked)."""
+        if not gentle:
+            return [limit_command(self._prev, wanted, self._limits, dt)]
+        wb, lim = self.params.wheelchair.wheelbase, self._limits
+        raw = limit_command(self._prev, wanted, lim, dt)
+        v_sent = self.last_body[0]
+        # the profile aims at the speed asked for (capped like the limiter caps it), not at this tick's limited
+        # step, and never goes beyond that step
+        peak = max(abs(wanted[0]), abs(wanted[1]))
+        k = min(1.0, lim.max_wheel_speed / peak) if math.isfinite(peak) and peak > 0.0 else 0.0
+        v_goal = 0.5 * (wanted[0] + wanted[1]) * k
+        # a forward command with a wheel backwards pivots on that wheel instead; a turn on the spot (or backing)
+        # asked for while rolling is left to the limiter, which brakes the forward speed through zero on its way
+        kept = no_wheel_back(raw, v_sent) if v_goal >= V_STOPPED else raw
+        v_raw, w_raw = wheels_to_body(kept[0], kept[1], wb)
+        if abs(v_goal) > abs(v_sent) and v_goal * v_sent >= 0.0:
+            v_s, _ = jerk_limited_speed(v_sent, self._accel, v_goal, self._cruise_accel, self.profile.jerk or 0.0, dt)
+            v_s = min(max(v_s, min(v_sent, v_raw)), max(v_sent, v_raw))
+
+        else:
+            v_s = v_raw
+        # the curvature is kept while the smoothed speed is a motion: the turn follows the speed
+        w_s = w_raw * (v_s / v_raw) if abs(v_raw) >= V_STOPPED and abs(v_s) >= V_STOPPED else w_raw
+        smooth = body_to_wheels(v_s, w_s, wb)
+        smooth = no_wheel_back(smooth, v_sent) if v_goal >= V_STOPPED else smooth
+        out = [c for c in (smooth, kept) if c != raw and math.isfinite(c[0]) and math.isfinite(c[1])]
+        return [*dict.fromkeys(out), raw]
 
     def latency_s(self, scene: GateScene, dt: float) -> float:
         """The latency budget [s]: the frame's age, one control period and the chair's own latency."""
@@ -338,16 +443,29 @@ class SafetyGate:
         The points are cut once to the reach of the farthest roll-out any proposal can make (every candidate
         is limited from the same last command), so each candidate's sweep works on the near ones only."""
         scene = self._near(scene, proposals, dt)
+        wb = self.params.wheelchair.wheelbase
         for prop in proposals:
             if not prop.is_motion:
                 self._prev = (0.0, 0.0)
+                self._accel = 0.0
                 return GateDecision(0.0, 0.0, 0.0, 0.0, prop, prop.reason)
-            wb = self.params.wheelchair.wheelbase
-            out = limit_command(self._prev, body_to_wheels(prop.v, prop.w, wb), self.params.wheelchair, dt)
-            v, w = wheels_to_body(out[0], out[1], wb)
+            # the ride shaping is the goal tracker's (FLC mode: its cruise, the planner's recoveries); avoidance is
+            # sent as limited
+            shaped = self._shaped(body_to_wheels(prop.v, prop.w, wb), dt,
+                                  gentle=prop.mode == Mode.FLC and self.profile.jerk is not None)
+            v, w = wheels_to_body(shaped[-1][0], shaped[-1][1], wb)
             if not (abs(v) >= V_STOPPED or abs(w) >= W_STOPPED):
                 continue  # the limiter leaves no motion of it (braking through zero): not what was proposed
-            if self.is_safe(v, w, scene, dt):
-                self._prev = out
-                return GateDecision(out[0], out[1], v, w, prop, prop.reason)
+            v_lim, w_lim = v, w
+            for out in shaped:
+                v, w = wheels_to_body(out[0], out[1], wb)
+                # A gentle start's first ticks are slower than a crawl, which the checks take for no motion (the
+                # known floor ahead is not asked about: the chair edged onto unseen floor a few mm a tick); such
+                # a command goes only where the command as limited would go.
+                if abs(v) < V_STOPPED <= abs(v_lim) and not self.is_safe(v_lim, w_lim, scene, dt):
+                    continue
+                if self.is_safe(v, w, scene, dt):
+                    self._accel = (v - self.last_body[0]) / dt if dt > 0.0 else 0.0
+                    self._prev = out
+                    return GateDecision(out[0], out[1], v, w, prop, prop.reason)
         return self.stop(stop_reason)
