@@ -290,11 +290,7 @@ class QtTargetPanel(QGroupBox):
             self.model.set_params(self.model.params.with_value("supervisor.profile", name))
 
     def _on_params(self, params: Params) -> None:
-        i = self.ride.findData(params.supervisor.profile)
-        if i >= 0 and i != self.ride.currentIndex():
-            self.ride.blockSignals(True)
-            self.ride.setCurrentIndex(i)
-            self.ride.blockSignals(False)
+        show_choice(self.ride, params.supervisor.profile)
 
 
 class QtStartPanel(QGroupBox):
@@ -698,11 +694,7 @@ class QtSourcesPanel(QGroupBox):
             self.model.set_params(self.model.params.with_value("sensor.model", name))
 
     def _on_params(self, params: Params) -> None:
-        i = self.sensor_model.findData(params.sensor.model)
-        if i >= 0 and i != self.sensor_model.currentIndex():
-            self.sensor_model.blockSignals(True)
-            self.sensor_model.setCurrentIndex(i)
-            self.sensor_model.blockSignals(False)
+        show_choice(self.sensor_model, params.sensor.model)
 
     def _on_scenario(self, _scenario: Any) -> None:
         i = self.scenario.findData(self.model.world_source)
@@ -714,6 +706,16 @@ class QtSourcesPanel(QGroupBox):
             self.scenario.setCurrentIndex(i)
             self.scenario.blockSignals(False)
         self._emit_sources()
+
+
+def show_choice(combo: QComboBox, data: str) -> None:
+    """Show the entry whose data is ``data`` (a value set elsewhere: a profile, a parameter tab) without
+    emitting the combo's own signals back into the model."""
+    i = combo.findData(data)
+    if i >= 0 and i != combo.currentIndex():
+        combo.blockSignals(True)
+        combo.setCurrentIndex(i)
+        combo.blockSignals(False)
 
 
 def model_label(name: str, title: str) -> str:

@@ -23,6 +23,14 @@ def isolated_settings(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     return d
 
 
+def choose(combo, data: str) -> None:
+    """What a user's pick in a combo box does: the index changes and ``activated`` fires."""
+    i = combo.findData(data)
+    assert i >= 0, data
+    combo.setCurrentIndex(i)
+    combo.activated.emit(i)
+
+
 #: a short run past two obstacles, for fast tests (also used by tests/gui3d)
 SMALL_WORLD = Path(__file__).parent / "data" / "corridor.toml"
 

@@ -2,16 +2,10 @@
 
 from __future__ import annotations
 
+from conftest import choose
+
 from wcnav_app.panels import QtSourcesPanel
 from wcnav_core.config import SENSOR_MODELS
-
-
-def _choose(combo, name: str) -> None:
-    """What a user's pick does: the index changes and ``activated`` fires."""
-    i = combo.findData(name)
-    assert i >= 0, name
-    combo.setCurrentIndex(i)
-    combo.activated.emit(i)
 
 
 def test_the_camera_model_combo_lists_the_models_with_their_view(window) -> None:
@@ -29,7 +23,7 @@ def test_the_camera_model_combo_lists_the_models_with_their_view(window) -> None
 def test_a_chosen_model_reaches_the_previews_params(window, qtbot) -> None:
     combo = window.sources.sensor_model
     with qtbot.waitSignal(window.model.paramsChanged):
-        _choose(combo, "realsense_d435")
+        choose(combo, "realsense_d435")
     s = window.model.params.sensor
     d435 = SENSOR_MODELS["realsense_d435"]
     assert (s.model, s.width_px, s.fx, s.min_range, s.max_range) == (
@@ -50,7 +44,7 @@ def test_the_panel_alone_sets_and_follows_the_model(qtbot) -> None:
     model = SessionModel()
     panel = QtSourcesPanel(model, {})
     qtbot.addWidget(panel)
-    _choose(panel.sensor_model, "realsense_d455")
+    choose(panel.sensor_model, "realsense_d455")
     assert model.params.sensor.max_range == SENSOR_MODELS["realsense_d455"].max_range
     model.set_params(model.params.with_value("sensor.model", "kinect_v1"))
     assert panel.sensor_model.currentData() == "kinect_v1"

@@ -2,16 +2,11 @@
 
 from __future__ import annotations
 
+from conftest import choose
+
 from wcnav_app.models import SessionModel
 from wcnav_app.panels import QtTargetPanel
 from wcnav_core.control.gate import RIDE_PROFILES
-
-
-def _choose(combo, name: str) -> None:
-    i = combo.findData(name)
-    assert i >= 0, name
-    combo.setCurrentIndex(i)
-    combo.activated.emit(i)
 
 
 def test_the_ride_combo_offers_every_profile_and_sets_the_params(qtbot) -> None:
@@ -24,7 +19,7 @@ def test_the_ride_combo_offers_every_profile_and_sets_the_params(qtbot) -> None:
     assert [combo.itemText(i) for i in range(combo.count())] == ["Comfort (gentle)", "Normal", "Brisk"]
     assert combo.currentData() == model.params.supervisor.profile == "normal"
     with qtbot.waitSignal(model.paramsChanged):
-        _choose(combo, "comfort")
+        choose(combo, "comfort")
     assert model.params.supervisor.profile == "comfort"
     # braking is not the profile's: the chair's stopping figures are unchanged
     assert model.params.wheelchair == SessionModel().params.wheelchair
