@@ -18,10 +18,10 @@ holder of the command sent last, and the only judge of whether a command is safe
 A stop is always allowed, at once. Candidates are tried in the order given; the first safe one is sent.
 
 The ride (issue 17) is shaped here too, never at the cost of a safe command: each candidate is first tried
-*smoothed* - the goal tracker's (FLC mode) speeding up along a jerk-limited profile (:func:`jerk_limited_speed`,
-the ride profile's acceleration and jerk), and, while the chair rolls forward, with no wheel turned backwards (a turn on the spot
-only from standstill) - then, if that is not safe, as limited only. Slowing down is never smoothed: braking is
-as asked, at up to max_decel, and a stop is immediate.
+*smoothed* - in the comfort and brisk profiles, the goal tracker's (FLC mode) speeding up along a jerk-limited
+profile (:func:`jerk_limited_speed`), and, while the chair rolls forward, a forward turn pivoting on its inner
+wheel rather than running it backwards - then, if that is not safe, as limited only. Slowing down is never
+smoothed: braking is as asked, at up to max_decel, and a stop is immediate.
 """
 
 from __future__ import annotations
@@ -88,8 +88,8 @@ def jerk_limited_speed(v_prev: float, a_prev: float, v_goal: float, a_max: float
 
 def no_wheel_back(wheels: tuple[float, float], v_sent: float) -> tuple[float, float]:
     """While the chair rolls forward (the command sent last has V >= V_STOPPED), neither wheel is commanded
-    backwards: a wheel that would be is held at zero (the turn pivots on it), so a turn on the spot, or a
-    reversal, starts only from standstill. From standstill, or backing, the command is unchanged."""
+    backwards: a wheel that would be is held at zero (the turn pivots on it). From standstill, or backing, the
+    command is unchanged."""
     if v_sent < V_STOPPED:
         return wheels
     return max(wheels[0], 0.0), max(wheels[1], 0.0)
@@ -326,9 +326,8 @@ class SafetyGate:
         self._prev: tuple[float, float] = (0.0, 0.0)
         self._accel = 0.0  # [m/s²] the forward acceleration of the command sent last (the ride profile's state)
         self.profile = RIDE_PROFILES[params.supervisor.profile]
-        # the limiter is the chair's own (turns on the spot, avoidance, braking: the same in every profile); the
-        # goal tracker's speeding up follows the profile's share of that acceleration
-        self._limits = params.wheelchair
+        # the limiter is the chair's own in every profile (turns on the spot, avoidance, braking); the goal
+        # tracker's speeding up follows the profile's share of that acceleration
         self._cruise_accel = params.wheelchair.max_accel * self.profile.accel_share
 
     @property
@@ -355,7 +354,7 @@ class SafetyGate:
     def limited(self, v: float, w: float, dt: float) -> tuple[float, float]:
         """The body velocity (V, w) that proposing (v, w) now would really send (limits from the last command)."""
         wb = self.params.wheelchair.wheelbase
-        out = limit_command(self._prev, body_to_wheels(v, w, wb), self._limits, dt)
+        out = limit_command(self._prev, body_to_wheels(v, w, wb), self.params.wheelchair, dt)
         return wheels_to_body(out[0], out[1], wb)
 
     def _shaped(self, wanted: tuple[float, float], dt: float, gentle: bool = True) -> list[tuple[float, float]]:
@@ -364,14 +363,14 @@ class SafetyGate:
         no wheel backwards; the limited command (what braking hardest allows), always last. Duplicates dropped.
         Only speeding up is smoothed: slowing down is as asked (easing off a proposer's braking, the FLC's
         slowing into a turn past an obstacle as much as the avoidance law's, cost a quarter of the clearance).
-        ``gentle`` False (the avoidance law, its creeps and turns): the limited command alone. Beside obstacles
-        each tick's proposal differs, and a profile begun afresh every tick held the chair to a crawl until it
-        counted as blocked; a turn held to a pivot, or put off until a standstill, turned too little to get
-        out of a trap (three trap worlds that are passed ended blocked)."""
-        if not gentle:
-            return [limit_command(self._prev, wanted, self._limits, dt)]
-        wb, lim = self.params.wheelchair.wheelbase, self._limits
+        ``gentle`` False (the avoidance law, its creeps and turns; the normal profile): the limited command
+        alone. Beside obstacles each tick's proposal differs, and a profile begun afresh every tick held the chair
+        to a crawl until it counted as blocked; a turn held to a pivot turned too little to get out of a trap."""
+        lim = self.params.wheelchair
         raw = limit_command(self._prev, wanted, lim, dt)
+        if not gentle or self.profile.jerk is None:
+            return [raw]
+        wb = lim.wheelbase
         v_sent = self.last_body[0]
         # the profile aims at the speed asked for (capped like the limiter caps it), not at this tick's limited
         # step, and never goes beyond that step
@@ -383,9 +382,8 @@ class SafetyGate:
         kept = no_wheel_back(raw, v_sent) if v_goal >= V_STOPPED else raw
         v_raw, w_raw = wheels_to_body(kept[0], kept[1], wb)
         if abs(v_goal) > abs(v_sent) and v_goal * v_sent >= 0.0:
-            v_s, _ = jerk_limited_speed(v_sent, self._accel, v_goal, self._cruise_accel, self.profile.jerk or 0.0, dt)
+            v_s, _ = jerk_limited_speed(v_sent, self._accel, v_goal, self._cruise_accel, self.profile.jerk, dt)
             v_s = min(max(v_s, min(v_sent, v_raw)), max(v_sent, v_raw))
-
         else:
             v_s = v_raw
         # the curvature is kept while the smoothed speed is a motion: the turn follows the speed
@@ -444,6 +442,13 @@ class SafetyGate:
         is limited from the same last command), so each candidate's sweep works on the near ones only."""
         scene = self._near(scene, proposals, dt)
         wb = self.params.wheelchair.wheelbase
+        verdicts: dict[tuple[float, float], bool] = {}  # each (V, w) judged once this tick (same scene, same dt)
+
+        def safe(v: float, w: float) -> bool:
+            if (v, w) not in verdicts:
+                verdicts[(v, w)] = self.is_safe(v, w, scene, dt)
+            return verdicts[(v, w)]
+
         for prop in proposals:
             if not prop.is_motion:
                 self._prev = (0.0, 0.0)
@@ -451,20 +456,18 @@ class SafetyGate:
                 return GateDecision(0.0, 0.0, 0.0, 0.0, prop, prop.reason)
             # the ride shaping is the goal tracker's (FLC mode: its cruise, the planner's recoveries); avoidance is
             # sent as limited
-            shaped = self._shaped(body_to_wheels(prop.v, prop.w, wb), dt,
-                                  gentle=prop.mode == Mode.FLC and self.profile.jerk is not None)
-            v, w = wheels_to_body(shaped[-1][0], shaped[-1][1], wb)
-            if not (abs(v) >= V_STOPPED or abs(w) >= W_STOPPED):
+            shaped = self._shaped(body_to_wheels(prop.v, prop.w, wb), dt, gentle=prop.mode == Mode.FLC)
+            v_lim, w_lim = wheels_to_body(shaped[-1][0], shaped[-1][1], wb)
+            if not (abs(v_lim) >= V_STOPPED or abs(w_lim) >= W_STOPPED):
                 continue  # the limiter leaves no motion of it (braking through zero): not what was proposed
-            v_lim, w_lim = v, w
             for out in shaped:
                 v, w = wheels_to_body(out[0], out[1], wb)
                 # A gentle start's first ticks are slower than a crawl, which the checks take for no motion (the
                 # known floor ahead is not asked about: the chair edged onto unseen floor a few mm a tick); such
                 # a command goes only where the command as limited would go.
-                if abs(v) < V_STOPPED <= abs(v_lim) and not self.is_safe(v_lim, w_lim, scene, dt):
+                if abs(v) < V_STOPPED <= abs(v_lim) and not safe(v_lim, w_lim):
                     continue
-                if self.is_safe(v, w, scene, dt):
+                if safe(v, w):
                     self._accel = (v - self.last_body[0]) / dt if dt > 0.0 else 0.0
                     self._prev = out
                     return GateDecision(out[0], out[1], v, w, prop, prop.reason)
