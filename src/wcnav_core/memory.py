@@ -304,6 +304,11 @@ class SeenArea:
                 cx, cy = np.meshgrid(np.arange(-r_band, r_band, 0.5 * cell), np.arange(-r_band, r_band, 0.5 * cell))
                 disc = np.stack([cx.ravel(), cy.ravel()], axis=1)
                 disc = disc[np.hypot(disc[:, 0], disc[:, 1]) <= r_band]
+        # Never the floor behind the body's rear edge: the chair may have been set down with its back to a
+        # drop (a stair landing, a kerb), and that floor is one no frame can have seen. Backing off at the
+        # start, or turning round there and driving off, must not go over it (issue 15, the blind band).
+        # The cells of the rear edge itself are the body's (it stands on them).
+        disc = disc[disc[:, 0] >= -wheelchair.axle_from_rear]
         self._disc = disc
 
     def clear(self) -> None:
@@ -345,7 +350,8 @@ class SeenArea:
 
     def update(self, pose: Pose, new_frame: bool) -> None:
         """Mark the body's footprint at ``pose`` (and, for a new frame, the view) as known; the
-        first call also marks the circle the body sweeps turning on the spot (the start is clear)."""
+        first call also marks the circle the body sweeps turning on the spot, but for the floor behind its
+        rear edge (the start is clear around the chair; what lies behind it was never seen)."""
         first = self.origin is None
         self._recentre(pose)
         if first:

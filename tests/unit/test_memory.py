@@ -98,9 +98,10 @@ def test_a_small_body_under_a_high_kinect_may_drive_off_from_its_start():
     assert not area.all_known(np.array([[0.2, 1.2]]))
 
 
-def test_a_small_body_may_drive_off_in_any_heading_it_turns_to_at_its_start():
+def test_a_small_body_may_drive_off_in_any_heading_it_turns_to_at_its_start_but_back_over_its_start():
     # The Jackal's blind band (front 0.25 m .. nearest floor in view ~0.7 m) is unseen in every heading,
-    # not only the start's: turning on the spot at the start and then driving off must find it known.
+    # not only the start's: turning on the spot at the start and then driving off must find it known, except
+    # where the band lies behind the start's rear edge (floor no frame saw: a drop may lie there).
     from wcnav_core.config import Params
     from wcnav_core.memory import SeenArea
 
@@ -109,12 +110,41 @@ def test_a_small_body_may_drive_off_in_any_heading_it_turns_to_at_its_start():
     wc = p.wheelchair
     area = SeenArea(p.sensor, wc)
     area.update(Pose(0.0, 0.0, 0.0), new_frame=True)
-    for heading in np.radians([40.0, 90.0, 180.0, -120.0]):
+    for heading in np.radians([40.0, 90.0, -90.0]):
         xs = np.arange(wc.front, 0.7, 0.02)
         c, s = math.cos(heading), math.sin(heading)
         for y in (-0.5 * wc.width, 0.0, 0.5 * wc.width):  # the body's width along that heading
             assert area.all_known(np.column_stack([c * xs - s * y, s * xs + c * y]))
     assert not area.all_known(np.array([[0.0, 1.2]]))  # farther off beside the start: still unknown
+    # turned round, the band ahead lies behind the start's rear edge: unknown (one cell of rounding aside)
+    xs = np.arange(wc.front, 0.7, 0.02)
+    behind = np.column_stack([-xs, np.zeros_like(xs)])
+    assert not area.all_known(behind[xs > wc.axle_from_rear + area.cell])
+
+
+def test_the_floor_behind_the_start_is_not_known_but_the_turning_circle_ahead_of_it_is():
+    # Issue 15's blind band: a chair set down with its back to a drop has never seen the floor behind its rear
+    # edge; backing off there, or turning round and driving off, must find it unknown. The circle a turn on the
+    # spot sweeps ahead of the rear edge is the start's (a turn towards a target beside the chair is possible).
+    from wcnav_core.memory import SeenArea
+
+    wc = WheelchairParams()
+    for heading in (0.0, 1.0, -2.5):
+        area = SeenArea(SensorParams(), wc)
+        c, s = math.cos(heading), math.sin(heading)
+
+        def world(x: float, y: float, c: float = c, s: float = s) -> np.ndarray:
+            return np.array([[x * c - y * s, x * s + y * c]])
+
+        area.update(Pose(0.0, 0.0, heading), new_frame=False)
+        for x in (wc.axle_from_rear + area.cell + 0.01, 0.6, 0.85):  # behind the rear edge: unknown
+            assert not area.all_known(world(-x, 0.0))
+            assert not area.all_known(world(-x, 0.3))
+        # beside the chair and ahead of its rear edge, within the turning circle: known
+        r = math.hypot(wc.front, 0.5 * wc.width)
+        for a in np.radians([30.0, 60.0, 90.0, 100.0, -90.0]):
+            if r * math.cos(a) >= -wc.axle_from_rear:
+                assert area.all_known(world(r * math.cos(a), r * math.sin(a)))
 
 
 def test_the_start_disc_of_a_chair_whose_front_reaches_the_seen_floor_is_its_turning_circle():
