@@ -105,10 +105,13 @@ def load_world(source: str) -> Any:
 def verdict_text(result: Any) -> str:
     """The verdict line of a preview. A preview with no route says so first, in plain words: the chair
     would not move, and Execute stays disabled (``Preview.safe`` needs "reached"); a preview that fell names
-    the drop-off it went over."""
+    the drop-off it went over, any other one the drop-off it came nearest (the way it cut, when no route)."""
     if result.outcome == "no_route":
+        # in a world with drop-offs, the one the chair stopped short of is named: the way it cut
+        drop = (f" It came within {result.dropoff_clearance_m:.2f} m of a drop-off ({result.nearest_dropoff})."
+                if result.dropoff_clearance_m is not None else "")
         return (f"No route to the target: the planner finds no way there ({result.scenario}, "
-                f"stopped after {result.time_s:.1f} s). Move the target or change the world, then preview again.")
+                f"stopped after {result.time_s:.1f} s).{drop} Move the target or change the world, then preview again.")
     if result.outcome == "fell":
         return f"FELL over a drop-off: {result.reason} ({result.scenario}). Execute stays disabled."
     return str(result.verdict())

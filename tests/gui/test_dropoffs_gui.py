@@ -101,3 +101,40 @@ def test_a_preview_that_fell_names_the_drop_off_and_is_not_safe(window) -> None:
     assert "FELL over a drop-off" in window.verdict.text() and "dropoffs[0]" in window.verdict.text()
     assert not window.execute_btn.isEnabled()
     assert math.isclose(r.collision_t, 3.1)
+
+
+NO_WAY = """
+version = 1
+name = "gui-no-way"
+duration_s = 30
+[start]
+x = 0.0
+y = 0.0
+heading_deg = 0
+[target]
+x = 5.0
+y = 0.0
+[room]
+bounds = [-0.8, -1.5, 6.5, 1.5]
+[[dropoffs]]
+kind = "box"
+center = [3.0, 0.0]
+size = [1.0, 3.4]
+depth = 1.0
+"""
+
+
+def test_a_preview_whose_only_way_crosses_a_drop_off_names_it_and_is_not_safe(qtbot, window, tmp_path: Path) -> None:
+    # a real preview (the simulator, the product's controller): a 1 m drop from wall to wall between the chair
+    # and the target; the chair stops short of it, and the verdict names the drop-off that cut the way
+    p = tmp_path / "no-way.toml"
+    p.write_text(NO_WAY, encoding="utf-8")
+    assert window.load_scenario(str(p))
+    window.start_preview()
+    qtbot.waitUntil(lambda: window.model.preview is not None and window.preview_worker is None, timeout=120_000)
+    r = window.model.preview.result
+    assert r.outcome in ("no_route", "blocked") and not r.collided
+    assert not window.model.preview.safe and not window.execute_btn.isEnabled()
+    text = window.verdict.text()
+    assert "drop-off" in text and "dropoffs[0]" in text and "a 1 m drop-off" in text, text
+    assert 0.0 < r.dropoff_clearance_m < 1.0  # it came up to the edge and stopped short of it

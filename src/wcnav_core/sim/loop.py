@@ -21,7 +21,7 @@ from ..drive.sim import SimulatedChair
 from ..run_monitor import RunEnd, RunMonitor
 from ..scenario import Scenario
 from ..types import DepthFrame, Observation, Pose
-from .collision import sweep_travel, swept_collision_and_clearance, swept_fall
+from .collision import dropoff_distances, sweep_travel, swept_collision_and_clearance, swept_fall
 from .kinect import SimulatedKinect
 from .result import Contact, Sample, SimResult, is_mode_switch
 from .ride import ride_of_wheels
@@ -209,12 +209,23 @@ class SimSession:
         self.pose = new_pose
         self.t = self.tick * self.dt
         self.result.min_clearance_m = min(self.result.min_clearance_m, clear_m)
+        self._note_dropoffs(new_pose)
         verdict = self.monitor.update(self.t, self.pose, res)
         if verdict is not None:
             outcome = {RunEnd.REACHED: "reached", RunEnd.FAULT: "stopped", RunEnd.NO_ROUTE: "no_route",
                        RunEnd.BLOCKED: "blocked", RunEnd.TIME_LIMIT: "timeout"}[verdict.end]
             self._finish(outcome, verdict.reason)
         return sample
+
+    def _note_dropoffs(self, pose: Pose) -> None:
+        """Keep the body's least distance to the world's drop-offs, and which: the verdict names it."""
+        d = dropoff_distances(pose, self.world, self.params.wheelchair)
+        if not len(d):
+            return
+        j = int(d.argmin())
+        if self.result.dropoff_clearance_m is None or float(d[j]) < self.result.dropoff_clearance_m:
+            self.result.dropoff_clearance_m = float(d[j])
+            self.result.nearest_dropoff = f"dropoffs[{j}], {self.scenario.dropoffs[j].describe()}"
 
     def _contact(self, hit_t: float, pose: Pose) -> Contact:
         """The first contact: when, with what (the solid nearest the body then), and whether the chair drove

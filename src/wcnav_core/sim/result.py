@@ -78,6 +78,10 @@ class SimResult:
     # the gate's command (v_left, v_right) [m/s] of each control tick, beside the applied speeds of samples
     commands: list[tuple[float, float]] = field(default_factory=list)
     ride: RideFigures | None = None  # the ride figures (sim/ride.py), set when the run ends
+    # the world's drop-offs (issue 15): the body footprint's least distance [m] to any over the run, and which
+    # (``Dropoff.describe``); None / "" in a world without drop-offs
+    dropoff_clearance_m: float | None = None
+    nearest_dropoff: str = ""
 
     @property
     def reached(self) -> bool:
@@ -104,10 +108,13 @@ class SimResult:
             "blocked": "blocked: no way on",
             "stopped": "stopped",
         }[self.outcome]
-        extra = f" ({self.reason})" if self.reason else ""
+        extra = f" ({self.reason})" if self.reason and self.reason != head else ""
+        # the drop-off the run came nearest, named (a fall names it in its reason already)
+        drop = (f", nearest drop-off {self.dropoff_clearance_m:.2f} m away ({self.nearest_dropoff})"
+                if self.dropoff_clearance_m is not None and self.outcome != "fell" else "")
         return (
             f"{self.scenario}: {head}{extra} — time {self.time_s:.1f} s, path {self.path_length_m:.2f} m, "
-            f"min clearance {clr}, {self.mode_switches} mode switches (FLC/DVZ), max intrusion {self.max_intrusion:.3g}"
+            f"min clearance {clr}{drop}, {self.mode_switches} mode switches (FLC/DVZ), max intrusion {self.max_intrusion:.3g}"
         )
 
     def to_json_dict(self) -> dict[str, Any]:
@@ -121,6 +128,8 @@ class SimResult:
             "time_s": self.time_s,
             "path_length_m": self.path_length_m,
             "min_clearance_m": None if self.min_clearance_m == float("inf") else self.min_clearance_m,
+            "dropoff_clearance_m": self.dropoff_clearance_m,
+            "nearest_dropoff": self.nearest_dropoff,
             "mode_switches": self.mode_switches,
             "max_intrusion": self.max_intrusion,
             "route": [list(p) for p in self.route],
