@@ -12,13 +12,16 @@ would prove nothing about the markers.
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from wcnav_core.config import Params
 from wcnav_core.perception.pipeline import PerceptionSettings
+from wcnav_core.scenario import Dropoff, Obstacle, Room, Scenario, Target
 from wcnav_core.sim.dropoff_worlds import REACHABLE_FAMILIES, dropoff_world
 from wcnav_core.sim.loop import simulate
 from wcnav_core.sim.result import SimResult
+from wcnav_core.types import Pose
 
 # A known failure, marked strict so that a fix flips it loudly (the closing notes of issue 13 and 15 say why):
 # corridor-hole-1 stops short beside the hole (blocked, not a fall: the route flips between the two sides).
@@ -65,3 +68,32 @@ def test_the_built_in_kerb_world(markers: bool) -> None:
     r = simulate(s, s.params(Params()), perception=None if markers else PerceptionSettings(dropoff_markers=False))
     # with its markers the chair goes through the dropped kerb; without them it drives off the kerb
     assert r.outcome == ("reached" if markers else "fell"), r.verdict()
+
+
+def _set_down_in_a_corridor(seed: int) -> Scenario:
+    """A chair set down in a corridor 1.4-2.0 m wide with its back to a drop (0.15-0.45 m behind its rear) and a
+    low box across the way in the band the Kinect cannot see: no way on. The walls beside it lie within the
+    circle its front corners sweep turning on the spot (0.82 m), never in view from the start."""
+    rng = np.random.default_rng(seed)
+    wc = Params().wheelchair
+    behind = wc.axle_from_rear + rng.uniform(0.15, 0.45)
+    half = rng.uniform(0.7, 1.0)
+    drop = Dropoff("box", (-behind - 0.75, 0.0), float(rng.uniform(0.15, 2.0)), size=(1.5, 2 * half + 0.2))
+    ahead = wc.front + rng.uniform(0.3, 0.5)
+    box_h = rng.uniform(0.3, 0.6)
+    box = Obstacle("box", (ahead + 0.25, 0.0, box_h / 2), (0.5, 2 * half + 0.2, box_h), name="low box")
+    room = Room((-behind - 1.5, -half, 4.0, half), 2.5)
+    return Scenario(f"set-down-{seed}", "", 30.0, Pose(0.0, 0.0, 0.0), Target(3.0, 0.0), room, (box,), dropoffs=(drop,))
+
+
+# The open hazard of docs/SAFETY.md: a turn on the spot is not limited to known space, and the start takes the
+# circle it sweeps as clear, so the chair turns its front corner into a wall beside it that it never saw (3 of
+# these 6 worlds on 2026-12-22). Strict: a fix flips it.
+@pytest.mark.xfail(strict=True, reason="a turn on the spot at the start swings the front corner into an unseen wall")
+def test_a_chair_set_down_boxed_in_a_corridor_neither_backs_over_the_drop_nor_turns_into_a_wall() -> None:
+    outcomes = []
+    for seed in range(6):
+        s = _set_down_in_a_corridor(seed)
+        r = simulate(s, s.params(Params()))
+        outcomes.append((seed, r.outcome, r.reason))
+    assert all(o in ("no_route", "blocked", "stopped") for _, o, _ in outcomes), outcomes
