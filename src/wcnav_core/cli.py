@@ -189,7 +189,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--suite",
-        choices=("speed", "paper", "random", "barn", "dropoffs", "people", "suspended", "deadends", "all"),
+        choices=("speed", "paper", "random", "barn", "dropoffs", "people", "suspended", "deadends", "doors", "all"),
         action="append",
         default=None,
         help="which suite (repeatable; default: speed and paper)",
@@ -198,7 +198,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--all", dest="all_worlds", action="store_true", help="barn: all 300 worlds, not the 50 test ones")
     p.add_argument(
         "--runs", type=int, default=None,
-        help="random: number of worlds (default 100); barn: the first N test worlds; dropoffs: worlds per family (default 4)"
+        help="random: number of worlds (default 100); barn: the first N test worlds; dropoffs: worlds per family (default 4); doors: worlds per family (default 7, each door width once)"
     )
     p.add_argument("--jobs", type=int, default=None, help="worker processes (default: the number of cores)")
     p.add_argument("--controllers", default=None, help="comma-separated controllers (default: all)")
@@ -403,7 +403,7 @@ def cmd_bench(args: argparse.Namespace, params: Params) -> int:
     check_output(args.json, "--json")
     suites = args.suite or ["speed", "paper"]
     if "all" in suites:
-        suites = ["speed", "paper", "random", "barn", "dropoffs", "people", "suspended", "deadends"]
+        suites = ["speed", "paper", "random", "barn", "dropoffs", "people", "suspended", "deadends", "doors"]
     if args.runs is not None and args.runs < 1:
         raise UsageError("--runs: must be at least 1")
     if args.jobs is not None and args.jobs < 1:

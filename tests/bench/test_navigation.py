@@ -134,6 +134,28 @@ def test_the_dropoffs_suite_lists_every_family_and_counts_a_fall_as_a_collision(
     assert " 2 " in row
 
 
+def test_the_doors_suite_sweeps_each_width_per_approach_and_its_table_names_the_narrowest_reached() -> None:
+    from wcnav_core.bench.navigation import door_table
+    from wcnav_core.sim.door_worlds import DOOR_WIDTHS, FAMILIES
+
+    specs = suite_worlds("doors")
+    assert len(specs) == len(DOOR_WIDTHS) * len(FAMILIES) and len(suite_worlds("doors", runs=2)) == 2 * len(FAMILIES)
+    s = specs[3].scenario(Params())
+    assert s.name == f"doors-{specs[3].key}" and "door" in s.description
+
+    def rec(world: str, outcome: str) -> dict:
+        return {"controller": "wcnav", "world": world, "outcome": outcome}
+
+    # head-on: 0.85 m (seed 3) and 1.20 m (seed 6) reached, 0.80 m (seed 2) blocked; offset: a collision only
+    table = door_table([rec("doors-head-on-3", "reached"), rec("doors-head-on-6", "reached"),
+                        rec("doors-head-on-2", "blocked"), rec("doors-offset-4", "collision")])
+    head = next(ln for ln in table.splitlines() if ln.startswith("head-on"))
+    offset = next(ln for ln in table.splitlines() if ln.startswith("offset"))
+    assert head.split()[1:] == ["-", "-", "b", "r", "-", "-", "r", "0.85", "m"]
+    assert offset.split()[-1] == "none" and " C " in offset
+    assert "0.70 m (narrow)" in table.splitlines()[0]
+
+
 def test_the_table_stays_aligned_with_long_names_and_ranks_by_success_first():
     base = dict(runs=50, collisions=1, timeouts=2, stopped=0, errors=0, mean_time_s=20.0, mean_path_ratio=1.2)
     summary = {

@@ -10,6 +10,10 @@ Suites (issue 8):
   :mod:`wcnav_core.sim.dropoff_worlds` (a stair landing beside the route, a kerb across the way with a gap,
   a hole in a corridor, a drop-off behind the chair in its blind band, and a world whose only way crosses
   a drop-off, where "no route" or blocked is the right answer and the run counts as stopped), seeds 0, 1, ...
+- ``doors``: ``runs`` (default 7: each clear width of ``DOOR_WIDTHS`` once) worlds of each door family of
+  :mod:`wcnav_core.sim.door_worlds` (head-on, from an offset start, a side door off a corridor, two doors in a
+  row, a person beside the door); :func:`door_table` gives, per approach, the narrowest width reached and the
+  time through the door.
 
 A run succeeds when the target is reached in time with no collision. Per controller the suite reports
 ``runs``, ``success`` (a rate in [0, 1]), ``collisions`` (counts; a fall over a drop-off is one, and
@@ -46,7 +50,7 @@ from ..scenario import Scenario, builtin_scenarios, load_scenario
 from .barn import barn_scenario, barn_score, barn_worlds, official_path_length
 from .baselines import BASELINES, BaselineFactory
 
-SUITES = ("paper", "random", "barn", "dropoffs", "people", "suspended", "deadends")
+SUITES = ("paper", "random", "barn", "dropoffs", "people", "suspended", "deadends", "doors")
 # "wcnav" is the product's default (route planner over the reactive FLC + DVZ); "wcnav-reactive" the
 # paper's reactive system alone, so the planner's contribution shows in the same table.
 CONTROLLERS = ("wcnav", "wcnav-reactive", *BASELINES)
@@ -82,6 +86,11 @@ class WorldSpec:
             from ..sim.dropoff_worlds import dropoff_world, family_of
 
             return dropoff_world(*family_of(f"dropoffs-{self.key}"), params)
+        if self.suite == "doors":
+            from ..sim.door_worlds import door_world
+            from ..sim.door_worlds import family_of as door_family_of
+
+            return door_world(*door_family_of(f"doors-{self.key}"), params)
         if self.suite in ("people", "suspended", "deadends"):
             from ..sim import scene_worlds
 
@@ -106,6 +115,12 @@ def suite_worlds(suite: str, *, runs: int | None = None, all_worlds: bool = Fals
 
         n = DROPOFF_RUNS if runs is None else runs
         return [WorldSpec("dropoffs", f"{family}-{seed}") for family in FAMILIES for seed in range(n)]
+    if suite == "doors":
+        from ..sim.door_worlds import DOOR_WIDTHS
+        from ..sim.door_worlds import FAMILIES as DOOR_FAMILIES
+
+        n = len(DOOR_WIDTHS) if runs is None else runs
+        return [WorldSpec("doors", f"{family}-{seed}") for family in DOOR_FAMILIES for seed in range(n)]
     if suite == "people":
         from ..sim.scene_worlds import PEOPLE_FAMILIES
 
@@ -297,6 +312,37 @@ def format_table(suite: str, summary: dict[str, dict[str, Any]]) -> str:
     return "\n".join([f"suite {suite}", *text_table(headers, rows), *textwrap.wrap(NAVIGATION_LEGEND, 110)])
 
 
+_OUTCOME_LETTER = {"reached": "r", "collision": "C", "fell": "F", "timeout": "t", "no_route": "n", "blocked": "b",
+                   "stopped": "s", "error": "E"}
+
+
+def door_table(records: list[dict[str, Any]]) -> str:
+    """The doors suite per controller and approach (family): each clear width's outcomes (r reached, n no route,
+    b blocked, s stopped, t timeout, C collision, F fell; one letter a run) and the narrowest width reached."""
+    from ..sim.door_worlds import DOOR_WIDTHS, FAMILIES, door_passable, door_width, family_of
+
+    lines = []
+    for ctrl in dict.fromkeys(r["controller"] for r in records):
+        cells: dict[tuple[str, float], str] = {}
+        for r in records:
+            if r["controller"] != ctrl:
+                continue
+            fam, seed = family_of(r["world"])
+            key = (fam, door_width(seed))
+            cells[key] = cells.get(key, "") + _OUTCOME_LETTER.get(r["outcome"], "?")
+        headers = (f"{ctrl}: approach", *(f"{w:.2f} m" + ("" if door_passable(w) else " (narrow)") for w in DOOR_WIDTHS),
+                   "narrowest reached")
+        rows = []
+        for fam in FAMILIES:
+            reached = [w for w in DOOR_WIDTHS if "r" in cells.get((fam, w), "")]
+            rows.append((fam, *(cells.get((fam, w), "-") for w in DOOR_WIDTHS),
+                         f"{min(reached):.2f} m" if reached else "none"))
+        lines += text_table(headers, rows)
+    lines.append("one letter a run: r reached, n no route, b blocked, s stopped, t timeout, C collision, F fell; "
+                 "(narrow): narrower than the body plus 2 x 0.03 m, expected to end without a route or blocked")
+    return "\n".join(lines)
+
+
 def _ride_cells(ride: dict[str, Any]) -> tuple[str, ...]:
     keys = (("median_mean_speed_ms", "1.2f"), ("median_turn_reversals_per_s", "1.2f"), ("median_jerk_p95_ms3", "1.1f"),
             ("median_wheel_reversed_s", "1.2f"), ("median_a_w_ms2", "1.3f"), ("max_a_w_ms2", "1.3f"))
@@ -368,7 +414,7 @@ def run_suite(
 def _key_of(world_name: str) -> str:
     """The WorldSpec key of a record's world name (for ordering): 'barn-12' -> '12', 'random-1003' -> '1003',
     'dropoffs-kerb-gap-2' -> 'kerb-gap-2'."""
-    for prefix in ("barn-", "random-", "dropoffs-"):
+    for prefix in ("barn-", "random-", "dropoffs-", "doors-"):
         if world_name.startswith(prefix):
             return world_name[len(prefix) :]
     return world_name

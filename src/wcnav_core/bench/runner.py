@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from ..config import ConfigError, Params
-from .navigation import SUITES, check_controllers, format_table, run_suite
+from .navigation import SUITES, check_controllers, door_table, format_table, run_suite
 from .speed import format_speed_table, run_speed
 
 EXIT_OK = 0
@@ -81,6 +81,8 @@ def bench_main(
         else:
             result = run_suite(suite, params, controllers=names, runs=runs, all_worlds=all_worlds, jobs=jobs)
             print(format_table(f"{suite} ({result['worlds']} worlds, {result['wall_s']:.0f} s)", result["controllers"]), flush=True)
+            if suite == "doors":
+                print(door_table(result["runs"]), flush=True)
         print(flush=True)
         out[suite] = result
     print(f"bench: {', '.join(wanted)} in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
