@@ -26,6 +26,7 @@ from .geometry import camera_rotation
 from .types import Pose
 
 VisibleFn = Callable[[np.ndarray], np.ndarray]
+OccludedFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 _OFF = 1 << 20  # voxel index offset so packed keys stay positive (+-1M voxels per axis)
 
@@ -33,7 +34,7 @@ _OFF = 1 << 20  # voxel index offset so packed keys stay positive (+-1M voxels p
 def sensor_view(sensor: SensorParams) -> VisibleFn:
     """A function telling which wheelchair-frame points (N, 3) the sensor would see now: inside the
     pinhole frustum (width_px x height_px with fx..cy) and between min_range and max_range in depth
-    (occlusion is not modelled: a remembered point hidden behind a seen one counts as seen)."""
+    (occlusion is not modelled here: :func:`sensor_occlusion` tells which remembered points a frame hides)."""
     rot = camera_rotation(sensor.pitch_deg, sensor.yaw_deg)  # optical -> body
     mount = np.array([sensor.mount_x, sensor.mount_y, sensor.mount_z])
     w, h = sensor.width_px, sensor.height_px
@@ -47,6 +48,53 @@ def sensor_view(sensor: SensorParams) -> VisibleFn:
         return (z >= sensor.min_range) & (z <= sensor.max_range) & (u >= 0) & (u <= w - 1) & (v >= 0) & (v <= h - 1)
 
     return visible
+
+
+OCCLUSION_GAP_M = 0.15  # [m] a frame's point this much nearer along (about) the same ray hides a remembered one
+_OCCLUSION_BINS_X = 80  # the image is binned this many pixel blocks across (8 px at 640, 2 px at 160)
+
+
+def sensor_occlusion(sensor: SensorParams) -> OccludedFn:
+    """A function telling which remembered wheelchair-frame points (M, 3) a frame's points (N, 3) hide: the
+    frame has a point nearer by at least ``OCCLUSION_GAP_M`` in the same block of pixels or a neighbouring one
+    (a person stepping in front of a box hides the box; it does not show the box gone). Points at the floor
+    (perception's drop-off markers, z < 2 cm) are no returns and hide nothing."""
+    rot = camera_rotation(sensor.pitch_deg, sensor.yaw_deg)  # optical -> body
+    mount = np.array([sensor.mount_x, sensor.mount_y, sensor.mount_z])
+    block = max(1.0, sensor.width_px / _OCCLUSION_BINS_X)
+    nu, nv = int(sensor.width_px / block) + 1, int(sensor.height_px / block) + 1
+
+    def project(points_body: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        q = (np.asarray(points_body, dtype=float).reshape(-1, 3) - mount) @ rot
+        z = q[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            bu = np.floor((sensor.fx * q[:, 0] / z + sensor.cx) / block)
+            bv = np.floor((sensor.fy * q[:, 1] / z + sensor.cy) / block)
+        ok = (z > 0) & np.isfinite(bu) & np.isfinite(bv) & (bu >= 0) & (bu < nu) & (bv >= 0) & (bv < nv)
+        return np.where(ok, bu, 0).astype(np.intp), np.where(ok, bv, 0).astype(np.intp), np.where(ok, z, np.nan)
+
+    def occluded(remembered_body: np.ndarray, frame_body: np.ndarray) -> np.ndarray:
+        rem = np.asarray(remembered_body, dtype=float).reshape(-1, 3)
+        out = np.zeros(len(rem), dtype=bool)
+        fr = np.asarray(frame_body, dtype=float).reshape(-1, 3)
+        fr = fr[fr[:, 2] >= 0.02]
+        if not len(rem) or not len(fr):
+            return out
+        fu, fv, fz = project(fr)
+        ok = np.isfinite(fz)
+        nearest = np.full((nu + 2, nv + 2), np.inf)
+        np.minimum.at(nearest, (fu[ok] + 1, fv[ok] + 1), fz[ok])
+        grown = nearest.copy()  # each block takes its neighbours' nearest return too
+        for du in (-1, 0, 1):
+            for dv in (-1, 0, 1):
+                if du or dv:
+                    grown[1:-1, 1:-1] = np.minimum(grown[1:-1, 1:-1], nearest[1 + du:nu + 1 + du, 1 + dv:nv + 1 + dv])
+        ru, rv, rz = project(rem)
+        good = np.isfinite(rz)
+        out[good] = grown[ru[good] + 1, rv[good] + 1] <= rz[good] - OCCLUSION_GAP_M
+        return out
+
+    return occluded
 
 
 def sensor_blind_cone(sensor: SensorParams, beyond_m: float = 0.0) -> VisibleFn:
@@ -149,12 +197,14 @@ class ObstacleMemory:
         self.labels = self.labels[keep]
 
     def update(self, points_wheelchair: np.ndarray, pose: Pose, t: float, visible: VisibleFn | None = None,
-               labels: np.ndarray | None = None) -> None:
+               labels: np.ndarray | None = None, occluded: OccludedFn | None = None) -> None:
         """Merge one frame's obstacle points (N, 3, wheelchair frame, seen at ``pose``, time ``t`` [s]).
 
         ``visible`` tells which wheelchair-frame points the sensor sees now (see :func:`sensor_view`);
         remembered voxels inside it are replaced by what this frame saw (seen-through ones go).
-        ``None`` clears nothing (an all-around source that always re-observes). ``labels`` (N,) are
+        ``None`` clears nothing (an all-around source that always re-observes). ``occluded`` (see
+        :func:`sensor_occlusion`) keeps those the frame's nearer points hide: seeing a place free needs a
+        return from beyond it, not a person standing in front of it. ``labels`` (N,) are
         the points' track indices in this frame (-1: static); older voxels lose theirs (a track
         index means something only in the frame that made it)."""
         p = self.params
@@ -166,7 +216,12 @@ class ObstacleMemory:
             body = world_to_body(self.points, pose)
             keep = body[:, 0] * body[:, 0] + body[:, 1] * body[:, 1] <= p.memory_radius**2
             if visible is not None:
-                keep &= ~visible(body)
+                seen = visible(body)
+                if occluded is not None and seen.any():
+                    hidden = np.zeros_like(seen)
+                    hidden[seen] = occluded(body[seen], pts)
+                    seen &= ~hidden
+                keep &= ~seen
             old = (t - self.stamps) > p.memory_s
             if old.any():
                 near = box_distance(body, self.wheelchair) <= p.memory_keep_near

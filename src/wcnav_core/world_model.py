@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from .config import Params
-from .memory import ObstacleMemory, SeenArea, sensor_blind_cone, sensor_view
+from .memory import ObstacleMemory, SeenArea, sensor_blind_cone, sensor_occlusion, sensor_view
 from .types import Observation, Pose, Track
 
 _OUTLINE_STEP_M = 0.05  # spacing of the body's outline points checked against the known floor
@@ -39,6 +39,7 @@ class WorldModel:
         self.params = params
         self.memory = ObstacleMemory(params.dvz, params.wheelchair)
         self.visible = sensor_view(params.sensor)
+        self._occluded = sensor_occlusion(params.sensor)
         # An obstacle at the edge of the blind range fills the view: with its nearer part unmeasurable and
         # the floor hidden behind it, the valid pixels fall below sensor.min_valid_fraction (a frame is
         # then blind) while the chair is still 0.1-0.2 m off; remembered points up to 0.25 m beyond the
@@ -67,7 +68,7 @@ class WorldModel:
             self._last_stamp = observation.stamp
             if not observation.blind:
                 labels = observation.labels if (observation.labels is not None and observation.tracks) else None
-                self.memory.update(observation.points, pose, t, self.visible, labels)
+                self.memory.update(observation.points, pose, t, self.visible, labels, self._occluded)
                 self._tracks = observation.tracks if labels is not None else ()
                 self._note_walkers(pose, t)
         self.seen.update(pose, new_frame and not observation.blind)

@@ -190,3 +190,57 @@ def test_world_frame_points_are_the_body_frame_ones_moved_back():
         world = m.points_in_world_frame(pose, t)
         assert len(world) == len(body) == (4 if t < DV.memory_s else 2)
         assert np.allclose(np.sort(world, axis=0), np.sort(body_to_world(body, pose), axis=0))
+
+
+def _box_face(x: float, y0: float, y1: float, z0: float = 0.3, z1: float = 1.0, step: float = 0.04) -> np.ndarray:
+    """Points of a face across the view at ``x`` [m] (wheelchair frame) from ``y0`` to ``y1``."""
+    ys, zs = np.meshgrid(np.arange(y0, y1 + 1e-9, step), np.arange(z0, z1 + 1e-9, step))
+    return np.column_stack([np.full(ys.size, x), ys.ravel(), zs.ravel()])
+
+
+def test_a_person_stepping_in_front_of_a_remembered_box_does_not_erase_it():
+    # Issue 13: "seen free" needs a return from beyond the remembered point. A box 3 m ahead is remembered;
+    # then a frame shows only a person 1.5 m ahead, in front of it: the box is hidden, not seen gone.
+    from wcnav_core.memory import sensor_occlusion
+
+    s = SensorParams()
+    visible, occluded = sensor_view(s), sensor_occlusion(s)
+    box = _box_face(3.0, -0.3, 0.3)
+    pose = Pose(0.0, 0.0, 0.0)
+    m = ObstacleMemory(DV)
+    m.update(box, pose, 0.0, visible, None, occluded)
+    n_box = len(m)
+    assert n_box > 0
+    person = _box_face(1.5, -0.25, 0.25, z0=0.2, z1=1.4)  # wider in the image than the box behind it
+    m.update(person, pose, 0.1, visible, None, occluded)
+    behind = m.points[m.points[:, 0] > 2.5]
+    assert len(behind) >= 0.9 * n_box  # the box is all still there (a block at the person's edge may see past)
+    # without the occlusion test (the old rule) the person's frame erased the box
+    m2 = ObstacleMemory(DV)
+    m2.update(box, pose, 0.0, visible)
+    m2.update(person, pose, 0.1, visible)
+    assert not np.any(m2.points[:, 0] > 2.5)
+
+
+def test_a_box_seen_gone_with_nothing_in_front_is_cleared_and_a_person_beside_it_hides_only_their_part():
+    from wcnav_core.memory import sensor_occlusion
+
+    s = SensorParams()
+    visible, occluded = sensor_view(s), sensor_occlusion(s)
+    pose = Pose(0.0, 0.0, 0.0)
+    box = _box_face(3.0, -0.6, 0.6)
+    m = ObstacleMemory(DV)
+    m.update(box, pose, 0.0, visible, None, occluded)
+    m.update(np.zeros((0, 3)), pose, 0.1, visible, None, occluded)  # nothing there any more: seen free
+    assert len(m) == 0
+    # a person 1.5 m ahead on the left covers the box's left end only: the rest, seen free, goes
+    m.update(box, pose, 0.2, visible, None, occluded)
+    person = _box_face(1.5, 0.25, 0.55, z0=0.2, z1=1.4)
+    m.update(person, pose, 0.3, visible, None, occluded)
+    behind = m.points[m.points[:, 0] > 2.5]
+    assert len(behind) > 0 and behind[:, 1].min() > 0.2  # only the part behind the person is kept
+    # drop-off markers (z = 0) are no returns: they hide nothing
+    m.update(box, pose, 0.4, visible, None, occluded)
+    markers = np.column_stack([np.full(50, 1.8), np.linspace(-0.6, 0.6, 50), np.zeros(50)])
+    m.update(markers, pose, 0.5, visible, None, occluded)
+    assert not np.any(m.points[:, 0] > 2.5)
