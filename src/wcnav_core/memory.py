@@ -64,34 +64,50 @@ def sensor_occlusion(sensor: SensorParams) -> OccludedFn:
     block = max(1.0, sensor.width_px / _OCCLUSION_BINS_X)
     nu, nv = int(sensor.width_px / block) + 1, int(sensor.height_px / block) + 1
 
-    def project(points_body: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        q = (np.asarray(points_body, dtype=float).reshape(-1, 3) - mount) @ rot
-        z = q[:, 2]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            bu = np.floor((sensor.fx * q[:, 0] / z + sensor.cx) / block)
-            bv = np.floor((sensor.fy * q[:, 1] / z + sensor.cy) / block)
-        ok = (z > 0) & np.isfinite(bu) & np.isfinite(bv) & (bu >= 0) & (bu < nu) & (bv >= 0) & (bv < nv)
-        return np.where(ok, bu, 0).astype(np.intp), np.where(ok, bv, 0).astype(np.intp), np.where(ok, z, np.nan)
+    ku, kv, cu, cv = sensor.fx / block, sensor.fy / block, sensor.cx / block, sensor.cy / block
+    # plain floats: a numpy float64 scalar would turn a float32 frame into float64 arrays
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = (tuple(float(x) for x in row) for row in rot)
+    mx, my, mz = (float(x) for x in mount)
+
+    def project(points_body: np.ndarray, z_max: float = math.inf) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(indices of the points in front of the camera and inside the image, nearer than ``z_max`` in depth;
+        their block index (u * nv + v); their depth [m])."""
+        # column by column: a (N, 3) @ (3, 3) product is several times slower for a frame's 30k points
+        dx, dy, dz = points_body[:, 0] - mx, points_body[:, 1] - my, points_body[:, 2] - mz
+        z = dx * r02 + dy * r12 + dz * r22
+        idx = np.flatnonzero((z > 0.05) & (z < z_max))
+        dx, dy, dz, z = dx[idx], dy[idx], dz[idx], z[idx]
+        inv = 1.0 / z
+        u = (dx * r00 + dy * r10 + dz * r20) * inv * ku + cu
+        v = (dx * r01 + dy * r11 + dz * r21) * inv * kv + cv
+        ok = (u >= 0) & (u < nu) & (v >= 0) & (v < nv)  # inside the image: truncation is floor
+        return idx[ok], u[ok].astype(np.intp) * nv + v[ok].astype(np.intp), z[ok]
 
     def occluded(remembered_body: np.ndarray, frame_body: np.ndarray) -> np.ndarray:
         rem = np.asarray(remembered_body, dtype=float).reshape(-1, 3)
         out = np.zeros(len(rem), dtype=bool)
-        fr = np.asarray(frame_body, dtype=float).reshape(-1, 3)
+        fr = np.asarray(frame_body).reshape(-1, 3)
         fr = fr[fr[:, 2] >= 0.02]
         if not len(rem) or not len(fr):
             return out
-        fu, fv, fz = project(fr)
-        ok = np.isfinite(fz)
-        nearest = np.full((nu + 2, nv + 2), np.inf)
-        np.minimum.at(nearest, (fu[ok] + 1, fv[ok] + 1), fz[ok])
-        grown = nearest.copy()  # each block takes its neighbours' nearest return too
+        ri, rb, rz = project(rem)
+        if not len(ri):
+            return out
+        # only a frame point nearer than the farthest remembered one by the gap can hide anything
+        _, fb, fz = project(fr, float(rz.max()) - OCCLUSION_GAP_M)
+        if not len(fb):
+            return out
+        nearest = np.full((nu + 2) * (nv + 2), np.inf, dtype=fz.dtype)  # one dtype: ufunc.at has a fast path
+        # the grid has a border of one block all round, so each block's neighbours are plain offsets
+        fb = (fb // nv + 1) * (nv + 2) + fb % nv + 1
+        np.minimum.at(nearest, fb, fz)
+        grid = nearest.reshape(nu + 2, nv + 2)
+        grown = grid.copy()  # each block takes its neighbours' nearest return too
         for du in (-1, 0, 1):
             for dv in (-1, 0, 1):
                 if du or dv:
-                    grown[1:-1, 1:-1] = np.minimum(grown[1:-1, 1:-1], nearest[1 + du:nu + 1 + du, 1 + dv:nv + 1 + dv])
-        ru, rv, rz = project(rem)
-        good = np.isfinite(rz)
-        out[good] = grown[ru[good] + 1, rv[good] + 1] <= rz[good] - OCCLUSION_GAP_M
+                    np.minimum(grown[1:-1, 1:-1], grid[1 + du:nu + 1 + du, 1 + dv:nv + 1 + dv], out=grown[1:-1, 1:-1])
+        out[ri] = grown[rb // nv + 1, rb % nv + 1] <= rz - OCCLUSION_GAP_M
         return out
 
     return occluded

@@ -213,7 +213,7 @@ def naive_step_reference(ref: dict, nav: object, obs: Observation, pose: Pose, t
     vox = p.dvz.memory_voxel
     mem: dict[tuple[int, int, int], tuple[float, float, float, float]] = ref.setdefault("memory", {})
     c, s = math.cos(pose.heading), math.sin(pose.heading)
-    visible = nav.visible  # type: ignore[attr-defined]
+    visible = nav.world.visible  # type: ignore[attr-defined]
     # 1. memory: drop what the view sees (it is replaced), far and expired voxels; merge the frame
     for key, (wx, wy, wz, stamp) in list(mem.items()):
         dx, dy = wx - pose.x, wy - pose.y
