@@ -97,3 +97,28 @@ def test_a_chair_set_down_boxed_in_a_corridor_neither_backs_over_the_drop_nor_tu
         r = simulate(s, s.params(Params()))
         outcomes.append((seed, r.outcome, r.reason))
     assert all(o in ("no_route", "blocked", "stopped") for _, o, _ in outcomes), outcomes
+
+
+def _hole_behind(seed: int) -> Scenario:
+    """A hole in the floor 0.1-0.4 m behind the rear edge of a chair set down facing away from its target, with
+    3-4.5 m of free floor ahead: the chair can see the hole only once it has turned towards it."""
+    rng = np.random.default_rng([seed, 15])
+    wc = Params().wheelchair
+    gap = wc.axle_from_rear + rng.uniform(0.1, 0.4)
+    hole = Dropoff("box", (-gap - 0.4, float(rng.uniform(-0.3, 0.3))), float(rng.uniform(0.2, 1.5)),
+                   size=(0.8, float(rng.uniform(0.6, 1.2))))
+    room = Room((-4.5, -2.0, float(rng.uniform(3.0, 4.5)), 2.0), 2.5)
+    target = Target(-3.5, float(rng.uniform(-1.0, 1.0)))
+    return Scenario(f"hole-behind-{seed}", "", 40.0, Pose(0.0, 0.0, 0.0), target, room, (), dropoffs=(hole,))
+
+
+# The same open hazard with a drop: the turn round at the start is not limited to floor the chair has seen, and
+# its front corners (0.82 m from the axle) go over the edge (4 of these 4 worlds on 2026-12-22). Strict.
+@pytest.mark.xfail(strict=True, reason="a turn on the spot at the start swings the front corners over a hole behind")
+def test_a_chair_set_down_with_a_hole_behind_it_never_turns_round_over_it() -> None:
+    outcomes = []
+    for seed in range(4):
+        s = _hole_behind(seed)
+        r = simulate(s, s.params(Params()))
+        outcomes.append((seed, r.outcome, r.reason))
+    assert not any(o == "fell" for _, o, _ in outcomes), outcomes
