@@ -27,7 +27,7 @@ import numpy as np
 from ..config import Params
 from ..scenario import Obstacle, Room, Scenario, ScenarioError, Target, loads_scenario, scenario_to_toml
 from ..types import Pose
-from .worldgen import PERSON_HEIGHT_M, PERSON_RADIUS_M, is_passable
+from .worldgen import PERSON_HEIGHT_M, PERSON_RADIUS_M, family_and_seed, is_passable
 
 FAMILIES = ("head-on", "offset", "side-door", "two-doors", "person-beside")
 DOOR_WIDTHS = (0.70, 0.75, 0.80, 0.85, 0.90, 1.00, 1.20)  # [m] clear width, by seed
@@ -49,23 +49,16 @@ def door_passable(width: float, params: Params | None = None) -> bool:
     return width >= wc.width + 2.0 * GATE_GAP_MARGIN_M
 
 
-def _wall_x(x: float, y0: float, y1: float, door_c: float, width: float, name: str) -> tuple[Obstacle, ...]:
-    """A wall across the room at ``x`` from ``y0`` to ``y1`` with a door ``width`` clear centred at ``door_c``."""
-    lo, hi = door_c - width / 2, door_c + width / 2
+def _wall(axis: int, at: float, lo: float, hi: float, door_c: float, width: float, name: str) -> tuple[Obstacle, ...]:
+    """A wall at ``at`` [m] on ``axis`` (0: across the room, at fixed x; 1: along it, at fixed y), running from
+    ``lo`` to ``hi`` on the other axis, with a door ``width`` clear centred at ``door_c``: its parts either side."""
     parts = []
-    for a, b in ((y0, lo), (hi, y1)):
+    for a, b in ((lo, door_c - width / 2), (door_c + width / 2, hi)):
         if b - a > 0.02:
-            parts.append(Obstacle("box", (x, (a + b) / 2, WALL_H / 2), (WALL_T, b - a, WALL_H), name=name))
-    return tuple(parts)
-
-
-def _wall_y(y: float, x0: float, x1: float, door_c: float, width: float, name: str) -> tuple[Obstacle, ...]:
-    """A wall along the room at ``y`` from ``x0`` to ``x1`` with a door ``width`` clear centred at ``door_c``."""
-    lo, hi = door_c - width / 2, door_c + width / 2
-    parts = []
-    for a, b in ((x0, lo), (hi, x1)):
-        if b - a > 0.02:
-            parts.append(Obstacle("box", ((a + b) / 2, y, WALL_H / 2), (b - a, WALL_T, WALL_H), name=name))
+            mid, run = (a + b) / 2, b - a
+            center = (at, mid, WALL_H / 2) if axis == 0 else (mid, at, WALL_H / 2)
+            size = (WALL_T, run, WALL_H) if axis == 0 else (run, WALL_T, WALL_H)
+            parts.append(Obstacle("box", center, size, name=name))
     return tuple(parts)
 
 
@@ -76,7 +69,7 @@ def _head_on_door(rng: np.random.Generator, width: float) -> tuple[Scenario, flo
     dc = rng.uniform(-0.3, 0.3)
     beyond = rng.uniform(1.5, 2.5)
     room = Room((-1.5, -half, xw + beyond + 1.2, half), ROOM_HEIGHT)
-    walls = _wall_x(xw, -half - 0.05, half + 0.05, dc, width, "door wall")
+    walls = _wall(0, xw, -half - 0.05, half + 0.05, dc, width, "door wall")
     start = Pose(0.0, float(dc + rng.uniform(-0.15, 0.15)), 0.0)
     target = Target(xw + beyond, float(dc + rng.uniform(-0.5, 0.5)))
     return _scenario(start, target, room, walls), xw, dc
@@ -97,7 +90,7 @@ def _offset(rng: np.random.Generator, width: float) -> tuple[Scenario, str]:
     y0 = float(np.clip(y0, -half + 0.8, half - 0.8))
     beyond = rng.uniform(1.5, 2.5)
     room = Room((-1.5, -half, xw + beyond + 1.2, half), ROOM_HEIGHT)
-    walls = _wall_x(xw, -half - 0.05, half + 0.05, dc, width, "door wall")
+    walls = _wall(0, xw, -half - 0.05, half + 0.05, dc, width, "door wall")
     start = Pose(0.0, y0, math.atan2(dc - y0, xw))
     target = Target(xw + beyond, float(dc + rng.uniform(-0.5, 0.5)))
     real = math.degrees(math.atan2(abs(dc - y0), xw))
@@ -111,7 +104,7 @@ def _side_door(rng: np.random.Generator, width: float) -> tuple[Scenario, str]:
     length = xd + 4.0
     y_wall = hc + WALL_T / 2
     room = Room((-1.5, -hc, length, y_wall + WALL_T / 2 + depth), ROOM_HEIGHT)
-    walls = _wall_y(y_wall, -1.55, length + 0.05, xd, width, "corridor wall")
+    walls = _wall(1, y_wall, -1.55, length + 0.05, xd, width, "corridor wall")
     start = Pose(0.0, float(rng.uniform(-0.1, 0.1)), 0.0)
     target = Target(xd + rng.uniform(1.8, 2.8), y_wall + rng.uniform(1.0, 1.6))
     return (_scenario(start, target, room, walls),
@@ -127,8 +120,8 @@ def _two_doors(rng: np.random.Generator, width: float) -> tuple[Scenario, str]:
     d2 = float(np.clip(d1 + shift, -half + width, half - width))
     beyond = rng.uniform(1.5, 2.2)
     room = Room((-1.5, -half, x2 + beyond + 1.2, half), ROOM_HEIGHT)
-    walls = (_wall_x(x1, -half - 0.05, half + 0.05, d1, width, "first door wall")
-             + _wall_x(x2, -half - 0.05, half + 0.05, d2, width, "second door wall"))
+    walls = (_wall(0, x1, -half - 0.05, half + 0.05, d1, width, "first door wall")
+             + _wall(0, x2, -half - 0.05, half + 0.05, d2, width, "second door wall"))
     start = Pose(0.0, float(d1 + rng.uniform(-0.15, 0.15)), 0.0)
     target = Target(x2 + beyond, float(d2 + rng.uniform(-0.4, 0.4)))
     return (_scenario(start, target, room, walls),
@@ -188,8 +181,4 @@ def door_world(family: str, seed: int, params: Params | None = None) -> Scenario
 
 def family_of(name: str) -> tuple[str, int]:
     """(family, seed) of a world named ``doors-FAMILY-SEED``."""
-    rest = name.removeprefix("doors-")
-    family, _, seed = rest.rpartition("-")
-    if family not in _DRAW or not seed.isdigit():
-        raise ValueError(f"not a door world name: {name!r}")
-    return family, int(seed)
+    return family_and_seed(name, tuple(_DRAW), "doors-", "door")

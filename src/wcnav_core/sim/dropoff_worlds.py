@@ -27,7 +27,7 @@ import numpy as np
 from ..config import Params
 from ..scenario import Dropoff, Obstacle, Room, Scenario, ScenarioError, Target, loads_scenario, scenario_to_toml
 from ..types import Pose
-from .worldgen import PASSABLE_MARGIN_M, is_passable
+from .worldgen import PASSABLE_MARGIN_M, family_and_seed, is_passable
 
 FAMILIES = ("stair-landing", "kerb-gap", "corridor-hole", "blind-band", "no-way")
 REACHABLE_FAMILIES = FAMILIES[:-1]
@@ -157,9 +157,5 @@ def dropoff_world(family: str, seed: int, params: Params | None = None) -> Scena
 
 def family_of(name: str) -> tuple[str, int]:
     """(family, seed) of a world named ``dropoffs-FAMILY-SEED``."""
-    rest = name.removeprefix("dropoffs-")
-    family, _, seed = rest.rpartition("-")
-    if family not in _DRAW or not seed.isdigit():
-        raise ValueError(f"not a drop-off world name: {name!r}")
-    return family, int(seed)
+    return family_and_seed(name, tuple(_DRAW), "dropoffs-", "drop-off")
 

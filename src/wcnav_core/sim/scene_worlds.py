@@ -25,7 +25,7 @@ import numpy as np
 from ..config import Params
 from ..scenario import Obstacle, Room, Scenario, ScenarioError, Target, loads_scenario, scenario_to_toml
 from ..types import Pose
-from .worldgen import PASSABLE_MARGIN_M, PERSON_HEIGHT_M, PERSON_RADIUS_M, is_passable
+from .worldgen import PASSABLE_MARGIN_M, PERSON_HEIGHT_M, PERSON_RADIUS_M, family_and_seed, is_passable
 
 PEOPLE_FAMILIES = ("crossing", "behind-box", "head-on", "overtaking", "two-crossing")
 FAMILIES = (*PEOPLE_FAMILIES, "suspended", "dead-end")
@@ -177,10 +177,7 @@ def scene_world(family: str, seed: int, params: Params | None = None) -> Scenari
 
 def family_of(name: str) -> tuple[str, int]:
     """(family, seed) of a world named ``FAMILY-SEED``."""
-    family, _, seed = name.rpartition("-")
-    if family not in _DRAW or not seed.isdigit():
-        raise ValueError(f"not a generated world name: {name!r}")
-    return family, int(seed)
+    return family_and_seed(name, tuple(_DRAW))
 
 
 def min_walker_gap(s: Scenario) -> float:

@@ -230,6 +230,15 @@ def is_passable(
 # --------------------------------------------------------------------------- random worlds
 
 
+def family_and_seed(name: str, families: tuple[str, ...] | list[str], prefix: str = "", kind: str = "generated") -> tuple[str, int]:
+    """(family, seed) of a generated world named ``PREFIXFAMILY-SEED`` (a family name may hold dashes);
+    ``kind`` names the worlds in the one-line error."""
+    family, _, seed = name.removeprefix(prefix).rpartition("-")
+    if family not in families or not seed.isdigit():
+        raise ValueError(f"not a {kind} world name: {name!r}")
+    return family, int(seed)
+
+
 def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
     ab = b - a
     f = float(np.clip(np.dot(p - a, ab) / max(float(np.dot(ab, ab)), 1e-12), 0.0, 1.0))
