@@ -12,6 +12,8 @@ would prove nothing about the markers.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import pytest
 
@@ -70,6 +72,16 @@ def test_the_built_in_kerb_world(markers: bool) -> None:
     assert r.outcome == ("reached" if markers else "fell"), r.verdict()
 
 
+def _outcomes(world: Callable[[int], Scenario], seeds: range) -> list[tuple[int, str, str]]:
+    """(seed, outcome, reason) of the product's controller in each world ``world(seed)``."""
+    out = []
+    for seed in seeds:
+        s = world(seed)
+        r = simulate(s, s.params(Params()))
+        out.append((seed, r.outcome, r.reason))
+    return out
+
+
 def _set_down_in_a_corridor(seed: int) -> Scenario:
     """A chair set down in a corridor 1.4-2.0 m wide with its back to a drop (0.15-0.45 m behind its rear) and a
     low box across the way in the band the Kinect cannot see: no way on. The walls beside it lie within the
@@ -91,11 +103,7 @@ def _set_down_in_a_corridor(seed: int) -> Scenario:
 # these 6 worlds on 2026-12-22). Strict: a fix flips it.
 @pytest.mark.xfail(strict=True, reason="a turn on the spot at the start swings the front corner into an unseen wall")
 def test_a_chair_set_down_boxed_in_a_corridor_neither_backs_over_the_drop_nor_turns_into_a_wall() -> None:
-    outcomes = []
-    for seed in range(6):
-        s = _set_down_in_a_corridor(seed)
-        r = simulate(s, s.params(Params()))
-        outcomes.append((seed, r.outcome, r.reason))
+    outcomes = _outcomes(_set_down_in_a_corridor, range(6))
     assert all(o in ("no_route", "blocked", "stopped") for _, o, _ in outcomes), outcomes
 
 
@@ -116,9 +124,5 @@ def _hole_behind(seed: int) -> Scenario:
 # its front corners (0.82 m from the axle) go over the edge (4 of these 4 worlds on 2026-12-22). Strict.
 @pytest.mark.xfail(strict=True, reason="a turn on the spot at the start swings the front corners over a hole behind")
 def test_a_chair_set_down_with_a_hole_behind_it_never_turns_round_over_it() -> None:
-    outcomes = []
-    for seed in range(4):
-        s = _hole_behind(seed)
-        r = simulate(s, s.params(Params()))
-        outcomes.append((seed, r.outcome, r.reason))
-    assert not any(o == "fell" for _, o, _ in outcomes), outcomes
+    outcomes = _outcomes(_hole_behind, range(4))
+    assert not any(o in ("fell", "collision") for _, o, _ in outcomes), outcomes

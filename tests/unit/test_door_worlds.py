@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 import pytest
 
 from wcnav_core.config import Params
@@ -97,4 +96,8 @@ def test_the_person_stands_beside_the_door_on_the_near_side() -> None:
         wall_x = next(o for o in s.obstacles if "wall" in o.name).center[0]
         assert person.kind == "cylinder" and not person.is_moving
         assert wall_x - 0.8 < person.center[0] < wall_x
-        assert np.isfinite(person.radius)
+        # beside the opening, not in it: the person's edge 0.1-0.3 m out from a jamb
+        parts = sorted((o.center[1] - o.size[1] / 2, o.center[1] + o.size[1] / 2) for o in s.obstacles if "wall" in o.name)
+        lo, hi = parts[0][1], parts[1][0]  # the jambs
+        out = max(lo - person.center[1], person.center[1] - hi) - person.radius
+        assert 0.1 - 1e-9 <= out <= 0.3 + 1e-9, (s.description, out)
