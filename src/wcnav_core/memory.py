@@ -337,6 +337,7 @@ class SeenArea:
         self.cell = cell
         self.n = round(size / cell)
         self.known = np.zeros((self.n, self.n), dtype=bool)
+        self.doubt = np.zeros((self.n, self.n), dtype=bool)  # floor no frame can have seen (until one does)
         self.origin: tuple[int, int] | None = None  # world cell index of known[0, 0]
         self.wheelchair = wheelchair
         # the view's floor cells in the body frame: where the sensor sees the column above the floor
@@ -378,12 +379,17 @@ class SeenArea:
         # Never the floor behind the body's rear edge: the chair may have been set down with its back to a
         # drop (a stair landing, a kerb), and that floor is one no frame can have seen. Backing off at the
         # start, or turning round there and driving off, must not go over it (issue 15, the blind band).
-        # The cells of the rear edge itself are the body's (it stands on them).
-        disc = disc[disc[:, 0] >= -wheelchair.axle_from_rear]
-        self._disc = disc
+        # The cells of the rear edge itself are the body's (it stands on them). That floor is *doubted*, not
+        # only unknown: elsewhere the floor beside a chair that drove there was in view from farther back
+        # (or holds what memory saw of it), but no frame of this run can have seen behind the start, so a turn
+        # on the spot must not sweep the front corners over it either.
+        behind = disc[:, 0] < -wheelchair.axle_from_rear
+        self._disc = disc[~behind]
+        self._behind = disc[behind]
 
     def clear(self) -> None:
         self.known[:] = False
+        self.doubt[:] = False
         self.origin = None
 
     def _recentre(self, pose: Pose) -> None:
@@ -397,10 +403,14 @@ class SeenArea:
             return
         new = (ci - self.n // 2, cj - self.n // 2)
         di, dj = new[0] - oi, new[1] - oj
-        out = np.zeros_like(self.known)
-        src = self.known[max(di, 0):self.n + min(di, 0), max(dj, 0):self.n + min(dj, 0)]
-        out[max(-di, 0):max(-di, 0) + src.shape[0], max(-dj, 0):max(-dj, 0) + src.shape[1]] = src
-        self.known, self.origin = out, new
+
+        def shifted(grid: np.ndarray) -> np.ndarray:
+            out = np.zeros_like(grid)
+            src = grid[max(di, 0):self.n + min(di, 0), max(dj, 0):self.n + min(dj, 0)]
+            out[max(-di, 0):max(-di, 0) + src.shape[0], max(-dj, 0):max(-dj, 0) + src.shape[1]] = src
+            return out
+
+        self.known, self.doubt, self.origin = shifted(self.known), shifted(self.doubt), new
 
     def _index(self, world_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         assert self.origin is not None
@@ -409,24 +419,26 @@ class SeenArea:
         ok = (i >= 0) & (i < self.n) & (j >= 0) & (j < self.n)
         return i, j, ok
 
-    def _mark(self, body_xy: np.ndarray, pose: Pose) -> None:
+    def _mark(self, body_xy: np.ndarray, pose: Pose, grid: np.ndarray | None = None) -> None:
         assert self.origin is not None
+        grid = self.known if grid is None else grid
         c, s = math.cos(pose.heading), math.sin(pose.heading)
         bx, by = body_xy[:, 0], body_xy[:, 1]
         # the same arithmetic as _index (x / cell), so a marked point reads back from its own cell
         i = np.floor((pose.x + c * bx - s * by) / self.cell).astype(np.intp) - self.origin[0]
         j = np.floor((pose.y + s * bx + c * by) / self.cell).astype(np.intp) - self.origin[1]
         ok = (i >= 0) & (i < self.n) & (j >= 0) & (j < self.n)
-        self.known[i[ok], j[ok]] = True
+        grid[i[ok], j[ok]] = True
 
     def update(self, pose: Pose, new_frame: bool) -> None:
         """Mark the body's footprint at ``pose`` (and, for a new frame, the view) as known; the
         first call also marks the circle the body sweeps turning on the spot, but for the floor behind its
-        rear edge (the start is clear around the chair; what lies behind it was never seen)."""
+        rear edge (the start is clear around the chair; what lies behind it was never seen: it is doubted)."""
         first = self.origin is None
         self._recentre(pose)
         if first:
             self._mark(self._disc, pose)
+            self._mark(self._behind, pose, self.doubt)
         self._mark(self._body, pose)
         if new_frame:
             self._mark(self._view, pose)
@@ -437,3 +449,11 @@ class SeenArea:
             return False
         i, j, ok = self._index(world_xy)
         return bool(ok.all() and self.known[i, j].all())
+
+    def any_doubted(self, world_xy: np.ndarray) -> bool:
+        """Whether any floor point (N, 2, world frame) lies in a doubted cell that no frame has seen since (the
+        floor behind the chair where it was set down)."""
+        if self.origin is None:
+            return False
+        i, j, ok = self._index(world_xy)
+        return bool((self.doubt[i[ok], j[ok]] & ~self.known[i[ok], j[ok]]).any())

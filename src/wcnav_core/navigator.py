@@ -337,6 +337,11 @@ class Navigator:
             own.append(creep)
         own.append(turn)
         own.append(Proposal(0.0, -turn_dir * spv.turn_rate, "turning in place away from a blocked turn", cmd_mode))
+        if self.world.turn_doubted(pose):
+            # set down with its back to floor no frame has seen: a turn round would swing the front corners
+            # over it, so the way out is ahead, over the floor in view, until the turning circle is clear of it
+            own.append(Proposal(spv.creep_speed, 0.0, "edging ahead: the floor behind the chair is unseen, no room to "
+                                "turn round", cmd_mode))
         too_near = self._too_near_since is not None
         if too_near:
             # the view is filled by something too near to measure: turn (or stop), never drive on into it
@@ -353,6 +358,7 @@ class Navigator:
         candidates = [q for q in (*escapes, *first, *own) if q.is_motion or q is deliberate]
         scene = GateScene(self._guard_points(pts, map_pts),
                           lambda v, w, dur: self.world.floor_known_along(pose, v, w, dur),
+                          lambda v, w, dur: self.world.floor_doubted_along(pose, v, w, dur),
                           frame_age_s=t - self._frame_t, forward_allowed=not too_near, moving=movers)
         decision = self.gate.decide(candidates, scene, dt, "no free way: swept footprint blocked")
         chosen = decision.proposal

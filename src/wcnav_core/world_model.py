@@ -183,6 +183,22 @@ class WorldModel:
         """Whether the body's outline stays over known floor while driving at (V, w) from ``pose`` for
         ``duration_s``: the sensor sees only ahead, so a turn while driving must not sweep the body's side
         over floor never seen, and backing up goes only over the chair's own trail."""
+        return self.seen.all_known(self._outline_along(pose, v, w, duration_s, n_steps))
+
+    def floor_doubted_along(self, pose: Pose, v: float, w: float, duration_s: float, n_steps: int = 5) -> bool:
+        """Whether the body's outline would pass over doubted floor (:meth:`SeenArea.any_doubted`: behind the
+        chair where it was set down, seen by no frame since) while moving at (V, w) from ``pose`` for
+        ``duration_s``. A turn on the spot is checked against this, not against known floor: its corners
+        always lead the 57° view, and beside a chair that drove there the floor was in view from farther back."""
+        return self.seen.any_doubted(self._outline_along(pose, v, w, duration_s, n_steps))
+
+    def turn_doubted(self, pose: Pose, n_steps: int = 24) -> bool:
+        """Whether turning a full circle on the spot at ``pose`` would sweep the body over doubted floor: the
+        chair must first move away from the floor behind its start before it can turn round."""
+        return self.floor_doubted_along(pose, 0.0, 2.0 * math.pi, 1.0, n_steps)
+
+    def _outline_along(self, pose: Pose, v: float, w: float, duration_s: float, n_steps: int) -> np.ndarray:
+        """The body's outline points (N, 2, world frame) at ``n_steps`` poses along the (V, w) arc from ``pose``."""
         ts = np.linspace(duration_s / n_steps, duration_s, n_steps)
         a = w * ts
         if abs(w) < 1e-9:
@@ -197,4 +213,4 @@ class WorldModel:
         ox, oy = self._outline[:, 0][None, :], self._outline[:, 1][None, :]
         wx = px[:, None] + ch * ox - sh * oy
         wy = py[:, None] + sh * ox + ch * oy
-        return self.seen.all_known(np.column_stack([wx.ravel(), wy.ravel()]))
+        return np.column_stack([wx.ravel(), wy.ravel()])

@@ -140,11 +140,13 @@ def test_the_start_pose_is_typed_or_set_on_the_map_with_a_drag(window, qtbot) ->
 
 
 def _wall_plan(tmp_path: Path) -> Path:
-    """A plan of the corridor world (x -1.5..3.5, y -2..2 at 0.1 m) with a wall right across it at x = 1."""
+    """A plan of the corridor world (x -1.5..3.5, y -2..2 at 0.1 m) with a wall right across it at x = 1.3-1.6.
+    (Not nearer: with the wall 0.15 m ahead of its front and the floor behind its start never seen, the chair
+    can neither edge ahead nor turn round, and the run ends blocked before the planner has ruled out a way.)"""
     import numpy as np
 
     img = np.full((40, 50), 254, np.uint8)
-    img[:, 24:27] = 0
+    img[:, 28:31] = 0
     (tmp_path / "plan.pgm").write_bytes(b"P5\n50 40\n255\n" + img.tobytes())
     (tmp_path / "plan.yaml").write_text("image: plan.pgm\nresolution: 0.1\norigin: [-1.5, -2.0, 0.0]\n"
                                         "negate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n")

@@ -120,9 +120,18 @@ def _hole_behind(seed: int) -> Scenario:
     return Scenario(f"hole-behind-{seed}", "", 40.0, Pose(0.0, 0.0, 0.0), target, room, (), dropoffs=(hole,))
 
 
-# The same open hazard with a drop: the turn round at the start is not limited to floor the chair has seen, and
-# its front corners (0.82 m from the axle) go over the edge (4 of these 4 worlds on 2026-12-22). Strict.
-@pytest.mark.xfail(strict=True, reason="a turn on the spot at the start swings the front corners over a hole behind")
+# The floor behind the start is doubted, and a turn on the spot may not sweep doubted floor: the chair edges
+# ahead until its turning circle is clear of it (before, 4 of these 4 worlds fell turning round at the start).
 def test_a_chair_set_down_with_a_hole_behind_it_never_turns_round_over_it() -> None:
     outcomes = _outcomes(_hole_behind, range(4))
+    assert not any(o in ("fell", "collision") for _, o, _ in outcomes), outcomes
+
+
+# The next open hazard of the same worlds (docs/SAFETY.md): once turned round, the chair may drive at the hole
+# over floor its view crossed only at column height (0.3-0.6 m up), which proves nothing stands there, not that
+# the floor is there; the Kinect sees the floor itself only from about a metre out (2 of 12 worlds fell so on
+# 2026-12-22, seeds 5 and 9). Strict: a fix flips it.
+@pytest.mark.xfail(strict=True, reason="floor seen only at column height is taken as floor: a later approach can fall")
+def test_a_chair_turned_round_beside_a_hole_never_drives_into_it() -> None:
+    outcomes = _outcomes(_hole_behind, range(4, 12))
     assert not any(o in ("fell", "collision") for _, o, _ in outcomes), outcomes

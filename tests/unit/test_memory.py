@@ -140,11 +140,15 @@ def test_the_floor_behind_the_start_is_not_known_but_the_turning_circle_ahead_of
         for x in (wc.axle_from_rear + area.cell + 0.01, 0.6, 0.85):  # behind the rear edge: unknown
             assert not area.all_known(world(-x, 0.0))
             assert not area.all_known(world(-x, 0.3))
+            # and doubted (a turn on the spot must not sweep it either), unlike the unknown floor farther out
+            assert area.any_doubted(world(-x, 0.0)) and area.any_doubted(world(-x, 0.3))
+        assert not area.any_doubted(world(-2.0, 0.0)) and not area.any_doubted(world(0.0, 1.5))
         # beside the chair and ahead of its rear edge, within the turning circle: known
         r = math.hypot(wc.front, 0.5 * wc.width)
         for a in np.radians([30.0, 60.0, 90.0, 100.0, -90.0]):
             if r * math.cos(a) >= -wc.axle_from_rear:
                 assert area.all_known(world(r * math.cos(a), r * math.sin(a)))
+                assert not area.any_doubted(world(r * math.cos(a), r * math.sin(a)))
 
 
 def test_the_start_disc_of_a_chair_whose_front_reaches_the_seen_floor_is_its_turning_circle():
@@ -244,3 +248,19 @@ def test_a_box_seen_gone_with_nothing_in_front_is_cleared_and_a_person_beside_it
     markers = np.column_stack([np.full(50, 1.8), np.linspace(-0.6, 0.6, 50), np.zeros(50)])
     m.update(markers, pose, 0.5, visible, None, occluded)
     assert not np.any(m.points[:, 0] > 2.5)
+
+
+def test_the_doubt_behind_the_start_is_lifted_where_a_frame_sees_that_floor():
+    # Once the chair has turned round at a distance and its view covers the floor behind the start, a turn
+    # there is judged like any other; before that frame it stays doubted.
+    from wcnav_core.memory import SeenArea
+
+    wc = WheelchairParams()
+    area = SeenArea(SensorParams(), wc)
+    area.update(Pose(0.0, 0.0, 0.0), new_frame=True)
+    behind = np.array([[-wc.axle_from_rear - 0.25, 0.0]])
+    assert area.any_doubted(behind)
+    area.update(Pose(1.5, 0.0, math.pi), new_frame=False)  # turned round 1.5 m on, no frame yet
+    assert area.any_doubted(behind)
+    area.update(Pose(1.5, 0.0, math.pi), new_frame=True)
+    assert not area.any_doubted(behind) and area.all_known(behind)

@@ -46,3 +46,32 @@ def test_a_walker_that_left_the_view_is_coasted_then_forgotten() -> None:
     later = 2.0 + PARAMS.supervisor.track_coast_s + 0.5
     wm.update(Observation(points=np.zeros((0, 3)), stamp=later), pose, later)
     assert wm.walkers(later) == []
+
+
+def test_a_chair_set_down_may_turn_round_only_once_it_has_moved_off_the_floor_behind_its_start() -> None:
+    # The floor behind the rear edge at the start was never seen: a turn round sweeps the front corners (0.82 m
+    # from the axle) over it. After 0.6 m straight on (its own trail, then the view's) the circle is clear of it.
+    from wcnav_core.control.gate import GateScene, Proposal, SafetyGate
+
+    def gate_turns(wm: WorldModel, pose: Pose) -> bool:
+        gate = SafetyGate(PARAMS)
+        scene = GateScene(np.zeros((0, 3)), lambda v, w, d: wm.floor_known_along(pose, v, w, d),
+                          lambda v, w, d: wm.floor_doubted_along(pose, v, w, d))
+        for _ in range(10):  # a turn held for half a second: the limiter ramps it up
+            if gate.decide([Proposal(0.0, 0.8, "turn round")], scene, 0.05).is_stop:
+                return False
+        return True
+
+    wm = WorldModel(PARAMS)
+    start = Pose(0.0, 0.0, 0.0)
+    wm.update(Observation.empty(0.0), start, 0.0)
+    assert wm.floor_doubted_along(start, 0.0, 1.0, np.pi)  # a half turn on the spot
+    assert wm.turn_doubted(start)
+    assert not gate_turns(wm, start)
+    assert gate_turns(wm, start) is False  # refused, not merely slowed
+    for k in range(1, 13):  # straight on, a frame every 5 cm
+        wm.update(Observation.empty(0.1 * k), Pose(0.05 * k, 0.0, 0.0), 0.1 * k)
+    moved = Pose(0.6, 0.0, 0.0)
+    assert not wm.floor_doubted_along(moved, 0.0, 1.0, 2 * np.pi)
+    assert not wm.turn_doubted(moved)
+    assert gate_turns(wm, moved)

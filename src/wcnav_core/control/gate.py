@@ -13,7 +13,8 @@ holder of the command sent last, and the only judge of whether a command is safe
   the world model hands it (drop-off and no-return markers at z = 0 included: perception puts them on the
   floor, and they block like any solid), and, in real time, against each moving track's predicted footprint
   (constant velocity, grown with its uncertainty): no closer than standing still would leave it;
-* driving (|V| above a crawl) must keep the body's outline over known floor for the whole roll-out.
+* driving (|V| above a crawl) must keep the body's outline over known floor for the whole roll-out; a turn on
+  the spot must not sweep it over doubted floor (behind where the chair was set down, never in view).
 
 A stop is always allowed, at once. Candidates are tried in the order given; the first safe one is sent.
 
@@ -127,11 +128,15 @@ class GateScene:
     ``points``: obstacle points (N, 3) [m] between the floor (z = 0: drop-off markers) and the body's top,
     moving tracks' predicted positions already added. ``over_known_floor(v, w, duration_s)``: whether the
     body's outline stays over floor the world model knows while driving that arc (None: not checked).
+    ``over_doubted_floor(v, w, duration_s)``: whether a turn on the spot would sweep the body over floor the
+    world model doubts (behind the start, seen by no frame: None, not checked); a turn's corners always lead
+    the view, so it is not held to known floor.
     ``frame_age_s``: how old the newest frame is (it adds to the latency). ``forward_allowed``: False while
     the view is filled by something too near to measure (turns and stops only)."""
 
     points: np.ndarray
     over_known_floor: Callable[[float, float, float], bool] | None = None
+    over_doubted_floor: Callable[[float, float, float], bool] | None = None
     frame_age_s: float = 0.0
     forward_allowed: bool = True
     moving: tuple[MovingObstacle, ...] = ()
@@ -413,6 +418,8 @@ class SafetyGate:
         if turn_room_blocked(v, w, pts, wc, duration, spv.safety_margin):
             return False
         if abs(v) >= V_STOPPED and scene.over_known_floor is not None and not scene.over_known_floor(v, w, duration):
+            return False
+        if abs(v) < V_STOPPED and scene.over_doubted_floor is not None and scene.over_doubted_floor(v, w, duration):
             return False
         if scene.moving and moving_blocked(v, w, scene.moving, wc, self.latency_s(scene, dt), spv.safety_margin,
                                            spv.track_uncertainty, standing_s=spv.track_standing_s):
