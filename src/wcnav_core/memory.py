@@ -192,6 +192,9 @@ class ObstacleMemory:
         self.points = np.zeros((0, 3))  # world frame [m]: one seen point per voxel
         self.stamps = np.zeros(0)
         self.labels = np.zeros(0, dtype=np.intp)  # track index in the latest frame's tracks, or -1
+        # world points [m] of voxels forgotten by age, one per voxel, until a frame sees their place: the memory
+        # no longer holds all of what stood there, so whoever relies on it there must not (forgotten_xy)
+        self._forgotten = np.zeros((0, 3))
 
     @property
     def keys(self) -> np.ndarray:
@@ -241,9 +244,13 @@ class ObstacleMemory:
             old = (t - self.stamps) > p.memory_s
             if old.any():
                 near = box_distance(body, self.wheelchair) <= p.memory_keep_near
-                keep &= ~old | near
+                aged = keep & old & ~near
+                keep &= ~aged
+                if aged.any():
+                    self._note_forgotten(self.points[aged])
             if not keep.all():
                 self._keep(keep)
+        self._prune_forgotten(pose, pts, visible, occluded)
         if not pts.size:
             return
         if not np.isfinite(pts).all():
@@ -294,6 +301,36 @@ class ObstacleMemory:
         self.points = np.concatenate([new_pts, self.points])
         self.stamps = np.concatenate([np.full(new_idx.shape[0], float(t)), self.stamps])
         self.labels = np.concatenate([new_lab, self.labels])
+
+    def _note_forgotten(self, points_world: np.ndarray) -> None:
+        both = np.concatenate([self._forgotten, points_world])
+        _, first = np.unique(np.floor(both / self.voxel).astype(np.int64), axis=0, return_index=True)
+        self._forgotten = both[np.sort(first)]
+
+    def _prune_forgotten(self, pose: Pose, frame_pts: np.ndarray, visible: VisibleFn | None,
+                         occluded: OccludedFn | None) -> None:
+        """Drop the forgotten voxels this frame sees (free, or again: either way the memory is current there),
+        by the rule that clears remembered ones, and those beyond memory_radius."""
+        if not len(self._forgotten):
+            return
+        body = world_to_body(self._forgotten, pose)
+        keep = body[:, 0] ** 2 + body[:, 1] ** 2 <= self.params.memory_radius ** 2
+        if visible is not None:
+            seen = visible(body)
+            frame_pts = frame_pts[np.isfinite(frame_pts).all(axis=1)]
+            if occluded is not None and seen.any() and len(frame_pts):
+                hidden = np.zeros_like(seen)
+                hidden[seen] = occluded(body[seen], frame_pts)
+                seen &= ~hidden
+            keep &= ~seen
+        if not keep.all():
+            self._forgotten = self._forgotten[keep]
+
+    def forgotten_xy(self) -> np.ndarray:
+        """World (x, y) [m] of voxels the memory forgot by age (memory_s) and no frame has seen since: the
+        memory's points no longer cover what stood there (a box that left the view keeps only the points that
+        were next to the body when the rest expired)."""
+        return self._forgotten[:, :2]
 
     def points_in_body_frame(self, pose: Pose, t: float) -> np.ndarray:
         """The remembered points (M, 3) in the wheelchair frame of ``pose`` [m] (the ones still

@@ -169,6 +169,11 @@ class WorldModel:
     def points_in_world_frame(self, pose: Pose, t: float) -> np.ndarray:
         return self.memory.points_in_world_frame(pose, t)
 
+    def forgotten_xy(self) -> np.ndarray:
+        """World (x, y) [m] where the obstacle memory forgot points by age and no frame has looked since
+        (:meth:`ObstacleMemory.forgotten_xy`): its remaining points there are not the whole obstacle."""
+        return self.memory.forgotten_xy()
+
     def blind_explained(self, pose: Pose, t: float, extra_points: np.ndarray | None = None, min_points: int = 3) -> bool:
         """Whether at least ``min_points`` remembered obstacle points (and ``extra_points``, wheelchair frame,
         above the floor) lie in the sensor's view cone nearer than its minimum range: a blind frame is then

@@ -47,6 +47,28 @@ def test_expiry_forgets_far_points_but_not_the_door_post_beside_a_stopped_chair(
         m.update(np.zeros((0, 3)), pose, 0.05 * k, VIEW)
     kept = m.points_in_body_frame(pose, 10.0)
     assert len(kept) == 1 and abs(kept[0, 1] - 0.45) < DV.memory_voxel
+    # what expiry forgot is known to be forgotten (the points left are not the whole of what stood there) ...
+    (fx, fy), = m.forgotten_xy()
+    assert abs(fx - 0.0) < DV.memory_voxel and abs(fy - 2.0) < DV.memory_voxel
+    # ... until a frame sees that place: turned to face it, nothing there
+    m.update(np.zeros((0, 3)), Pose(0.0, 0.0, math.pi / 2), 10.1, VIEW)
+    assert len(m.forgotten_xy()) == 0
+
+
+def test_a_forgotten_place_hidden_behind_a_nearer_return_stays_forgotten():
+    from wcnav_core.memory import sensor_occlusion
+
+    s = SensorParams()
+    m = ObstacleMemory(DV, WheelchairParams())
+    m.update(np.array([[0.0, 2.5, 0.6]]), Pose(0.0, 0.0, 0.0), 0.0, VIEW)  # beside, out of view
+    m.update(np.zeros((0, 3)), Pose(0.0, 0.0, 0.0), DV.memory_s + 0.5, VIEW)
+    assert len(m.forgotten_xy()) == 1
+    facing = Pose(0.0, 0.0, math.pi / 2)  # turned to it: a person 1 m ahead stands in front of that place
+    person = np.column_stack([np.full(40, 1.0), np.linspace(-0.2, 0.2, 40), np.linspace(0.2, 1.4, 40)])
+    m.update(person, facing, DV.memory_s + 0.6, sensor_view(s), None, sensor_occlusion(s))
+    assert len(m.forgotten_xy()) == 1
+    m.update(np.zeros((0, 3)), facing, DV.memory_s + 0.7, sensor_view(s), None, sensor_occlusion(s))
+    assert len(m.forgotten_xy()) == 0
 
 
 def test_voxels_deduplicate_and_refresh():

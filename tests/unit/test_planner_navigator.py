@@ -269,12 +269,17 @@ def test_map_cells_guard_only_where_the_memory_holds_nothing_and_no_walking_trac
     r, c = lm.cell_of(cells)
     lm.log_odds[r, c] = lm.planner.l_max
 
-    def guarded(exclude: np.ndarray | None) -> set[int]:
-        pts = nav._map_points_near(pose, 1.5, exclude)
+    def guarded(exclude: np.ndarray | None, forgotten: np.ndarray | None = None) -> set[int]:
+        pts = nav._map_points_near(pose, 1.5, exclude, forgotten)
         return {i for i, (x, y) in enumerate(cells) if np.any(np.hypot(pts[:, 0] - x, pts[:, 1] - y) < 0.08)}
 
     assert guarded(None) == {0, 1, 2, 3}
     assert guarded(np.array([[0.82, 0.52]])) == {1, 2, 3}  # a remembered point there: the memory's exact one guards
+    # ... unless the memory forgot points there by age: what it still holds is not the whole obstacle
+    forgot = np.array([[0.78, 0.57]])  # in the first cell, away from its centre and corners
+    pts = nav._map_points_near(pose, 1.5, np.array([[0.82, 0.52]]), forgot)
+    assert np.hypot(*(pts[:, :2] - forgot[0]).T).min() < 1e-9  # the forgotten point itself guards
+    assert guarded(np.array([[0.82, 0.52]]), forgotten=cells[1:2]) == {1, 2, 3}  # forgotten elsewhere: no matter
     # a still obstacle whose centroid jumped (a speed, but it went nowhere) leaves its cell guarding
     jump = Track(1, (-0.3, 0.6, 0.8), (0.9, 0.0, 0.0), (0.4, 0.4, 1.6))
     for k in range(5):
@@ -289,6 +294,12 @@ def test_map_cells_guard_only_where_the_memory_holds_nothing_and_no_walking_trac
         walker = Observation(points=np.array([[x, 0.6, 0.8]]), stamp=1.0 + 0.1 * k, tracks=(track,), labels=np.array([0]))
         nav._note_moving(walker, pose, 1.0 + 0.1 * k)
     assert guarded(np.array([[0.82, 0.52]])) == {1}
+    # a point the memory forgot guards whatever the map made of its cell (a wall met at a grazing angle is
+    # carved free by the rays that hit it farther on) - but not on a walker's trail
+    wall, trail = np.array([[0.35, -0.75]]), cells[2:3]
+    pts = nav._map_points_near(pose, 1.5, np.array([[0.82, 0.52]]), np.concatenate([wall, trail]))
+    assert np.hypot(*(pts[:, :2] - wall[0]).T).min() < 1e-9
+    assert np.hypot(*(pts[:, :2] - trail[0]).T).min() > 0.08
 
 
 def test_map_guard_points_are_the_occupied_cells_no_remembered_point_is_in_or_next_to() -> None:

@@ -228,7 +228,8 @@ class PlanningNavigator:
         # slow chair still guards the gate's sweep (only cells with no remembered point in or next to them:
         # where the memory holds the obstacle its points are exact, a 0.1 m cell's corners would stand up to
         # 7 cm off it and close gaps that are there)
-        guard = self._map_points_near(pose, circumscribed_radius(self.params.wheelchair) + 0.5, remembered)
+        guard = self._map_points_near(pose, circumscribed_radius(self.params.wheelchair) + 0.5, remembered,
+                                      self.world.forgotten_xy())
         # while the view is filled by something too near to measure, the reactive layer alone proposes
         first: list[Proposal] = []
         near = self.inner.too_near_to_see
@@ -420,11 +421,34 @@ class PlanningNavigator:
             inside = lm.inside(ri, ci)
             lm.still_hit[ri[inside], ci[inside]] = False
 
-    def _map_points_near(self, pose: Pose, reach: float, exclude_xy: np.ndarray | None = None) -> np.ndarray:
+    def _still_forgotten(self, forgotten_xy: np.ndarray, pose: Pose, reach: float) -> np.ndarray:
+        """The points the memory forgot by age (world (x, y) [m]) within ``reach`` of the chair, less those in
+        a cell a walking track hit lately where no still obstacle was hit (a walker's trail, :meth:`_note_moving`):
+        a still obstacle stays guarded until a frame sees its place, whatever the map made of its cells (a wall
+        met at a grazing angle is carved free by the rays that hit it farther on)."""
+        near = forgotten_xy[np.hypot(forgotten_xy[:, 0] - pose.x, forgotten_xy[:, 1] - pose.y) <= reach]
+        lm = self.local_map
+        if not len(near) or not self._moving_cells or lm is None:
+            return near
+        keys = np.floor(near / lm.resolution).astype(np.int64)
+        trail = np.fromiter((k in self._moving_cells for k in _pack_cells(keys[:, 0], keys[:, 1]).tolist()),
+                            dtype=bool, count=len(near))
+        if trail.any():
+            r, c = lm.cell_of(near[trail])
+            ok = lm.inside(r, c)
+            still = np.zeros(int(trail.sum()), dtype=bool)
+            still[ok] = lm.still_hit[r[ok], c[ok]]
+            trail[np.flatnonzero(trail)[still]] = False
+        return near[~trail]
+
+    def _map_points_near(self, pose: Pose, reach: float, exclude_xy: np.ndarray | None = None,
+                         forgotten_xy: np.ndarray | None = None) -> np.ndarray:
         """The local map's occupied cells around the chair as body-frame points (their corners and centres):
         the map remembers beyond the DVZ memory's few seconds, which matters most while standing still.
         ``exclude_xy`` (M, 2) world points [m], given for the inner navigator's guard: cells holding one of
-        them, or next to one, are left out, and so are cells a moving track hit lately (:meth:`_note_moving`)."""
+        them, or next to one, are left out, and so are cells a moving track hit lately (:meth:`_note_moving`).
+        ``forgotten_xy`` (M, 2) [m]: where the memory forgot points by age and no frame has looked since; they
+        guard too (:meth:`_still_forgotten`): the memory keeps only those that were next to the body then."""
         lm = self.local_map
         if lm is None:
             return np.zeros((0, 3))
@@ -447,9 +471,7 @@ class PlanningNavigator:
                 key, pose.x, pose.y, *self._guard_cells(pose, reach + _GUARD_MARGIN_M, exclude_xy is not None),
                 lm.version)
         rows, cols, xy, window = memo.rows, memo.cols, memo.xy, memo.window
-        if not len(rows):
-            return np.zeros((0, 3))
-        if exclude_xy is not None and len(exclude_xy):
+        if len(rows) and exclude_xy is not None and len(exclude_xy):
             # a cell holding a remembered point, or next to one, is left out: the held cells marked in the
             # window one cell larger all round (a point just outside still rules out its neighbour inside)
             r0, r1, c0, c1 = window
@@ -464,6 +486,8 @@ class PlanningNavigator:
                 near |= held[1 + dr : 1 + dr + h, 1 + dc : 1 + dc + w]
             free_of_memory = ~near[rows, cols]
             xy = xy[np.tile(free_of_memory, 5)]
+        if forgotten_xy is not None and len(forgotten_xy):
+            xy = np.concatenate([xy, self._still_forgotten(np.asarray(forgotten_xy, dtype=float), pose, reach)])
         c, s = math.cos(pose.heading), math.sin(pose.heading)
         dx, dy = xy[:, 0] - pose.x, xy[:, 1] - pose.y
         keep = np.hypot(dx, dy) <= reach
