@@ -374,7 +374,12 @@ class SeenArea:
         self.cell = cell
         self.n = round(size / cell)
         self.known = np.zeros((self.n, self.n), dtype=bool)
-        self.doubt = np.zeros((self.n, self.n), dtype=bool)  # floor no frame can have seen (until one does)
+        # floor with reason to doubt it is there (behind the start; the blind band before a drop-off seen at the
+        # near edge of the view), until the floor itself is seen there with no drop-off, or the body stands on it
+        self.doubt = np.zeros((self.n, self.n), dtype=bool)
+        # floor proved there: seen at floor level with no drop-off on it, stood on, or the start's own circle. The
+        # view's column cells (0.3, 0.6 m up) prove nothing is in the way, not that the floor is there
+        self.floored = np.zeros((self.n, self.n), dtype=bool)
         self.origin: tuple[int, int] | None = None  # world cell index of known[0, 0]
         self.wheelchair = wheelchair
         # the view's floor cells in the body frame: where the sensor sees the column above the floor
@@ -389,6 +394,22 @@ class SeenArea:
         for z in (0.05, 0.3, 0.6):
             seen |= view(np.column_stack([flat, np.full(len(flat), z)]))
         self._view = flat[seen]
+        # the floor itself in view (where a hole shows as a drop-off marker): nearer than this the view has only
+        # seen the columns above the floor, which proves no floor (see :meth:`_cast_doubt`)
+        floor_seen = view(np.column_stack([flat, np.zeros(len(flat))]))
+        self._floor_view = flat[floor_seen]
+        self._camera = (sensor.mount_x, sensor.mount_y)
+        # per degree of bearing from the camera (its centre), where the floor's view begins along that ray [m from
+        # the camera] (inf: never in view), walked in 1 cm steps
+        # (ahead only: the sensor looks forward)
+        bearing = np.radians(np.arange(-90, 90) + 0.5)
+        r = np.arange(0.01, 5.0, 0.01)
+        rays = np.column_stack([(self._camera[0] + np.cos(bearing)[:, None] * r[None, :]).ravel(),
+                                (self._camera[1] + np.sin(bearing)[:, None] * r[None, :]).ravel(),
+                                np.zeros(bearing.size * r.size)])
+        hit = view(rays).reshape(bearing.size, r.size)
+        self._floor_near = np.full(360, np.inf)
+        self._floor_near[90:270] = np.where(hit.any(axis=1), r[np.argmax(hit, axis=1)], np.inf)
         # the body's footprint, and the circle it sweeps turning on the spot (known at the start)
         bx = np.arange(-wheelchair.axle_from_rear, wheelchair.front + 1e-9, 0.5 * cell)
         by = np.arange(-0.5 * wheelchair.width, 0.5 * wheelchair.width + 1e-9, 0.5 * cell)
@@ -427,6 +448,7 @@ class SeenArea:
     def clear(self) -> None:
         self.known[:] = False
         self.doubt[:] = False
+        self.floored[:] = False
         self.origin = None
 
     def _recentre(self, pose: Pose) -> None:
@@ -447,7 +469,8 @@ class SeenArea:
             out[max(-di, 0):max(-di, 0) + src.shape[0], max(-dj, 0):max(-dj, 0) + src.shape[1]] = src
             return out
 
-        self.known, self.doubt, self.origin = shifted(self.known), shifted(self.doubt), new
+        self.known, self.doubt, self.floored = shifted(self.known), shifted(self.doubt), shifted(self.floored)
+        self.origin = new
 
     def _index(self, world_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         assert self.origin is not None
@@ -467,30 +490,74 @@ class SeenArea:
         ok = (i >= 0) & (i < self.n) & (j >= 0) & (j < self.n)
         grid[i[ok], j[ok]] = True
 
-    def update(self, pose: Pose, new_frame: bool) -> None:
+    def update(self, pose: Pose, new_frame: bool, dropoffs: np.ndarray | None = None) -> None:
         """Mark the body's footprint at ``pose`` (and, for a new frame, the view) as known; the
         first call also marks the circle the body sweeps turning on the spot, but for the floor behind its
-        rear edge (the start is clear around the chair; what lies behind it was never seen: it is doubted)."""
+        rear edge (the start is clear around the chair; what lies behind it was never seen: it is doubted).
+        ``dropoffs``: the new frame's drop-off markers (N, 2+, wheelchair frame): where the floor itself is in view
+        and holds none, the floor is proved there and doubt is lifted; a marker at the near edge of the floor's
+        view casts doubt towards the chair (:meth:`_cast_doubt`) onto floor not proved there."""
         first = self.origin is None
         self._recentre(pose)
         if first:
             self._mark(self._disc, pose)
+            self._mark(self._disc, pose, self.floored)
             self._mark(self._behind, pose, self.doubt)
         self._mark(self._body, pose)
+        self._mark(self._body, pose, self.floored)
         if new_frame:
             self._mark(self._view, pose)
+            marks = np.zeros((0, 2)) if dropoffs is None or not len(dropoffs) else np.asarray(dropoffs, dtype=float)[:, :2]
+            floor = np.zeros_like(self.floored)
+            self._mark(self._floor_view, pose, floor)
+            if len(marks):
+                holes = np.zeros_like(floor)
+                self._mark(marks, pose, holes)
+                self.floored |= floor & ~holes
+                self._cast_doubt(marks, pose)
+            else:
+                self.floored |= floor
+        # floor proved there is never doubted (a cell the start's circle reaches into is the start's: rounding)
+        self.doubt &= ~self.floored
+
+    def _cast_doubt(self, marks: np.ndarray, pose: Pose, step: float = 0.05, edge_band: float = 0.15) -> None:
+        """Doubt the floor between the body and each drop-off marker (wheelchair frame) that lies at the near edge
+        of the floor's view: the sensor sees the floor only from about a metre out, so a hole first seen there may
+        reach nearer, over floor that was in view only at column height (a chair that turned round beside a hole
+        and drove at it found the near edge 0.4 m nearer than the first markers). A marker farther along its ray
+        than the floor's view begins (by more than ``edge_band`` [m]) has floor in view before it, its edge there,
+        and casts nothing. Floor proved there (seen at floor level from
+        farther back, as on any head-on approach, or stood on) is not doubted: only floor the view crossed at
+        column height, never at floor level."""
+        cam = np.asarray(self._camera, dtype=float)
+        rel = marks - cam
+        dist = np.hypot(rel[:, 0], rel[:, 1])
+        ok = dist > 2.0 * step
+        marks, rel, dist = marks[ok], rel[ok], dist[ok]
+        if not len(marks):
+            return
+        unit = rel / dist[:, None]
+        bins = np.floor(np.degrees(np.arctan2(rel[:, 1], rel[:, 0]))).astype(np.intp) + 180
+        edge = dist <= self._floor_near[np.clip(bins, 0, 359)] + edge_band
+        marks, unit, dist = marks[edge], unit[edge], dist[edge]
+        if not len(marks):
+            return
+        n = math.ceil(float(dist.max()) / step)
+        k = np.arange(1, n + 1, dtype=float) * step
+        pts = marks[:, None, :] - unit[:, None, :] * k[None, :, None]  # (M, n, 2): from the marker to the camera
+        keep = (k[None, :] < dist[:, None]).ravel()
+        self._mark(pts.reshape(-1, 2)[keep], pose, self.doubt)  # :meth:`update` lifts it where floor is proved
 
     def all_known(self, world_xy: np.ndarray) -> bool:
         """Whether every floor point (N, 2, world frame) lies in a known cell."""
         if self.origin is None:
             return False
         i, j, ok = self._index(world_xy)
-        return bool(ok.all() and self.known[i, j].all())
+        return bool(ok.all() and (self.known[i, j] & ~self.doubt[i, j]).all())
 
     def any_doubted(self, world_xy: np.ndarray) -> bool:
-        """Whether any floor point (N, 2, world frame) lies in a doubted cell that no frame has seen since (the
-        floor behind the chair where it was set down)."""
+        """Whether any floor point (N, 2, world frame) lies in a doubted cell (see :meth:`update`)."""
         if self.origin is None:
             return False
         i, j, ok = self._index(world_xy)
-        return bool((self.doubt[i[ok], j[ok]] & ~self.known[i[ok], j[ok]]).any())
+        return bool(self.doubt[i[ok], j[ok]].any())

@@ -71,7 +71,9 @@ class WorldModel:
                 self.memory.update(observation.points, pose, t, self.visible, labels, self._occluded)
                 self._tracks = observation.tracks if labels is not None else ()
                 self._note_walkers(pose, t)
-        self.seen.update(pose, new_frame and not observation.blind)
+        fresh = new_frame and not observation.blind
+        marks = observation.points[observation.points[:, 2] <= 0.0] if fresh and len(observation.points) else None
+        self.seen.update(pose, fresh, marks)
         return new_frame
 
     def clear_tracks(self) -> None:
@@ -199,7 +201,8 @@ class WorldModel:
 
     def turn_doubted(self, pose: Pose, n_steps: int = 24) -> bool:
         """Whether turning a full circle on the spot at ``pose`` would sweep the body over doubted floor: the
-        chair must first move away from the floor behind its start before it can turn round."""
+        chair must first move out (ahead from its start, back along its trail from the blind band before a
+        drop-off) before it can turn round there."""
         return self.floor_doubted_along(pose, 0.0, 2.0 * math.pi, 1.0, n_steps)
 
     def _outline_along(self, pose: Pose, v: float, w: float, duration_s: float, n_steps: int) -> np.ndarray:

@@ -127,11 +127,10 @@ def test_a_chair_set_down_with_a_hole_behind_it_never_turns_round_over_it() -> N
     assert not any(o in ("fell", "collision") for _, o, _ in outcomes), outcomes
 
 
-# The next open hazard of the same worlds (docs/SAFETY.md): once turned round, the chair may drive at the hole
-# over floor its view crossed only at column height (0.3-0.6 m up), which proves nothing stands there, not that
-# the floor is there; the Kinect sees the floor itself only from about a metre out (2 of 12 worlds fell so on
-# 2026-12-22, seeds 5 and 9). Strict: a fix flips it.
-@pytest.mark.xfail(strict=True, reason="floor seen only at column height is taken as floor: a later approach can fall")
+# Once turned round, the chair drives at the hole over floor its view crossed only at column height (0.3-0.6 m
+# up), which proves nothing stands there, not that the floor is there (the Kinect sees the floor itself only from
+# about a metre out). A hole whose markers first appear at the near edge of the floor's view doubts the floor
+# between it and the chair that was never seen at floor level (before, 2 of these 8 worlds fell so).
 def test_a_chair_turned_round_beside_a_hole_never_drives_into_it() -> None:
     outcomes = _outcomes(_hole_behind, range(4, 12))
     assert not any(o in ("fell", "collision") for _, o, _ in outcomes), outcomes

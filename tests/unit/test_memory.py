@@ -286,3 +286,67 @@ def test_the_doubt_behind_the_start_is_lifted_where_a_frame_sees_that_floor():
     assert area.any_doubted(behind)
     area.update(Pose(1.5, 0.0, math.pi), new_frame=True)
     assert not area.any_doubted(behind) and area.all_known(behind)
+def _floor_view_near_edge(sensor: SensorParams, y: float = 0.0) -> float:
+    """The nearest distance ahead of the axle [m] at which the sensor sees the floor itself (z = 0) at ``y``."""
+    xs = np.arange(0.0, 4.0, 0.01)
+    seen = sensor_view(sensor)(np.column_stack([xs, np.full_like(xs, y), np.zeros_like(xs)]))
+    return float(xs[np.argmax(seen)])
+
+
+def test_the_floor_behind_the_start_is_doubted_until_the_floor_itself_is_seen_there():
+    # Doubted, not only unknown: a turn on the spot must not sweep it either. A frame that sees only the columns
+    # above that floor (nearer than the floor's own view) does not lift the doubt; one that sees the floor does.
+    from wcnav_core.memory import SeenArea
+
+    s, wc = SensorParams(), WheelchairParams()
+    area = SeenArea(s, wc)
+    area.update(Pose(0.0, 0.0, 0.0), new_frame=True)
+    behind = np.array([[-wc.axle_from_rear - 0.25, 0.0]])
+    assert area.any_doubted(behind) and not area.all_known(behind)
+    assert not area.any_doubted(np.array([[0.3, 0.0], [1.5, 0.0], [0.2, 0.6]]))  # the body, the view, the side
+    # turned round at a distance where that floor is in view only at column height (0.3 m up)
+    near = _floor_view_near_edge(s)
+    col = sensor_view(s)
+    d = next(d for d in np.arange(0.3, near, 0.01) if col(np.array([[d, 0.0, 0.3]]))[0])
+    x = behind[0, 0] + d
+    area.update(Pose(x, 0.0, math.pi), new_frame=True)
+    assert area.any_doubted(behind)
+    area.update(Pose(behind[0, 0] + near + 0.3, 0.0, math.pi), new_frame=True)  # the floor itself in view
+    assert not area.any_doubted(behind) and area.all_known(behind)
+
+
+def test_a_drop_off_first_seen_at_the_near_edge_of_the_floor_view_doubts_the_floor_towards_the_chair():
+    # The sensor sees the floor only from about a metre out: a hole whose first markers lie at that edge may
+    # reach nearer, over floor seen only at column height. The body's footprint is never doubted; a marker
+    # with floor in view just before it casts no doubt.
+    from wcnav_core.memory import SeenArea
+
+    s, wc = SensorParams(), WheelchairParams()
+    edge = _floor_view_near_edge(s)
+    area = SeenArea(s, wc)
+    area.update(Pose(0.0, 0.0, 0.0), new_frame=True)
+    between = np.array([[0.5 * (wc.front + edge), 0.0]])
+    assert area.all_known(between) and not area.any_doubted(between)
+    far = SeenArea(s, wc)
+    far.update(Pose(0.0, 0.0, 0.0), new_frame=True, dropoffs=np.array([[edge + 0.8, 0.0, 0.0]]))
+    assert far.all_known(between) and not far.any_doubted(between)
+    area.update(Pose(0.0, 0.0, 0.0), new_frame=True, dropoffs=np.array([[edge + 0.03, 0.0, 0.0]]))
+    assert area.any_doubted(between) and not area.all_known(between)
+    assert not area.any_doubted(np.array([[0.3, 0.0], [wc.front - 0.12, 0.0]]))  # under the body
+    # the floor beyond the marker is not the marker's business
+    assert not area.any_doubted(np.array([[edge + 0.5, 0.0]]))
+
+
+def test_a_drop_off_met_head_on_casts_no_doubt_on_the_floor_seen_at_floor_level_before_it():
+    # Driving straight at a kerb, the floor before its edge was in the floor's own view from farther back: it
+    # is proved there, and the edge's markers, now at the near edge of the view, doubt none of it.
+    from wcnav_core.memory import SeenArea
+
+    s, wc = SensorParams(), WheelchairParams()
+    edge = _floor_view_near_edge(s)
+    between = np.array([[0.5 * (wc.front + edge), 0.0]])
+    area = SeenArea(s, wc)
+    for k in range(11):  # from 1 m back, a frame every 10 cm, the floor ahead clear
+        area.update(Pose(-1.0 + 0.1 * k, 0.0, 0.0), new_frame=True, dropoffs=np.zeros((0, 3)))
+    area.update(Pose(0.0, 0.0, 0.0), new_frame=True, dropoffs=np.array([[edge + 0.03, 0.0, 0.0]]))
+    assert area.all_known(between) and not area.any_doubted(between)
