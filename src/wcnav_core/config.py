@@ -412,6 +412,11 @@ class SupervisorParams(_Section):
     profile: str = param("normal", "", "Ride profile: comfort (gentle, jerk-limited starts), normal (the chair's limits alone) or brisk (full acceleration, jerk-limited)", choices=("comfort", "normal", "brisk"))
     creep_speed: float = param(0.15, "m/s", "Speed of the creep towards the free heading when the law leaves no motion", lo=0.0, hi=1.0)
     turn_rate: float = param(0.6, "rad/s", "Turn rate of the turn in place towards the free heading", lo=0.0, hi=3.0)
+    # The FLC's rules slow it in proportion to the distance over the last metre (its VS set outputs Z): the
+    # last 0.5 m took 4-8 s at 0.05-0.2 m/s, and runs timed out creeping 0.2 m short. The final approach is
+    # regulated like a stop at the target instead: never slower than braking there at arrive_decel allows.
+    arrive_decel: float = param(0.25, "m/s2", "Final approach, straight at the target: not slower than a stop at the target at this deceleration (0: the FLC alone)", lo=0.0, hi=2.0)
+    arrive_speed: float = param(0.3, "m/s", "Final approach: the most that arrive_decel raises the FLC's speed to", lo=0.0, hi=1.0)
 
 
 SECTIONS: dict[str, type[_Section]] = {

@@ -251,3 +251,19 @@ def skfuzzy_control_system(params: FlcParams) -> Any:
         for c, an in enumerate(ANGLE_SETS):
             rules.append(ctrl.Rule(dist[dn] & ang[an], (vl[RULES_VL[r][c]], vr[RULES_VR[r][c]])))
     return ctrl.ControlSystem(rules)
+
+
+def arrival_floor(v_left: float, v_right: float, d: float, phi: float, decel: float, cap: float,
+                  max_phi: float = math.radians(20.0)) -> tuple[float, float]:
+    """The tracker's wheel speeds [m/s] on the final approach, raised (curvature kept) to no less than a stop at
+    the target at ``decel`` [m/s²] allows, sqrt(2 decel d), and at most to ``cap`` [m/s]: the rule table slows in
+    proportion to d over the last metre, an exponential crawl. Only while the target lies within ``max_phi``
+    [rad] of the heading and the tracker drives forward; otherwise (and with ``decel`` 0) unchanged."""
+    v = 0.5 * (v_left + v_right)
+    if decel <= 0.0 or cap <= 0.0 or v <= 1e-6 or abs(phi) > max_phi or not math.isfinite(d):
+        return v_left, v_right
+    floor = min(cap, math.sqrt(2.0 * decel * max(d, 0.0)))
+    if v >= floor:
+        return v_left, v_right
+    k = floor / v
+    return v_left * k, v_right * k

@@ -21,7 +21,7 @@ from .config import Params, SupervisorParams, WheelchairParams
 from .control.contract import StepInfo, StepResult, StepStatus
 from .control.evade import evade_proposals
 from .control.gate import V_STOPPED, W_STOPPED, GateScene, MovingObstacle, Proposal, SafetyGate, gate_points
-from .flc import FuzzyGoalTracker
+from .flc import FuzzyGoalTracker, arrival_floor
 from .kinematics import wheels_to_body, wrap_angle
 from .supervisor import Supervisor
 from .types import Mode, Observation, Pose, Track, WheelCommand
@@ -303,6 +303,8 @@ class Navigator:
         # a free heading other than the goal's is a tangent past an obstacle: the FLC aims at a point
         # 1.2 m along it (its M distance), which turns it more firmly than the far target would
         vl_nom, vr_nom = self.flc.wheel_speeds(d if phi == phi_goal else min(d, spv.subgoal_distance), phi)
+        if phi == phi_goal and math.hypot(gx - target[0], gy - target[1]) < 1e-6:  # the target itself, no waypoint
+            vl_nom, vr_nom = arrival_floor(vl_nom, vr_nom, d, phi, spv.arrive_decel, spv.arrive_speed)
         v_nom, w_nom = wheels_to_body(vl_nom, vr_nom, wc.wheelbase)
         reason = "goal seeking" if phi == phi_goal else "goal seeking (free heading)"
         if mode == Mode.FLC:

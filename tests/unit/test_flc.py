@@ -136,3 +136,22 @@ def test_empty_room_200_random_starts_reach_without_oscillating():
         assert math.hypot(gx - pose.x, gy - pose.y) < tol, f"start {start} target ({gx:.2f}, {gy:.2f}) not reached"
         assert flips == 0
         assert turned <= phi0 + math.pi
+
+
+def test_the_final_approach_is_never_slower_than_a_stop_at_the_target_allows():
+    # The rule table's crawl over the last metre is raised to sqrt(2 a d), at most to the cap, curvature kept;
+    # a target off to the side (the tracker turning towards it) or a = 0 leave the tracker's speeds alone.
+    tracker = flc.FuzzyGoalTracker(FlcParams())
+    a, cap = 0.25, 0.3
+    for d in (0.05, 0.15, 0.3, 0.6, 1.0):
+        for phi in (0.0, math.radians(10.0), math.radians(-15.0)):
+            vl, vr = tracker.wheel_speeds(d, phi)
+            ol, or_ = flc.arrival_floor(vl, vr, d, phi, a, cap)
+            v0, v = 0.5 * (vl + vr), 0.5 * (ol + or_)
+            assert v == pytest.approx(max(v0, min(cap, math.sqrt(2 * a * d))))
+            assert ol * vr == pytest.approx(or_ * vl)  # the same curvature
+    slow = tracker.wheel_speeds(0.3, 0.0)
+    assert 0.5 * sum(slow) < 0.1  # the table's own speed there: the crawl this raises
+    side = tracker.wheel_speeds(0.3, math.radians(60.0))
+    assert flc.arrival_floor(*side, 0.3, math.radians(60.0), a, cap) == side
+    assert flc.arrival_floor(*slow, 0.3, 0.0, 0.0, cap) == slow
