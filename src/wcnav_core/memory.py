@@ -133,6 +133,12 @@ def sensor_blind_cone(sensor: SensorParams, beyond_m: float = 0.0) -> VisibleFn:
     return inside
 
 
+def _pack_voxels(index: np.ndarray) -> np.ndarray:
+    """One int64 key per global voxel index (N, 3)."""
+    i = index + _OFF
+    return (i[:, 0] << 42) | (i[:, 1] << 21) | i[:, 2]
+
+
 def unique_first(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Sorted unique keys and the index of each one's first occurrence (a stable sort; numpy 2's
     ``np.unique(..., return_index=True)`` measured ~3 ms for 30k keys here, this ~0.5 ms)."""
@@ -199,8 +205,7 @@ class ObstacleMemory:
     @property
     def keys(self) -> np.ndarray:
         """One int64 key per voxel (its packed global index)."""
-        i = self.index + _OFF
-        return (i[:, 0] << 42) | (i[:, 1] << 21) | i[:, 2]
+        return _pack_voxels(self.index)
 
     def _cells(self, idx: np.ndarray, pose: Pose) -> tuple[np.ndarray, np.ndarray]:
         """Scratch-grid cell of voxel indices (N, 3) around ``pose`` and which lie inside it."""
@@ -230,17 +235,16 @@ class ObstacleMemory:
         pts = np.asarray(points_wheelchair).reshape(-1, 3)
         lab = np.full(len(pts), -1, dtype=np.intp) if labels is None else np.asarray(labels, dtype=np.intp).reshape(-1)
         self.labels[:] = -1
-        # old voxels: drop seen-through, expired (unless next to the body) and far ones
-        if self.stamps.size:
-            body = world_to_body(self.points, pose)
-            keep = body[:, 0] * body[:, 0] + body[:, 1] * body[:, 1] <= p.memory_radius**2
-            if visible is not None:
-                seen = visible(body)
-                if occluded is not None and seen.any():
-                    hidden = np.zeros_like(seen)
-                    hidden[seen] = occluded(body[seen], pts)
-                    seen &= ~hidden
-                keep &= ~seen
+        # old voxels: drop seen-through, expired (unless next to the body) and far ones; the places forgotten
+        # before go too where this frame sees them (free, or again: the memory is current there) or far off
+        if self.stamps.size or len(self._forgotten):
+            body, lost = world_to_body(self.points, pose), world_to_body(self._forgotten, pose)
+            seen, seen_lost = self._seen_now(body, lost, pts, visible, occluded)
+            r2 = p.memory_radius**2
+            kept_lost = ~seen_lost & (lost[:, 0] * lost[:, 0] + lost[:, 1] * lost[:, 1] <= r2)
+            if not kept_lost.all():
+                self._forgotten = self._forgotten[kept_lost]
+            keep = ~seen & (body[:, 0] * body[:, 0] + body[:, 1] * body[:, 1] <= r2)
             old = (t - self.stamps) > p.memory_s
             if old.any():
                 near = box_distance(body, self.wheelchair) <= p.memory_keep_near
@@ -250,7 +254,6 @@ class ObstacleMemory:
                     self._note_forgotten(self.points[aged])
             if not keep.all():
                 self._keep(keep)
-        self._prune_forgotten(pose, pts, visible, occluded)
         if not pts.size:
             return
         if not np.isfinite(pts).all():
@@ -302,29 +305,26 @@ class ObstacleMemory:
         self.stamps = np.concatenate([np.full(new_idx.shape[0], float(t)), self.stamps])
         self.labels = np.concatenate([new_lab, self.labels])
 
-    def _note_forgotten(self, points_world: np.ndarray) -> None:
-        both = np.concatenate([self._forgotten, points_world])
-        _, first = np.unique(np.floor(both / self.voxel).astype(np.int64), axis=0, return_index=True)
-        self._forgotten = both[np.sort(first)]
+    @staticmethod
+    def _seen_now(body: np.ndarray, lost: np.ndarray, frame: np.ndarray, visible: VisibleFn | None,
+                  occluded: OccludedFn | None) -> tuple[np.ndarray, np.ndarray]:
+        """Which remembered points (``body``) and forgotten ones (``lost``), wheelchair frame, this frame sees: in
+        view and not hidden behind a nearer return of it (one occlusion test for both: it projects the frame)."""
+        if visible is None:
+            return np.zeros(len(body), dtype=bool), np.zeros(len(lost), dtype=bool)
+        both = np.concatenate([body, lost]) if len(lost) else body
+        seen = visible(both)
+        if occluded is not None and seen.any():
+            hidden = np.zeros_like(seen)
+            hidden[seen] = occluded(both[seen], frame)
+            seen &= ~hidden
+        return seen[:len(body)], seen[len(body):]
 
-    def _prune_forgotten(self, pose: Pose, frame_pts: np.ndarray, visible: VisibleFn | None,
-                         occluded: OccludedFn | None) -> None:
-        """Drop the forgotten voxels this frame sees (free, or again: either way the memory is current there),
-        by the rule that clears remembered ones, and those beyond memory_radius."""
-        if not len(self._forgotten):
-            return
-        body = world_to_body(self._forgotten, pose)
-        keep = body[:, 0] ** 2 + body[:, 1] ** 2 <= self.params.memory_radius ** 2
-        if visible is not None:
-            seen = visible(body)
-            frame_pts = frame_pts[np.isfinite(frame_pts).all(axis=1)]
-            if occluded is not None and seen.any() and len(frame_pts):
-                hidden = np.zeros_like(seen)
-                hidden[seen] = occluded(body[seen], frame_pts)
-                seen &= ~hidden
-            keep &= ~seen
-        if not keep.all():
-            self._forgotten = self._forgotten[keep]
+    def _note_forgotten(self, points_world: np.ndarray) -> None:
+        """Add points forgotten by age to the forgotten places, one per voxel (the first noted stays)."""
+        both = np.concatenate([self._forgotten, points_world])
+        _, first = unique_first(_pack_voxels(np.floor(both / self.voxel).astype(np.int64)))
+        self._forgotten = both[np.sort(first)]
 
     def forgotten_xy(self) -> np.ndarray:
         """World (x, y) [m] of voxels the memory forgot by age (memory_s) and no frame has seen since: the
@@ -507,16 +507,15 @@ class SeenArea:
         self._mark(self._body, pose, self.floored)
         if new_frame:
             self._mark(self._view, pose)
-            marks = np.zeros((0, 2)) if dropoffs is None or not len(dropoffs) else np.asarray(dropoffs, dtype=float)[:, :2]
-            floor = np.zeros_like(self.floored)
-            self._mark(self._floor_view, pose, floor)
-            if len(marks):
-                holes = np.zeros_like(floor)
+            if dropoffs is None or not len(dropoffs):
+                self._mark(self._floor_view, pose, self.floored)
+            else:
+                marks = np.asarray(dropoffs, dtype=float)[:, :2]
+                floor, holes = np.zeros_like(self.floored), np.zeros_like(self.floored)
+                self._mark(self._floor_view, pose, floor)
                 self._mark(marks, pose, holes)
                 self.floored |= floor & ~holes
                 self._cast_doubt(marks, pose)
-            else:
-                self.floored |= floor
         # floor proved there is never doubted (a cell the start's circle reaches into is the start's: rounding)
         self.doubt &= ~self.floored
 

@@ -340,9 +340,10 @@ class Navigator:
         own.append(turn)
         own.append(Proposal(0.0, -turn_dir * spv.turn_rate, "turning in place away from a blocked turn", cmd_mode))
         if self.world.turn_doubted(pose):
-            # set down with its back to floor no frame has seen: a turn round would swing the front corners
-            # over it, so the way out is ahead, over the floor in view, until the turning circle is clear of it
-            own.append(Proposal(spv.creep_speed, 0.0, "edging ahead: the floor behind the chair is unseen, no room to "
+            # the turning circle holds doubted floor (behind a chair set down with its back to floor no frame has
+            # seen, or before a drop-off): a turn round would swing the corners over it, so the way out is ahead,
+            # over the floor in view, until the turning circle is clear of it
+            own.append(Proposal(spv.creep_speed, 0.0, "edging ahead: unseen floor in the turning circle, no room to "
                                 "turn round", cmd_mode))
         too_near = self._too_near_since is not None
         if too_near:

@@ -194,15 +194,15 @@ class WorldModel:
 
     def floor_doubted_along(self, pose: Pose, v: float, w: float, duration_s: float, n_steps: int = 5) -> bool:
         """Whether the body's outline would pass over doubted floor (:meth:`SeenArea.any_doubted`: behind the
-        chair where it was set down, seen by no frame since) while moving at (V, w) from ``pose`` for
+        chair where it was set down, or before a drop-off seen where the floor's view begins, and not seen at
+        floor level since) while moving at (V, w) from ``pose`` for
         ``duration_s``. A turn on the spot is checked against this, not against known floor: its corners
         always lead the 57° view, and beside a chair that drove there the floor was in view from farther back."""
         return self.seen.any_doubted(self._outline_along(pose, v, w, duration_s, n_steps))
 
     def turn_doubted(self, pose: Pose, n_steps: int = 24) -> bool:
         """Whether turning a full circle on the spot at ``pose`` would sweep the body over doubted floor: the
-        chair must first move out (ahead from its start, back along its trail from the blind band before a
-        drop-off) before it can turn round there."""
+        chair must first move away from it (ahead, over the floor in view) before it can turn round there."""
         return self.floor_doubted_along(pose, 0.0, 2.0 * math.pi, 1.0, n_steps)
 
     def _outline_along(self, pose: Pose, v: float, w: float, duration_s: float, n_steps: int) -> np.ndarray:

@@ -72,13 +72,13 @@ def test_the_built_in_kerb_world(markers: bool) -> None:
     assert r.outcome == ("reached" if markers else "fell"), r.verdict()
 
 
-def _outcomes(world: Callable[[int], Scenario], seeds: range) -> list[tuple[int, str, str]]:
-    """(seed, outcome, reason) of the product's controller in each world ``world(seed)``."""
+def _outcomes(world: Callable[[int], Scenario], seeds: range) -> list[tuple[int, str, str, float]]:
+    """(seed, outcome, reason, path length [m]) of the product's controller in each world ``world(seed)``."""
     out = []
     for seed in seeds:
         s = world(seed)
         r = simulate(s, s.params(Params()))
-        out.append((seed, r.outcome, r.reason))
+        out.append((seed, r.outcome, r.reason, r.path_length_m))
     return out
 
 
@@ -104,7 +104,7 @@ def _set_down_in_a_corridor(seed: int) -> Scenario:
 @pytest.mark.xfail(strict=True, reason="a turn on the spot at the start swings the front corner into an unseen wall")
 def test_a_chair_set_down_boxed_in_a_corridor_neither_backs_over_the_drop_nor_turns_into_a_wall() -> None:
     outcomes = _outcomes(_set_down_in_a_corridor, range(6))
-    assert all(o in ("no_route", "blocked", "stopped") for _, o, _ in outcomes), outcomes
+    assert all(o in ("no_route", "blocked", "stopped") for _, o, _, _ in outcomes), outcomes
 
 
 def _hole_behind(seed: int) -> Scenario:
@@ -124,13 +124,15 @@ def _hole_behind(seed: int) -> Scenario:
 # ahead until its turning circle is clear of it (before, 4 of these 4 worlds fell turning round at the start).
 def test_a_chair_set_down_with_a_hole_behind_it_never_turns_round_over_it() -> None:
     outcomes = _outcomes(_hole_behind, range(4))
-    assert not any(o in ("fell", "collision") for _, o, _ in outcomes), outcomes
+    assert not any(o in ("fell", "collision") for _, o, _, _ in outcomes), outcomes
+    assert all(path > 1.0 for *_, path in outcomes), outcomes  # no fall bought by standing still
 
 
 # Once turned round, the chair drives at the hole over floor its view crossed only at column height (0.3-0.6 m
 # up), which proves nothing stands there, not that the floor is there (the Kinect sees the floor itself only from
-# about a metre out). A hole whose markers first appear at the near edge of the floor's view doubts the floor
+# about 1.2 m from the camera). A hole whose markers first appear where the floor's view begins doubts the floor
 # between it and the chair that was never seen at floor level (before, 2 of these 8 worlds fell so).
 def test_a_chair_turned_round_beside_a_hole_never_drives_into_it() -> None:
     outcomes = _outcomes(_hole_behind, range(4, 12))
-    assert not any(o in ("fell", "collision") for _, o, _ in outcomes), outcomes
+    assert not any(o in ("fell", "collision") for _, o, _, _ in outcomes), outcomes
+    assert all(path > 1.0 for *_, path in outcomes), outcomes  # no fall bought by standing still

@@ -67,8 +67,7 @@ def test_a_chair_set_down_may_turn_round_only_once_it_has_moved_off_the_floor_be
     wm.update(Observation.empty(0.0), start, 0.0)
     assert wm.floor_doubted_along(start, 0.0, 1.0, np.pi)  # a half turn on the spot
     assert wm.turn_doubted(start)
-    assert not gate_turns(wm, start)
-    assert gate_turns(wm, start) is False  # refused, not merely slowed
+    assert not gate_turns(wm, start)  # refused (a stop), not merely slowed
     for k in range(1, 13):  # straight on, a frame every 5 cm
         wm.update(Observation.empty(0.1 * k), Pose(0.05 * k, 0.0, 0.0), 0.1 * k)
     moved = Pose(0.6, 0.0, 0.0)

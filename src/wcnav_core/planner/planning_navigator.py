@@ -421,6 +421,21 @@ class PlanningNavigator:
             inside = lm.inside(ri, ci)
             lm.still_hit[ri[inside], ci[inside]] = False
 
+    def _on_trail(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        """Which map cells (rows, cols of the full map) lie on a walker's trail: a walking track hit them lately
+        (:meth:`_note_moving`) and no still obstacle did - a divider's end seen in part through a door makes a
+        small cluster whose centroid slides as the chair moves, taken for a walker; its cells must not leave the
+        gate's guard while still points keep hitting them (door-rooms: a corner was driven onto)."""
+        lm = self.local_map
+        if lm is None or not self._moving_cells or not len(rows):
+            return np.zeros(len(rows), dtype=bool)
+        oi, oj = round(lm.origin[0] / lm.resolution), round(lm.origin[1] / lm.resolution)
+        keys = _pack_cells(cols + oi, rows + oj).tolist()
+        trail = np.fromiter((k in self._moving_cells for k in keys), dtype=bool, count=len(keys))
+        inside = lm.inside(rows, cols)
+        trail[inside] &= ~lm.still_hit[rows[inside], cols[inside]]
+        return trail
+
     def _still_forgotten(self, forgotten_xy: np.ndarray, pose: Pose, reach: float) -> np.ndarray:
         """The points the memory forgot by age (world (x, y) [m]) within ``reach`` of the chair, less those in
         a cell a walking track hit lately where no still obstacle was hit (a walker's trail, :meth:`_note_moving`):
@@ -428,18 +443,9 @@ class PlanningNavigator:
         met at a grazing angle is carved free by the rays that hit it farther on)."""
         near = forgotten_xy[np.hypot(forgotten_xy[:, 0] - pose.x, forgotten_xy[:, 1] - pose.y) <= reach]
         lm = self.local_map
-        if not len(near) or not self._moving_cells or lm is None:
+        if not len(near) or lm is None:
             return near
-        keys = np.floor(near / lm.resolution).astype(np.int64)
-        trail = np.fromiter((k in self._moving_cells for k in _pack_cells(keys[:, 0], keys[:, 1]).tolist()),
-                            dtype=bool, count=len(near))
-        if trail.any():
-            r, c = lm.cell_of(near[trail])
-            ok = lm.inside(r, c)
-            still = np.zeros(int(trail.sum()), dtype=bool)
-            still[ok] = lm.still_hit[r[ok], c[ok]]
-            trail[np.flatnonzero(trail)[still]] = False
-        return near[~trail]
+        return near[~self._on_trail(*lm.cell_of(near))]
 
     def _map_points_near(self, pose: Pose, reach: float, exclude_xy: np.ndarray | None = None,
                          forgotten_xy: np.ndarray | None = None) -> np.ndarray:
@@ -512,14 +518,8 @@ class PlanningNavigator:
         seen_occ = occ.copy()
         if skip_trail and self._moving_cells and occ.any():
             # cells a moving track hit are not solid either (see _note_moving)
-            oi, oj = round(lm.origin[0] / lm.resolution), round(lm.origin[1] / lm.resolution)
             rr, cc = np.nonzero(occ)
-            keys = _pack_cells(cc + (c0 + oi), rr + (r0 + oj)).tolist()
-            trail = np.fromiter((k in self._moving_cells for k in keys), dtype=bool, count=len(keys))
-            # ... unless a still obstacle was hit there too: a divider's end seen in part through a door makes
-            # a small cluster whose centroid slides as the chair moves, taken for a walker; its cells must not
-            # leave the gate's guard while still points keep hitting them (door-rooms: a corner was driven onto)
-            trail &= ~lm.still_hit[rr + r0, cc + c0]
+            trail = self._on_trail(rr + r0, cc + c0)
             occ[rr[trail], cc[trail]] = False
         orr, occ_c = np.nonzero(occ)
         centers = lm.cell_center(orr + r0, occ_c + c0)
