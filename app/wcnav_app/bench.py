@@ -552,8 +552,8 @@ def machine_hiccups(seconds: float = 2.0) -> dict[str, Any]:
         cpus.append(time.thread_time() - c0)
     walls.sort()
     return {"machine_chunk_ms_median": round(1e3 * walls[len(walls) // 2], 2),
-            "machine_chunk_ms_max": round(1e3 * walls[-1], 1),
-            "machine_chunk_cpu_ms_max": round(1e3 * max(cpus), 1), "machine_chunks": len(walls)}
+            "machine_chunk_ms_max": round(1e3 * walls[-1], 2),
+            "machine_chunk_cpu_ms_max": round(1e3 * max(cpus), 2), "machine_chunks": len(walls)}
 
 
 def bench_blocking(app: Any, scenario: str, execute_s: float, dispatch: DispatchMeter | None = None,
