@@ -287,3 +287,33 @@ def test_a_wall_met_before_the_edge_is_a_collision_not_a_fall() -> None:
     s = loads_scenario(BASE + KERB.replace("[2.0, 0.5]", "[2.4, 0.0]") + wall)
     r = simulate(s, s.params(Params()), controller_factory=lambda p: Straight())
     assert r.outcome == "collision" and not r.fell
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_a_holes_markers_are_never_clustered_or_tracked(seed: int) -> None:
+    # A drop-off is no object: tracked, a hole's markers made flat clusters that slid as the view changed, were
+    # taken for walkers, and their cells for a walker's trail, which left the gate's guard (a front corner went
+    # over the edge). Frames of a chair driving and turning beside holes of every shape and place.
+    rng = np.random.default_rng(seed)
+    holes = []
+    for _ in range(2):
+        c = (float(rng.uniform(1.5, 3.0)), float(rng.uniform(-1.0, 1.0)))
+        if rng.random() < 0.5:
+            holes.append(Dropoff("box", c, float(rng.uniform(0.1, 1.0)), size=(float(rng.uniform(0.4, 1.5)),
+                                 float(rng.uniform(0.4, 3.0))), yaw_deg=float(rng.uniform(-40, 40))))
+        else:
+            holes.append(Dropoff("cylinder", c, float(rng.uniform(0.1, 1.0)), radius=float(rng.uniform(0.2, 0.6))))
+    world = world_with(*holes)
+    p = Params()
+    k = SimulatedKinect(world, p.sensor, 160, 120, np.random.default_rng(seed))
+    perception = Perception(p)
+    markers = 0
+    for i in range(20):
+        pose = Pose(0.03 * i, 0.0, math.radians(float(rng.uniform(-35, 35))) * min(i, 10) / 10)
+        obs = perception.fast(k.render(pose, 0.1 * i), pose)
+        floor = obs.points[:, 2] <= 0.0
+        markers += int(floor.sum())
+        assert obs.labels is not None and len(obs.labels) == len(obs.points)
+        assert np.all(obs.labels[floor] == -1)
+        assert all(tr.centroid[2] > 0.0 for tr in obs.tracks)
+    assert markers > 50

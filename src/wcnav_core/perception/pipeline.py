@@ -398,10 +398,12 @@ class Perception:
         points = np.concatenate([obstacles, markers]) if len(markers) else obstacles
         obs = Observation(points=points, stamp=frame.stamp, valid_fraction=vf)
         if pose is not None:
-            # the image column of each point (markers: none, they are never cut by the side)
-            cols = np.concatenate([np.flatnonzero(valid)[keep] % g.shape[1],
-                                   np.full(len(markers), g.shape[1] // 2, dtype=np.intp)])
-            obs.labels, obs.tracks = self._track(points, pose, frame.stamp, cols, g.shape[1])
+            # Only obstacles are clustered and tracked (as in :meth:`full`): a drop-off is no object. Tracked, a
+            # hole's markers made flat clusters that slid as the view changed, were taken for walkers, and their
+            # cells for a walker's trail, which left the gate's guard: a front corner went over the edge.
+            labels, obs.tracks = self._track(obstacles, pose, frame.stamp, np.flatnonzero(valid)[keep] % g.shape[1],
+                                             g.shape[1])
+            obs.labels = np.concatenate([labels, np.full(len(markers), -1, dtype=labels.dtype)]) if len(markers) else labels
         obs.timings_ms["total"] = (time.perf_counter() - t0) * 1e3
         return obs
 
