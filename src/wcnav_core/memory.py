@@ -51,12 +51,15 @@ def sensor_view(sensor: SensorParams) -> VisibleFn:
 
 
 OCCLUSION_GAP_M = 0.15  # [m] a frame's point this much nearer along (about) the same ray hides a remembered one
+# [m] the same for the floor the chair knows: a floor column counts as seen only where no return stands this much
+# nearer along its ray (three depth sigmas at 3 m): just behind the seen face of a ball the floor is not seen
+SEEN_OCCLUSION_GAP_M = 0.05
 _OCCLUSION_BINS_X = 80  # the image is binned this many pixel blocks across (8 px at 640, 2 px at 160)
 
 
-def sensor_occlusion(sensor: SensorParams) -> OccludedFn:
+def sensor_occlusion(sensor: SensorParams, gap: float = OCCLUSION_GAP_M) -> OccludedFn:
     """A function telling which remembered wheelchair-frame points (M, 3) a frame's points (N, 3) hide: the
-    frame has a point nearer by at least ``OCCLUSION_GAP_M`` in the same block of pixels or a neighbouring one
+    frame has a point nearer by at least ``gap`` [m] in the same block of pixels or a neighbouring one
     (a person stepping in front of a box hides the box; it does not show the box gone). Points at the floor
     (perception's drop-off markers, z < 2 cm) are no returns and hide nothing."""
     rot = camera_rotation(sensor.pitch_deg, sensor.yaw_deg)  # optical -> body
@@ -94,7 +97,7 @@ def sensor_occlusion(sensor: SensorParams) -> OccludedFn:
         if not len(ri):
             return out
         # only a frame point nearer than the farthest remembered one by the gap can hide anything
-        _, fb, fz = project(fr, float(rz.max()) - OCCLUSION_GAP_M)
+        _, fb, fz = project(fr, float(rz.max()) - gap)
         if not len(fb):
             return out
         nearest = np.full((nu + 2) * (nv + 2), np.inf, dtype=fz.dtype)  # one dtype: ufunc.at has a fast path
@@ -107,7 +110,7 @@ def sensor_occlusion(sensor: SensorParams) -> OccludedFn:
             for dv in (-1, 0, 1):
                 if du or dv:
                     np.minimum(grown[1:-1, 1:-1], grid[1 + du:nu + 1 + du, 1 + dv:nv + 1 + dv], out=grown[1:-1, 1:-1])
-        out[ri] = grown[rb // nv + 1, rb % nv + 1] <= rz - OCCLUSION_GAP_M
+        out[ri] = grown[rb // nv + 1, rb % nv + 1] <= rz - gap
         return out
 
     return occluded
@@ -380,6 +383,9 @@ class SeenArea:
         # floor proved there: seen at floor level with no drop-off on it, stood on, or the start's own circle. The
         # view's column cells (0.3, 0.6 m up) prove nothing is in the way, not that the floor is there
         self.floored = np.zeros((self.n, self.n), dtype=bool)
+        # in the view cone but hidden by a nearer return, and never seen since (the far side of a ball, a pole, a box):
+        # the sensor looked there and could not see; what stands there is unknown (see :meth:`update`)
+        self.hidden = np.zeros((self.n, self.n), dtype=bool)
         self.origin: tuple[int, int] | None = None  # world cell index of known[0, 0]
         self.wheelchair = wheelchair
         # the view's floor cells in the body frame: where the sensor sees the column above the floor
@@ -391,13 +397,21 @@ class SeenArea:
         flat = np.stack([gx.ravel(), gy.ravel()], axis=1)
         view = sensor_view(sensor)
         seen = np.zeros(len(flat), dtype=bool)
+        lowest = np.full(len(flat), np.nan)  # the lowest of those heights in view at each sample
         for z in (0.05, 0.3, 0.6):
-            seen |= view(np.column_stack([flat, np.full(len(flat), z)]))
+            in_view = view(np.column_stack([flat, np.full(len(flat), z)]))
+            lowest[in_view & ~seen] = z
+            seen |= in_view
         self._view = flat[seen]
+        # the same view as 3D points, each sample at the lowest height in view there: a frame's nearer return hides
+        # it (see :meth:`update`). The lowest, not any: above a ball the column is in view, and the floor under it
+        # is not seen free.
+        self._view_points = np.column_stack([self._view, lowest[seen]])
         # the floor itself in view (where a hole shows as a drop-off marker): nearer than this the view has only
         # seen the columns above the floor, which proves no floor (see :meth:`_cast_doubt`)
         floor_seen = view(np.column_stack([flat, np.zeros(len(flat))]))
         self._floor_view = flat[floor_seen]
+        self._floor_points = np.column_stack([self._floor_view, np.zeros(len(self._floor_view))])
         self._camera = (sensor.mount_x, sensor.mount_y)
         # per degree of bearing from the camera (its centre), where the floor's view begins along that ray [m from
         # the camera] (inf: never in view), walked in 1 cm steps
@@ -449,6 +463,7 @@ class SeenArea:
         self.known[:] = False
         self.doubt[:] = False
         self.floored[:] = False
+        self.hidden[:] = False
         self.origin = None
 
     def _recentre(self, pose: Pose) -> None:
@@ -470,6 +485,7 @@ class SeenArea:
             return out
 
         self.known, self.doubt, self.floored = shifted(self.known), shifted(self.doubt), shifted(self.floored)
+        self.hidden = shifted(self.hidden)
         self.origin = new
 
     def _index(self, world_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -479,7 +495,7 @@ class SeenArea:
         ok = (i >= 0) & (i < self.n) & (j >= 0) & (j < self.n)
         return i, j, ok
 
-    def _mark(self, body_xy: np.ndarray, pose: Pose, grid: np.ndarray | None = None) -> None:
+    def _mark(self, body_xy: np.ndarray, pose: Pose, grid: np.ndarray | None = None, value: bool = True) -> None:
         assert self.origin is not None
         grid = self.known if grid is None else grid
         c, s = math.cos(pose.heading), math.sin(pose.heading)
@@ -488,15 +504,20 @@ class SeenArea:
         i = np.floor((pose.x + c * bx - s * by) / self.cell).astype(np.intp) - self.origin[0]
         j = np.floor((pose.y + s * bx + c * by) / self.cell).astype(np.intp) - self.origin[1]
         ok = (i >= 0) & (i < self.n) & (j >= 0) & (j < self.n)
-        grid[i[ok], j[ok]] = True
+        grid[i[ok], j[ok]] = value
 
-    def update(self, pose: Pose, new_frame: bool, dropoffs: np.ndarray | None = None) -> None:
+    def update(self, pose: Pose, new_frame: bool, dropoffs: np.ndarray | None = None,
+               frame_points: np.ndarray | None = None, occluded: OccludedFn | None = None) -> None:
         """Mark the body's footprint at ``pose`` (and, for a new frame, the view) as known; the
         first call also marks the circle the body sweeps turning on the spot, but for the floor behind its
         rear edge (the start is clear around the chair; what lies behind it was never seen: it is doubted).
         ``dropoffs``: the new frame's drop-off markers (N, 2+, wheelchair frame): where the floor itself is in view
         and holds none, the floor is proved there and doubt is lifted; a marker at the near edge of the floor's
-        view casts doubt towards the chair (:meth:`_cast_doubt`) onto floor not proved there."""
+        view casts doubt towards the chair (:meth:`_cast_doubt`) onto floor not proved there.
+        ``frame_points`` (N, 3, wheelchair frame) with ``occluded`` (:func:`sensor_occlusion`): where the frame's
+        returns hide the view (the far side of a ball, a pole or a box is in the view cone but not seen), the floor
+        is *hidden* until a frame shows it or the body stands on it, and it is not proved there. Hidden floor is
+        doubted (:meth:`any_doubted`): a turn on the spot may not sweep it."""
         first = self.origin is None
         self._recentre(pose)
         if first:
@@ -505,14 +526,25 @@ class SeenArea:
             self._mark(self._behind, pose, self.doubt)
         self._mark(self._body, pose)
         self._mark(self._body, pose, self.floored)
+        self._mark(self._body, pose, self.hidden, False)
         if new_frame:
-            self._mark(self._view, pose)
+            view, floor_view = self._view, self._floor_view
+            if occluded is not None and frame_points is not None:
+                # the latest evidence counts: hidden where this frame's returns hide the view, shown where not
+                if len(frame_points):
+                    hid = occluded(self._view_points, frame_points)
+                    floor_view = floor_view[~occluded(self._floor_points, frame_points)]
+                else:
+                    hid = np.zeros(len(view), dtype=bool)
+                self._mark(view[hid], pose, self.hidden)
+                self._mark(view[~hid], pose, self.hidden, False)
+            self._mark(view, pose)
             if dropoffs is None or not len(dropoffs):
-                self._mark(self._floor_view, pose, self.floored)
+                self._mark(floor_view, pose, self.floored)
             else:
                 marks = np.asarray(dropoffs, dtype=float)[:, :2]
                 floor, holes = np.zeros_like(self.floored), np.zeros_like(self.floored)
-                self._mark(self._floor_view, pose, floor)
+                self._mark(floor_view, pose, floor)
                 self._mark(marks, pose, holes)
                 self.floored |= floor & ~holes
                 self._cast_doubt(marks, pose)
@@ -555,8 +587,8 @@ class SeenArea:
         return bool(ok.all() and (self.known[i, j] & ~self.doubt[i, j]).all())
 
     def any_doubted(self, world_xy: np.ndarray) -> bool:
-        """Whether any floor point (N, 2, world frame) lies in a doubted cell (see :meth:`update`)."""
+        """Whether any floor point (N, 2, world frame) lies in a doubted cell or a hidden one (see :meth:`update`)."""
         if self.origin is None:
             return False
         i, j, ok = self._index(world_xy)
-        return bool(self.doubt[i[ok], j[ok]].any())
+        return bool((self.doubt[i[ok], j[ok]] | self.hidden[i[ok], j[ok]]).any())

@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from .config import Params
-from .memory import ObstacleMemory, SeenArea, sensor_blind_cone, sensor_occlusion, sensor_view
+from .memory import SEEN_OCCLUSION_GAP_M, ObstacleMemory, SeenArea, sensor_blind_cone, sensor_occlusion, sensor_view
 from .types import Observation, Pose, Track
 
 _OUTLINE_STEP_M = 0.05  # spacing of the body's outline points checked against the known floor
@@ -40,6 +40,7 @@ class WorldModel:
         self.memory = ObstacleMemory(params.dvz, params.wheelchair)
         self.visible = sensor_view(params.sensor)
         self._occluded = sensor_occlusion(params.sensor)
+        self._hides_floor = sensor_occlusion(params.sensor, SEEN_OCCLUSION_GAP_M)
         # An obstacle at the edge of the blind range fills the view: with its nearer part unmeasurable and
         # the floor hidden behind it, the valid pixels fall below sensor.min_valid_fraction (a frame is
         # then blind) while the chair is still 0.1-0.2 m off; remembered points up to 0.25 m beyond the
@@ -73,7 +74,7 @@ class WorldModel:
                 self._note_walkers(pose, t)
         fresh = new_frame and not observation.blind
         marks = observation.points[observation.points[:, 2] <= 0.0] if fresh and len(observation.points) else None
-        self.seen.update(pose, fresh, marks)
+        self.seen.update(pose, fresh, marks, observation.points if fresh else None, self._hides_floor)
         return new_frame
 
     def clear_tracks(self) -> None:
@@ -195,7 +196,8 @@ class WorldModel:
     def floor_doubted_along(self, pose: Pose, v: float, w: float, duration_s: float, n_steps: int = 5) -> bool:
         """Whether the body's outline would pass over doubted floor (:meth:`SeenArea.any_doubted`: behind the
         chair where it was set down, or before a drop-off seen where the floor's view begins, and not seen at
-        floor level since) while moving at (V, w) from ``pose`` for
+        floor level since; or hidden behind what a frame saw, and not shown since) while moving at (V, w) from
+        ``pose`` for
         ``duration_s``. A turn on the spot is checked against this, not against known floor: its corners
         always lead the 57° view, and beside a chair that drove there the floor was in view from farther back."""
         return self.seen.any_doubted(self._outline_along(pose, v, w, duration_s, n_steps))

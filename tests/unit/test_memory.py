@@ -350,3 +350,33 @@ def test_a_drop_off_met_head_on_casts_no_doubt_on_the_floor_seen_at_floor_level_
         area.update(Pose(-1.0 + 0.1 * k, 0.0, 0.0), new_frame=True, dropoffs=np.zeros((0, 3)))
     area.update(Pose(0.0, 0.0, 0.0), new_frame=True, dropoffs=np.array([[edge + 0.03, 0.0, 0.0]]))
     assert area.all_known(between) and not area.any_doubted(between)
+
+
+def test_floor_behind_what_a_frame_saw_is_hidden_until_a_frame_shows_it_or_the_body_stands_on_it():
+    from wcnav_core.config import Params
+    from wcnav_core.memory import SEEN_OCCLUSION_GAP_M, SeenArea, sensor_occlusion
+
+    p = Params()
+    area = SeenArea(p.sensor, p.wheelchair)
+    hides = sensor_occlusion(p.sensor, SEEN_OCCLUSION_GAP_M)
+    # a box face 2.5 m ahead, 0.6 m wide, 1 m high (its points as a frame gives them, wheelchair frame)
+    ys, zs = np.meshgrid(np.linspace(-0.3, 0.3, 25), np.linspace(0.05, 1.0, 30))
+    face = np.column_stack([np.full(ys.size, 2.5), ys.ravel(), zs.ravel()])
+    start = Pose(0.0, 0.0, 0.0)
+    area.update(start, True, None, face, hides)
+
+    def hidden_at(x: float, y: float) -> bool:
+        i, j, _ = area._index(np.array([[x, y]]))
+        return bool(area.hidden[i[0], j[0]])
+
+    assert hidden_at(3.0, 0.0) and hidden_at(3.4, 0.05)  # behind the face
+    assert not hidden_at(2.0, 0.0) and not hidden_at(3.0, 1.0)  # before it, and beside its shadow
+    assert area.any_doubted(np.array([[3.0, 0.0]]))  # a turn on the spot may not sweep it
+    # a frame from elsewhere that shows the place (nothing in front of it now) lifts it
+    area.update(Pose(3.0, -2.0, math.pi / 2), True, None, np.zeros((0, 3)), hides)
+    assert not hidden_at(3.0, 0.0)
+    # ... and so does the body standing there
+    area.update(start, True, None, face, hides)
+    assert hidden_at(3.2, 0.0)
+    area.update(Pose(3.2, 0.0, 0.0), False)
+    assert not hidden_at(3.2, 0.0)

@@ -74,3 +74,73 @@ def test_a_chair_set_down_may_turn_round_only_once_it_has_moved_off_the_floor_be
     assert not wm.floor_doubted_along(moved, 0.0, 1.0, 2 * np.pi)
     assert not wm.turn_doubted(moved)
     assert gate_turns(wm, moved)
+
+
+def _turn_beside_a_ball(seed: int, floor_checks: bool) -> float:
+    """Drive (scripted) at a ball from the north-west, then round its west side to its south with the ball on the
+    left, 8-12 cm off the body's side: the frames show its north-west face, never its south face. Then turn left on
+    the spot for as long as the gate lets the turn through. Returns the least true clearance [m] between the body
+    and the ball over the turn. ``floor_checks``: the gate asks the world model about the floor (as the navigator
+    does) - False: obstacle points only."""
+    import math
+
+    from wcnav_core.control.gate import GateScene, Proposal, SafetyGate, gate_points
+    from wcnav_core.kinematics import integrate_arc
+    from wcnav_core.memory import box_distance, world_to_body
+    from wcnav_core.perception.pipeline import Perception
+    from wcnav_core.scenario import Obstacle, Scenario, Target
+    from wcnav_core.sim.kinect import SimulatedKinect
+    from wcnav_core.sim.world import World
+
+    rng = np.random.default_rng(seed)
+    p = Params()
+    wc = p.wheelchair
+    r = float(rng.uniform(0.2, 0.4))
+    bx, by = 3.0, 0.0
+    world = World(Scenario("ball", "", 60.0, Pose(0.0, 0.0, 0.0), Target(9.0, 9.0), None,
+                           (Obstacle("sphere", (bx, by, r), radius=r),)))
+    kinect = SimulatedKinect(world, p.sensor, 160, 120, np.random.default_rng(seed))
+    perception, wm, gate = Perception(p), WorldModel(p), SafetyGate(p)
+    side = r + float(rng.uniform(0.08, 0.12)) + 0.5 * wc.width  # the axle's distance from the ball's centre
+    t = 0.0
+
+    def frame(pose: Pose) -> None:
+        nonlocal t
+        wm.update(perception.fast(kinect.render(pose, t), pose), pose, t)
+        t += 0.1
+
+    a0 = float(rng.uniform(math.radians(125.0), math.radians(145.0)))
+    for k in range(10):  # at the ball from the north-west, 2.6 m to 1.7 m off
+        d = 2.6 - 0.1 * k
+        frame(Pose(bx + d * math.cos(a0), by + d * math.sin(a0), a0 - math.pi))
+    for k in range(13):  # round its west side to its south, the ball on the left, the camera along the way
+        a = math.radians(180.0 + 7.5 * k)
+        frame(Pose(bx + side * math.cos(a), by + side * math.sin(a), a + 0.5 * math.pi))
+    pose = Pose(bx + side * math.cos(math.radians(270.0)), by - side, 0.0)
+    ring = np.column_stack([bx + r * np.cos(np.linspace(0, 2 * np.pi, 720)), by + r * np.sin(np.linspace(0, 2 * np.pi, 720)),
+                            np.full(720, r)])
+    dt = 1.0 / p.supervisor.control_hz
+    worst = math.inf
+    for k in range(80):  # up to 4 s of turning
+        pts = gate_points(wm.points_in_body_frame(pose, t), wc)
+        scene = GateScene(pts, lambda v, w, d, at=pose: wm.floor_known_along(at, v, w, d),
+                          lambda v, w, d, at=pose: wm.floor_doubted_along(at, v, w, d)) if floor_checks else GateScene(pts)
+        decision = gate.decide([Proposal(0.0, p.supervisor.turn_rate, "turning left")], scene, dt)
+        if decision.is_stop:
+            break
+        pose = integrate_arc(pose, decision.v_left, decision.v_right, wc.wheelbase, dt)
+        worst = min(worst, float(box_distance(world_to_body(ring, pose), wc).min()))
+        if k % 2:
+            frame(pose)
+    return worst
+
+
+def test_a_turn_on_the_spot_never_swings_the_body_into_the_side_of_a_ball_no_frame_showed() -> None:
+    # The floor the sensor looked at but could not see (behind what it saw) is hidden until a frame shows it: a
+    # turn on the spot may not sweep it. Without that, what the frames showed of the ball leaves the turn free
+    # and the body swings into its south face (random world 28 under a faster ride: the side into a ball).
+    seeds = range(8)
+    alone = [_turn_beside_a_ball(s, floor_checks=False) for s in seeds]
+    assert sum(c <= 0.0 for c in alone) >= 4, f"the points alone keep the body off the ball: {alone}"
+    guarded = [_turn_beside_a_ball(s, floor_checks=True) for s in seeds]
+    assert min(guarded) > 0.0, guarded
