@@ -411,7 +411,8 @@ class SeenArea:
         # seen the columns above the floor, which proves no floor (see :meth:`_cast_doubt`)
         floor_seen = view(np.column_stack([flat, np.zeros(len(flat))]))
         self._floor_view = flat[floor_seen]
-        self._floor_points = np.column_stack([self._floor_view, np.zeros(len(self._floor_view))])
+        self._view_and_floor = np.concatenate([self._view_points,
+                                               np.column_stack([self._floor_view, np.zeros(len(self._floor_view))])])
         self._camera = (sensor.mount_x, sensor.mount_y)
         # per degree of bearing from the camera (its centre), where the floor's view begins along that ray [m from
         # the camera] (inf: never in view), walked in 1 cm steps
@@ -532,8 +533,9 @@ class SeenArea:
             if occluded is not None and frame_points is not None:
                 # the latest evidence counts: hidden where this frame's returns hide the view, shown where not
                 if len(frame_points):
-                    hid = occluded(self._view_points, frame_points)
-                    floor_view = floor_view[~occluded(self._floor_points, frame_points)]
+                    both = occluded(self._view_and_floor, frame_points)  # one test for both: it projects the frame
+                    hid = both[:len(view)]
+                    floor_view = floor_view[~both[len(view):]]
                 else:
                     hid = np.zeros(len(view), dtype=bool)
                 self._mark(view[hid], pose, self.hidden)

@@ -76,12 +76,12 @@ def test_a_chair_set_down_may_turn_round_only_once_it_has_moved_off_the_floor_be
     assert gate_turns(wm, moved)
 
 
-def _turn_beside_a_ball(seed: int, floor_checks: bool) -> float:
+def _turn_beside_a_ball(seed: int, floor_checks: bool, motion: tuple[float, float] | None = None) -> float:
     """Drive (scripted) at a ball from the north-west, then round its west side to its south with the ball on the
     left, 8-12 cm off the body's side: the frames show its north-west face, never its south face. Then turn left on
     the spot for as long as the gate lets the turn through. Returns the least true clearance [m] between the body
     and the ball over the turn. ``floor_checks``: the gate asks the world model about the floor (as the navigator
-    does) - False: obstacle points only."""
+    does) - False: obstacle points only. ``motion``: (V, w) proposed instead of the turn on the spot."""
     import math
 
     from wcnav_core.control.gate import GateScene, Proposal, SafetyGate, gate_points
@@ -125,7 +125,8 @@ def _turn_beside_a_ball(seed: int, floor_checks: bool) -> float:
         pts = gate_points(wm.points_in_body_frame(pose, t), wc)
         scene = GateScene(pts, lambda v, w, d, at=pose: wm.floor_known_along(at, v, w, d),
                           lambda v, w, d, at=pose: wm.floor_doubted_along(at, v, w, d)) if floor_checks else GateScene(pts)
-        decision = gate.decide([Proposal(0.0, p.supervisor.turn_rate, "turning left")], scene, dt)
+        v, w = motion if motion is not None else (0.0, p.supervisor.turn_rate)
+        decision = gate.decide([Proposal(v, w, "turning left")], scene, dt)
         if decision.is_stop:
             break
         pose = integrate_arc(pose, decision.v_left, decision.v_right, wc.wheelbase, dt)
@@ -143,4 +144,12 @@ def test_a_turn_on_the_spot_never_swings_the_body_into_the_side_of_a_ball_no_fra
     alone = [_turn_beside_a_ball(s, floor_checks=False) for s in seeds]
     assert sum(c <= 0.0 for c in alone) >= 4, f"the points alone keep the body off the ball: {alone}"
     guarded = [_turn_beside_a_ball(s, floor_checks=True) for s in seeds]
+    assert min(guarded) > 0.0, guarded
+
+
+@pytest.mark.xfail(strict=True, reason="open: a forward arc is held to known floor, which takes hidden floor as seen")
+def test_a_forward_arc_never_swings_the_body_into_the_side_of_a_ball_no_frame_showed() -> None:
+    # The same ball; the chair arcs forward and left (0.3 m/s, 0.6 rad/s) instead of turning on the spot. Holding
+    # arcs off hidden floor too keeps the body off the ball, but ends 6 of 100 random worlds blocked (2026-12-22).
+    guarded = [_turn_beside_a_ball(s, floor_checks=True, motion=(0.3, 0.6)) for s in range(8)]
     assert min(guarded) > 0.0, guarded
