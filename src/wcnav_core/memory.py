@@ -51,8 +51,8 @@ def sensor_view(sensor: SensorParams) -> VisibleFn:
 
 
 OCCLUSION_GAP_M = 0.15  # [m] a frame's point this much nearer along (about) the same ray hides a remembered one
-# [m] the same for the floor the chair knows: a floor column counts as seen only where no return stands this much
-# nearer along its ray (three depth sigmas at 3 m): just behind the seen face of a ball the floor is not seen
+# [m] the same for the floor (SeenArea.hidden): a floor column is hidden where a return stands this much nearer along
+# its ray (three depth sigmas at 3 m): just behind the seen face of a ball the floor is not seen
 SEEN_OCCLUSION_GAP_M = 0.05
 _OCCLUSION_BINS_X = 80  # the image is binned this many pixel blocks across (8 px at 640, 2 px at 160)
 
@@ -383,8 +383,8 @@ class SeenArea:
         # floor proved there: seen at floor level with no drop-off on it, stood on, or the start's own circle. The
         # view's column cells (0.3, 0.6 m up) prove nothing is in the way, not that the floor is there
         self.floored = np.zeros((self.n, self.n), dtype=bool)
-        # in the view cone but hidden by a nearer return, and never seen since (the far side of a ball, a pole, a box):
-        # the sensor looked there and could not see; what stands there is unknown (see :meth:`update`)
+        # in the view cone but hidden by a nearer return in the latest frame that looked there, and not stood on since
+        # (the far side of a ball, a pole, a box): the sensor looked and could not see; what stands there is unknown
         self.hidden = np.zeros((self.n, self.n), dtype=bool)
         self.origin: tuple[int, int] | None = None  # world cell index of known[0, 0]
         self.wheelchair = wheelchair
