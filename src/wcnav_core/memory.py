@@ -496,16 +496,20 @@ class SeenArea:
         ok = (i >= 0) & (i < self.n) & (j >= 0) & (j < self.n)
         return i, j, ok
 
-    def _mark(self, body_xy: np.ndarray, pose: Pose, grid: np.ndarray | None = None, value: bool = True) -> None:
+    def _cells(self, body_xy: np.ndarray, pose: Pose) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The grid cells (i, j) of wheelchair-frame points (N, 2) at ``pose``, and which lie inside the grid."""
         assert self.origin is not None
-        grid = self.known if grid is None else grid
         c, s = math.cos(pose.heading), math.sin(pose.heading)
         bx, by = body_xy[:, 0], body_xy[:, 1]
         # the same arithmetic as _index (x / cell), so a marked point reads back from its own cell
         i = np.floor((pose.x + c * bx - s * by) / self.cell).astype(np.intp) - self.origin[0]
         j = np.floor((pose.y + s * bx + c * by) / self.cell).astype(np.intp) - self.origin[1]
         ok = (i >= 0) & (i < self.n) & (j >= 0) & (j < self.n)
-        grid[i[ok], j[ok]] = value
+        return i, j, ok
+
+    def _mark(self, body_xy: np.ndarray, pose: Pose, grid: np.ndarray | None = None) -> None:
+        i, j, ok = self._cells(body_xy, pose)
+        (self.known if grid is None else grid)[i[ok], j[ok]] = True
 
     def update(self, pose: Pose, new_frame: bool, dropoffs: np.ndarray | None = None,
                frame_points: np.ndarray | None = None, occluded: OccludedFn | None = None) -> None:
@@ -525,30 +529,36 @@ class SeenArea:
             self._mark(self._disc, pose)
             self._mark(self._disc, pose, self.floored)
             self._mark(self._behind, pose, self.doubt)
-        self._mark(self._body, pose)
-        self._mark(self._body, pose, self.floored)
-        self._mark(self._body, pose, self.hidden, False)
+        bi, bj, ok = self._cells(self._body, pose)  # stood on: known, floor proved, not hidden
+        bi, bj = bi[ok], bj[ok]
+        self.known[bi, bj] = True
+        self.floored[bi, bj] = True
+        self.hidden[bi, bj] = False
         if new_frame:
             view, floor_view = self._view, self._floor_view
+            vi, vj, ok = self._cells(view, pose)
             if occluded is not None and frame_points is not None:
-                # the latest evidence counts: hidden where this frame's returns hide the view, shown where not
+                # the latest evidence counts: hidden where this frame's returns hide the view, shown where not (a
+                # cell with both is shown: cleared after)
                 if len(frame_points):
                     both = occluded(self._view_and_floor, frame_points)  # one test for both: it projects the frame
                     hid = both[:len(view)]
                     floor_view = floor_view[~both[len(view):]]
                 else:
                     hid = np.zeros(len(view), dtype=bool)
-                self._mark(view[hid], pose, self.hidden)
-                self._mark(view[~hid], pose, self.hidden, False)
-            self._mark(view, pose)
+                self.hidden[vi[ok & hid], vj[ok & hid]] = True
+                self.hidden[vi[ok & ~hid], vj[ok & ~hid]] = False
+            self.known[vi[ok], vj[ok]] = True
             if dropoffs is None or not len(dropoffs):
                 self._mark(floor_view, pose, self.floored)
             else:
                 marks = np.asarray(dropoffs, dtype=float)[:, :2]
-                floor, holes = np.zeros_like(self.floored), np.zeros_like(self.floored)
-                self._mark(floor_view, pose, floor)
+                holes = np.zeros_like(self.floored)
                 self._mark(marks, pose, holes)
-                self.floored |= floor & ~holes
+                fi, fj, ok = self._cells(floor_view, pose)
+                fi, fj = fi[ok], fj[ok]
+                clear = ~holes[fi, fj]
+                self.floored[fi[clear], fj[clear]] = True
                 self._cast_doubt(marks, pose)
         # floor proved there is never doubted (a cell the start's circle reaches into is the start's: rounding)
         self.doubt &= ~self.floored

@@ -197,9 +197,8 @@ class WorldModel:
         """Whether the body's outline would pass over doubted floor (:meth:`SeenArea.any_doubted`: behind the
         chair where it was set down, or before a drop-off seen where the floor's view begins, and not seen at
         floor level since; or hidden behind what a frame saw, and not shown since) while moving at (V, w) from
-        ``pose`` for
-        ``duration_s``. A turn on the spot is checked against this, not against known floor: its corners
-        always lead the 57° view, and beside a chair that drove there the floor was in view from farther back."""
+        ``pose`` for ``duration_s``. A turn on the spot is checked against this, not against known floor: its
+        front corners sweep floor beside the chair that the 57° view cannot show."""
         return self.seen.any_doubted(self._outline_along(pose, v, w, duration_s, n_steps))
 
     def turn_doubted(self, pose: Pose, n_steps: int = 24) -> bool:

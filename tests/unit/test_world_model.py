@@ -126,7 +126,7 @@ def _turn_beside_a_ball(seed: int, floor_checks: bool, motion: tuple[float, floa
         scene = GateScene(pts, lambda v, w, d, at=pose: wm.floor_known_along(at, v, w, d),
                           lambda v, w, d, at=pose: wm.floor_doubted_along(at, v, w, d)) if floor_checks else GateScene(pts)
         v, w = motion if motion is not None else (0.0, p.supervisor.turn_rate)
-        decision = gate.decide([Proposal(v, w, "turning left")], scene, dt)
+        decision = gate.decide([Proposal(v, w, "towards the ball")], scene, dt)
         if decision.is_stop:
             break
         pose = integrate_arc(pose, decision.v_left, decision.v_right, wc.wheelbase, dt)
