@@ -87,3 +87,41 @@ def test_moving_cylinder_rendered_at_30_hz_is_tracked_through_the_pipeline() -> 
     assert tr.centroid[1] == pytest.approx(-0.2, abs=0.15)
     # every obstacle point is labelled with that track
     assert obs.labels is not None and np.all(obs.labels[obs.points[:, 2] > 0.0] == 0)
+
+
+def _whole_then_cut(rng: np.random.Generator, still: bool) -> tuple[np.ndarray, np.ndarray]:
+    """A cluster seen whole for a second walking at a random 0.3-0.8 m/s (the chair standing at the origin), then
+    cut by the side of the image for 1.2 s: standing still there, or walking on (its cut centroid moving on at
+    half its speed or more, as the visible part of a walker does). Returns (the walk's velocity, the track's
+    velocity at the end), world frame."""
+    tracker = Tracker()
+    pose = Pose(0.0, 0.0, 0.0)
+    heading = rng.uniform(-math.pi, math.pi)
+    v = rng.uniform(0.3, 0.8) * np.array([math.cos(heading), math.sin(heading), 0.0])
+    p = np.array([2.5, rng.uniform(-1.0, 1.0), 0.9])
+    tracks = ()
+    for i in range(int(2.2 * RATE_HZ)):
+        t = i / RATE_HZ
+        cut = t >= 1.0
+        if not (cut and still):
+            p = p + (v if not cut else v * rng.uniform(0.5, 1.0)) / RATE_HZ
+        seen = p + rng.normal(0.0, 0.01, 3)
+        tracks, _ = tracker.update(seen[None, :], np.full((1, 3), 0.5), pose, t, cut=np.array([cut]))
+    return v, np.asarray(tracks[0].velocity)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_a_cut_cluster_that_stands_still_loses_the_speed_its_whole_frames_gave(seed: int) -> None:
+    # A box beside a chair that had driven past it kept, cut by the view's edge, the speed its sliding whole
+    # frames had given, for as long as the chair then stood: the gate saw it coming at the chair and allowed no turn.
+    _, vel = _whole_then_cut(np.random.default_rng(seed), still=True)
+    assert math.hypot(vel[0], vel[1]) < 0.05
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_a_cut_cluster_that_moves_on_keeps_a_velocity_from_its_whole_frames(seed: int) -> None:
+    # the cut centroid's own motion is not the walker's: the whole frames' velocity stands (not dropped) while it
+    # moves on
+    v, vel = _whole_then_cut(np.random.default_rng(100 + seed), still=False)
+    assert math.hypot(vel[0], vel[1]) > 0.5 * math.hypot(v[0], v[1])
+    assert float(vel[:2] @ v[:2]) > 0.7 * math.hypot(vel[0], vel[1]) * math.hypot(v[0], v[1])

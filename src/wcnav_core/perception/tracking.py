@@ -35,6 +35,7 @@ class TrackerSettings:
     velocity_window_s: float = 1.0  # history used by the velocity fit
     min_history_s: float = 0.15  # velocity is reported as 0 until the track is this old
     max_speed: float = 3.0  # [m/s] a faster fit is a mis-association: velocity clipped to this
+    still_speed: float = 0.1  # [m/s] a cut track whose positions fit slower than this stands still
 
 
 @dataclass
@@ -131,7 +132,15 @@ class Tracker:
             tr.size = new_size if whole else tuple(max(a, b) for a, b in zip(tr.size, new_size))
             rows = [h for h in tr.history if h[4]]
             if len(rows) < 3 and not whole and tr.whole_fit:
-                pass  # cut now, its whole frames left the window: the velocity they gave stands
+                # cut now, its whole frames left the window: the velocity they gave stands, unless the cut frames
+                # over half a window show the obstacle standing still (a cut centroid slides, it does not stop:
+                # a box beside a chair that stopped kept a walker's speed from its last whole frames for as long
+                # as the chair stood, and the gate would let it neither turn nor go on)
+                span = tr.history[-1][0] - tr.history[0][0]
+                if (len(tr.history) >= 3 and span >= 0.5 * s.velocity_window_s
+                        and float(np.linalg.norm(_fit_velocity(tr.history)[:2])) < s.still_speed):
+                    tr.velocity = np.zeros(3)
+                    tr.whole_fit = False
             elif stamp - tr.first_seen >= s.min_history_s and len(tr.history) >= 3:
                 # the whole frames where there are enough of them; a track never seen whole has only its cut ones
                 tr.whole_fit = len(rows) >= 3
