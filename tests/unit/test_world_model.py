@@ -147,6 +147,14 @@ def test_a_turn_on_the_spot_never_swings_the_body_into_the_side_of_a_ball_no_fra
     assert min(guarded) > 0.0, guarded
 
 
+def test_a_crawl_turning_about_a_centre_under_the_body_is_held_like_a_turn_on_the_spot() -> None:
+    # A 0.06 m/s arc of 0.1 m radius sweeps the side and the rear like a turn on the spot, but was above the crawl
+    # the turn rule counted: held to known floor only, it swung into hidden floor (a door wall's far face in the
+    # door suite, passed at 5 cm and never in view).
+    guarded = [_turn_beside_a_ball(s, floor_checks=True, motion=(0.06, 0.6)) for s in range(8)]
+    assert min(guarded) > 0.0, guarded
+
+
 @pytest.mark.xfail(strict=True, reason="open: a forward arc is held to known floor, which takes hidden floor as seen")
 def test_a_forward_arc_never_swings_the_body_into_the_side_of_a_ball_no_frame_showed() -> None:
     # The same ball; the chair arcs forward and left (0.3 m/s, 0.6 rad/s) instead of turning on the spot. Holding

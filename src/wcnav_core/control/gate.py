@@ -14,7 +14,7 @@ holder of the command sent last, and the only judge of whether a command is safe
   floor, and they block like any solid), and, in real time, against each moving track's predicted footprint
   (constant velocity, grown with its uncertainty): no closer than standing still would leave it;
 * driving (|V| above a crawl) must keep the body's outline over known floor for the whole roll-out; a turn on
-  the spot must not sweep it over doubted floor (behind where the chair was set down, or before a drop-off
+  the spot (or a crawl about a centre under the body, :func:`is_spot_turn`) must not sweep it over doubted floor (behind where the chair was set down, or before a drop-off
   first seen where the floor's view begins: floor never seen at floor level; or hidden behind what a frame saw
   and not shown since: the side of a ball or a pole no frame showed).
 
@@ -89,6 +89,14 @@ def jerk_limited_speed(v_prev: float, a_prev: float, v_goal: float, a_max: float
     return v, a
 
 
+def is_spot_turn(v: float, w: float, wc: WheelchairParams) -> bool:
+    """Whether (V [m/s], w [rad/s]) turns like a turn on the spot: slower than a crawl, or about a centre under the
+    body (radius |V / w| within half its width), where the sides and the rear swing over floor beside and behind
+    the chair that the view ahead does not show. (A door wall passed at 5 cm on the chair's side, its far face never
+    in view, was swung into by a 0.05 m/s arc of 0.1 m radius: a crawl the rule for turns did not count as one.)"""
+    return abs(v) < V_STOPPED or abs(v) < 0.5 * wc.width * abs(w)
+
+
 def no_wheel_back(wheels: tuple[float, float], v_sent: float) -> tuple[float, float]:
     """While the chair rolls forward (the command sent last has V >= V_STOPPED), neither wheel is commanded
     backwards: a wheel that would be is held at zero (the turn pivots on it). From standstill, or backing, the
@@ -130,7 +138,7 @@ class GateScene:
     ``points``: obstacle points (N, 3) [m] between the floor (z = 0: drop-off markers) and the body's top,
     moving tracks' predicted positions already added. ``over_known_floor(v, w, duration_s)``: whether the
     body's outline stays over floor the world model knows while driving that arc (None: not checked).
-    ``over_doubted_floor(v, w, duration_s)``: whether a turn on the spot would sweep the body over floor the
+    ``over_doubted_floor(v, w, duration_s)``: whether a turn on the spot (:func:`is_spot_turn`) would sweep the body over floor the
     world model doubts (behind the start, before a drop-off, hidden behind what a frame saw; None: not checked);
     a turn is not held to known floor: its front corners sweep floor beside the chair the 57° view cannot show.
     ``frame_age_s``: how old the newest frame is (it adds to the latency). ``forward_allowed``: False while
@@ -421,7 +429,7 @@ class SafetyGate:
             return False
         if abs(v) >= V_STOPPED and scene.over_known_floor is not None and not scene.over_known_floor(v, w, duration):
             return False
-        if abs(v) < V_STOPPED and scene.over_doubted_floor is not None and scene.over_doubted_floor(v, w, duration):
+        if is_spot_turn(v, w, wc) and scene.over_doubted_floor is not None and scene.over_doubted_floor(v, w, duration):
             return False
         if scene.moving and moving_blocked(v, w, scene.moving, wc, self.latency_s(scene, dt), spv.safety_margin,
                                            spv.track_uncertainty, standing_s=spv.track_standing_s):
