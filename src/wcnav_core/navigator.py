@@ -90,37 +90,6 @@ def free_distances(points_body: np.ndarray, directions: np.ndarray, wc: Wheelcha
     return dist
 
 
-#: [rad/s] how far each easing of a blocked turn moves the turn rate from the one wanted: fine near it, so a
-#: chair steered along an obstacle's edge turns a little less (not the other way on the spot) when its arc
-#: grazes the edge, and the turn command does not flip between two far-apart rates at the gate's boundary
-EASE_STEPS_RADS = (0.04, 0.1, 0.2, 0.35)
-#: [rad/s²] how fast an eased turn relaxes back to the one wanted once the way is clear (0.2 m/s³ of lateral jerk
-#: at 0.4 m/s): gentle enough to feel like one steering motion, quick enough to be back on course within a second
-EASE_RELAX_RADS2 = 0.5
-
-
-def eased_turns(v: float, w: float, w_away: float, reason: str, mode: Mode,
-                steps: tuple[float, ...] = EASE_STEPS_RADS) -> list[Proposal]:
-    """The candidates after a forward command (V [m/s], w [rad/s]) whose arc may be blocked: the same speed with
-    the turn eased step by step towards ``w_away`` (the turn rate away from the blocked side), nearest first,
-    ``w_away`` itself last. None for a command that is not a forward motion."""
-    if v < V_STOPPED or w_away == w:
-        return []
-    sign = 1.0 if w_away > w else -1.0
-    out = []
-    for step in steps:
-        wk = w + sign * step
-        if (wk - w_away) * sign >= 0.0:
-            break
-        out.append(Proposal(v, wk, reason, mode))
-    out.append(Proposal(v, w_away, reason, mode))
-    return out
-
-
-#: [rad] the spacing of the directions :func:`free_heading` searches (its default ``n_dirs``)
-FREE_HEADING_STEP_RAD = 2.0 * math.pi / 120
-
-
 def free_heading(points_body: np.ndarray, phi_goal: float, d_goal: float, phi_prev: float | None,
                  wc: WheelchairParams, spv: SupervisorParams, n_dirs: int = 120, side: int = 0) -> float:
     """The heading [rad, relative to the chair] the FLC aims along: the goal's bearing ``phi_goal``
@@ -190,7 +159,6 @@ class Navigator:
         self._blocked_since: float | None = None
         self._heading_world: float | None = None
         self._turn_side = 0  # the side of a turn on the spot in progress (+1 left, -1 right)
-        self._ease = 0.0  # [rad/s] how much the turn sent last was eased off the one wanted (see eased_turns)
         self._too_near_since: float | None = None  # since when blind frames are explained by a near obstacle [s]
         self.gate.reset()
         self.last = StepInfo(Mode.STOP, 0.0, self.geometry.c_xmin, 0.0, 0.0, 0.0, "", "not started")
@@ -331,11 +299,6 @@ class Navigator:
             self._turn_side = 0  # driving on again: a later turn on the spot chooses afresh
         solid = np.concatenate([pts, map_pts]) if len(map_pts) else pts
         phi = free_heading(solid, phi_goal, d, prev, wc, spv, side=self._turn_side)
-        if phi != phi_goal and prev is not None and abs(wrap_angle(phi - prev)) <= FREE_HEADING_STEP_RAD + 1e-9:
-            # the heading found is the one held, on the search's grid of directions relative to the chair: as the
-            # chair turns, that grid slides under a direction fixed in the room and the nearest grid direction
-            # flips between neighbours, and the tracker's turn with it; the direction held is kept exactly
-            phi = prev
         self._heading_world = wrap_angle(pose.heading + phi)
         # a free heading other than the goal's is a tangent past an obstacle: the FLC aims at a point
         # 1.2 m along it (its M distance), which turns it more firmly than the far target would
@@ -357,27 +320,14 @@ class Navigator:
             self._tie = law.tie_dir
             v_cmd, w_cmd, _ = dvz.saturate(v_prev, w_prev, law.v_dot, law.w, dt, p.dvz, wc)
             reason = "avoiding"
-        # 3. proposals, in order: the command (the goal tracker's with its turn eased as last tick, then eased
-        #    further off the blocked side, then as wanted); braking as hard as allowed on the same turn; turning in
-        #    place; creeping towards the free heading; turning in place towards it, then away. The gate sends the
-        #    first safe one (a stop is always allowed at once).
+        # 3. proposals, in order: the command; braking as hard as allowed on the same turn; turning in place;
+        #    creeping towards the free heading; turning in place towards it. The gate sends the first safe one
+        #    (a stop is always allowed at once).
         turn_dir = 1.0 if phi >= 0.0 else -1.0
         cmd_mode = mode if mode != Mode.STOP else Mode.DVZ
         creep = Proposal(min(max(v_nom, 0.0), spv.creep_speed), w_nom, "creeping towards the free heading", cmd_mode)
         turn = Proposal(0.0, turn_dir * spv.turn_rate, "turning in place towards the free heading", cmd_mode)
-        # A turn eased off a blocked side stays eased, relaxing back at EASE_RELAX_RADS2: retried afresh each tick,
-        # the wanted turn and its easing took turns at the gate's boundary (a saw-tooth in the turn command).
-        # Only the goal tracker's turn is eased: the avoidance law's is its own (eased, it drove on into a passage
-        # narrowing to a dead end where the law turned round).
-        goal_tracking = mode == Mode.FLC and v_cmd >= V_STOPPED
-        ease = math.copysign(max(abs(self._ease) - EASE_RELAX_RADS2 * dt, 0.0), self._ease) if goal_tracking else 0.0
-        held = Proposal(v_cmd, w_cmd + ease, reason if ease == 0.0 else f"{reason}, easing the turn", cmd_mode)
-        eased = [held]
-        if goal_tracking:
-            eased += eased_turns(v_cmd, held.w, -turn_dir * spv.turn_rate, f"{reason}, easing the turn", cmd_mode)
-        if ease != 0.0:
-            eased.append(Proposal(v_cmd, w_cmd, reason, cmd_mode))
-        own = [*eased,
+        own = [Proposal(v_cmd, w_cmd, reason, cmd_mode),
                Proposal(max(0.0, v_prev - wc.max_decel * dt), w_cmd, "swept footprint: braking", cmd_mode),
                Proposal(0.0, w_cmd, "swept footprint: turning in place", cmd_mode)]
         if mode != Mode.FLC and v_cmd < V_STOPPED and v_prev < V_STOPPED:
@@ -388,8 +338,7 @@ class Navigator:
         elif abs(phi) < math.radians(60.0):
             own.append(creep)
         own.append(turn)
-        away = Proposal(0.0, -turn_dir * spv.turn_rate, "turning in place away from a blocked turn", cmd_mode)
-        own.append(away)
+        own.append(Proposal(0.0, -turn_dir * spv.turn_rate, "turning in place away from a blocked turn", cmd_mode))
         if self.world.turn_doubted(pose):
             # the turning circle holds doubted floor (behind a chair set down with its back to floor no frame has
             # seen, or before a drop-off): a turn round would swing the corners over it, so the way out is ahead,
@@ -424,12 +373,6 @@ class Navigator:
             self._record_times(t0, t1, t2, t3, t4)
             return cmd
         v_l, w_l = decision.v, decision.w
-        # turning away counts as easing too (by the turn really sent, not the full turn on the spot asked): the
-        # wanted turn comes back gradually after it, not at once
-        if any(chosen is q for q in eased):
-            self._ease = chosen.w - w_cmd
-        else:
-            self._ease = w_l - w_cmd if chosen is away else 0.0
         if chosen.source == "reactive" and v_l < V_STOPPED and abs(w_l) >= W_STOPPED and self._turn_side == 0:
             self._turn_side = 1 if w_l > 0.0 else -1
         if abs(v_l) >= V_STOPPED or abs(w_l) >= W_STOPPED:

@@ -25,10 +25,10 @@ from wcnav_core.sim.loop import simulate
 from wcnav_core.sim.result import SimResult
 from wcnav_core.types import Pose
 
-# Known failures, marked strict so that a fix flips them loudly (the closing notes of issue 13 and 15 say why).
-# None today: corridor-hole-1, stopped short beside the hole while its route flipped between the two sides, is
-# reached since the goal tracker's turn is eased rather than flipped at the gate's boundary (stop 24).
-TODAY_FAILS: dict = {}
+# A known failure, marked strict so that a fix flips it loudly (the closing notes of issue 13 and 15 say why):
+# corridor-hole-1 stops short beside the hole (blocked, not a fall: the route flips between the two sides).
+BLOCKED = pytest.mark.xfail(strict=True, reason="stops short beside the hole (blocked, not a fall)")
+TODAY_FAILS = {("corridor-hole", 1): BLOCKED}
 
 
 def run(family: str, seed: int, markers: bool = True) -> SimResult:

@@ -327,5 +327,4 @@ def run_random_world(seed: int, params: Params | None = None) -> dict:
     world = random_world(seed, p)
     r = simulate(world, world.params(p))
     return {"seed": seed, "outcome": r.outcome, "reason": r.reason, "time_s": r.time_s, "collision_t": r.collision_t,
-            "min_clearance_m": r.min_clearance_m, "verdict": r.verdict(),
-            "ride": r.ride.to_dict() if r.ride is not None else None}
+            "min_clearance_m": r.min_clearance_m, "verdict": r.verdict()}
