@@ -89,8 +89,10 @@ def test_the_execution_child_keeps_the_gui_s_priority(world_file: Path) -> None:
         assert os.getpriority(os.PRIO_PROCESS, proc.pid) == os.getpriority(os.PRIO_PROCESS, 0)
     finally:
         stop.set()
-        proc.join(30)
+        # nobody reads the pipe any more: closed, the child's next send ends it (open, a full pipe held the
+        # child's send, and this join, for its whole 30 s)
         parent.close()
+        proc.join(30)
 
 
 def test_warm_up_starts_the_fork_server_in_the_background() -> None:

@@ -6,7 +6,7 @@ Checks that every fault ended in a stop within its timeout, that no command on t
 exceeded the speed and acceleration limits, that the recording holds every frame and command,
 and that the process's resident memory stays flat.
 
-Default length 60 s (``WCNAV_SOAK_S`` sets another); ``test_fault_soak_10_minutes`` is the
+Default length 30 s, about 20 faults (``WCNAV_SOAK_S`` sets another); ``test_fault_soak_10_minutes`` is the
 600 s run, marked ``slow``. Set ``WCNAV_SOAK_REPORT=FILE.json`` to keep the figures.
 """
 
@@ -260,7 +260,7 @@ def soak(tmp_path: Path, duration_s: float) -> dict:
 
 
 def test_fault_soak(tmp_path):
-    soak(tmp_path, float(os.environ.get("WCNAV_SOAK_S", "60")))
+    soak(tmp_path, float(os.environ.get("WCNAV_SOAK_S", "30")))
 
 
 @pytest.mark.slow

@@ -12,7 +12,9 @@ would prove nothing about the markers.
 
 from __future__ import annotations
 
+import multiprocessing
 from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 import pytest
@@ -73,13 +75,12 @@ def test_the_built_in_kerb_world(markers: bool) -> None:
 
 
 def _outcomes(world: Callable[[int], Scenario], seeds: range) -> list[tuple[int, str, str, float]]:
-    """(seed, outcome, reason, path length [m]) of the product's controller in each world ``world(seed)``."""
-    out = []
-    for seed in seeds:
-        s = world(seed)
-        r = simulate(s, s.params(Params()))
-        out.append((seed, r.outcome, r.reason, r.path_length_m))
-    return out
+    """(seed, outcome, reason, path length [m]) of the product's controller in each world ``world(seed)``, two
+    worlds at a time (the suite runs on 2 cores)."""
+    worlds = [world(seed) for seed in seeds]
+    with ProcessPoolExecutor(max_workers=2, mp_context=multiprocessing.get_context("spawn")) as pool:
+        results = list(pool.map(simulate, worlds, [s.params(Params()) for s in worlds]))
+    return [(seed, r.outcome, r.reason, r.path_length_m) for seed, r in zip(seeds, results)]
 
 
 def _set_down_in_a_corridor(seed: int) -> Scenario:

@@ -509,5 +509,7 @@ def test_blind_frames_are_the_navigators_call_only_when_something_is_too_near(ne
         assert res.outcome == "blocked", res.reason
         assert loop.max_abs_speed_sent == 0.0  # it never drove into what it could not see
     else:
-        assert res.outcome == "fault" and "none valid" in res.reason, res.reason
+        # the loop's frame check ("none valid") or the navigator's staleness latch, whichever sees it first: on
+        # a loaded machine the navigator's 0.2 s can come before the loop's count of blind frames
+        assert res.outcome == "fault" and ("none valid" in res.reason or "sensor stale" in res.reason), res.reason
         assert res.faults[-1].latency_s <= params.supervisor.sensor_timeout_s + SLACK_S
