@@ -135,12 +135,13 @@ class Tracker:
                 # cut now, its whole frames left the window: the velocity they gave stands, unless the cut frames
                 # over half a window show the obstacle standing still (a cut centroid slides, it does not stop:
                 # a box beside a chair that stopped kept a walker's speed from its last whole frames for as long
-                # as the chair stood, and the gate would let it neither turn nor go on)
+                # as the chair stood, and the gate would let it neither turn nor go on). Standing, it stands until
+                # seen whole again: its cut frames' slide is still no motion of its own (fitted to them, a door
+                # jamb beside a chair driving past became a walker, and its trail unguarded the jamb)
                 span = tr.history[-1][0] - tr.history[0][0]
                 if (len(tr.history) >= 3 and span >= 0.5 * s.velocity_window_s
                         and float(np.linalg.norm(_fit_velocity(tr.history)[:2])) < s.still_speed):
                     tr.velocity = np.zeros(3)
-                    tr.whole_fit = False
             elif stamp - tr.first_seen >= s.min_history_s and len(tr.history) >= 3:
                 # the whole frames where there are enough of them; a track never seen whole has only its cut ones
                 tr.whole_fit = len(rows) >= 3
