@@ -14,9 +14,10 @@ holder of the command sent last, and the only judge of whether a command is safe
   floor, and they block like any solid), and, in real time, against each moving track's predicted footprint
   (constant velocity, grown with its uncertainty): no closer than standing still would leave it;
 * driving (|V| above a crawl) must keep the body's outline over known floor for the whole roll-out; a turn on
-  the spot (or a crawl about a centre under the body, :func:`is_spot_turn`) must not sweep it over doubted floor (behind where the chair was set down, or before a drop-off
-  first seen where the floor's view begins: floor never seen at floor level; or hidden behind what a frame saw
-  and not shown since: the side of a ball or a pole no frame showed).
+  the spot (or a crawl about a centre under the body, :func:`is_spot_turn`) must not sweep it over doubted
+  floor (behind where the chair was set down, or before a drop-off first seen where the floor's view begins:
+  floor never seen at floor level; or hidden behind what a frame saw and not shown since: the side of a ball or
+  a pole no frame showed).
 
 A stop is always allowed, at once. Candidates are tried in the order given; the first safe one is sent.
 
@@ -138,8 +139,9 @@ class GateScene:
     ``points``: obstacle points (N, 3) [m] between the floor (z = 0: drop-off markers) and the body's top,
     moving tracks' predicted positions already added. ``over_known_floor(v, w, duration_s)``: whether the
     body's outline stays over floor the world model knows while driving that arc (None: not checked).
-    ``over_doubted_floor(v, w, duration_s)``: whether a turn on the spot (:func:`is_spot_turn`) would sweep the body over floor the
-    world model doubts (behind the start, before a drop-off, hidden behind what a frame saw; None: not checked);
+    ``over_doubted_floor(v, w, duration_s)``: whether a turn on the spot (:func:`is_spot_turn`) would sweep the
+    body over floor the world model doubts (behind the start, before a drop-off, hidden behind what a frame saw;
+    None: not checked);
     a turn is not held to known floor: its front corners sweep floor beside the chair the 57° view cannot show.
     ``frame_age_s``: how old the newest frame is (it adds to the latency). ``forward_allowed``: False while
     the view is filled by something too near to measure (turns and stops only)."""

@@ -136,8 +136,7 @@ class Tracker:
                 # over half a window show the obstacle standing still (a cut centroid slides, it does not stop:
                 # a box beside a chair that stopped kept a walker's speed from its last whole frames for as long
                 # as the chair stood, and the gate would let it neither turn nor go on). Standing, it stands until
-                # seen whole again: its cut frames' slide is still no motion of its own (fitted to them, a door
-                # jamb beside a chair driving past became a walker, and its trail unguarded the jamb)
+                # seen whole again: its cut frames' slide is still no motion of its own
                 span = tr.history[-1][0] - tr.history[0][0]
                 if (len(tr.history) >= 3 and span >= 0.5 * s.velocity_window_s
                         and float(np.linalg.norm(_fit_velocity(tr.history)[:2])) < s.still_speed):
